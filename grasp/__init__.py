@@ -1,0 +1,1 @@
+"""Grasp point search, alignment and frame transfer (paper Sections III.D-E)."""

@@ -1,0 +1,5 @@
+"""Stereo reconstruction of fibre bonds: calibration, preprocessing, skeletons, triangulation."""
+
+import logging
+
+logger = logging.getLogger("fiberbond")

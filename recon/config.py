@@ -1,0 +1,85 @@
+"""Stage configs: frozen dataclasses loaded from TOML and flags, with misspelt keys refused."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from recon.errors import FormatError
+
+C = TypeVar("C")
+
+
+def config_from_mapping(cls: type[C], values: Mapping[str, Any], *, source: Path | None) -> C:
+    """Build config ``cls`` from ``values``, refusing unknown keys and values of the wrong type."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for key, value in values.items():
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise FormatError(source, f"unknown key; {cls.__name__} knows: {known}", key=key)
+        kwargs[key] = _coerce(value, hints[key], source, key)
+    return cls(**kwargs)
+
+
+def config_from_toml(cls: type[C], path: str | Path | None, *, section: str) -> C:
+    """Load ``[section]`` of the TOML file at ``path`` into ``cls`` (defaults when path is None)."""
+    if path is None:
+        return cls()
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FormatError(path, "file does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(path, f"not valid TOML: {exc}") from None
+    table = doc.get(section, {})
+    if not isinstance(table, dict):
+        raise FormatError(path, "expected a table", key=section)
+    return config_from_mapping(cls, table, source=path)
+
+
+def with_overrides(config: C, overrides: Mapping[str, Any]) -> C:
+    """Return ``config`` with the non-None ``overrides`` (from CLI flags) applied."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if not given:
+        return config
+    merged = {**dataclasses.asdict(config), **given}  # type: ignore[call-overload]
+    return config_from_mapping(type(config), merged, source=None)
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """Return the config as a plain dict, for writing beside the artifacts it produced."""
+    return dataclasses.asdict(config)
+
+
+def _coerce(value: Any, hint: Any, source: Path | None, key: str) -> Any:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(value, inner[0], source, key)
+    if hint is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if hint is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if hint is bool and isinstance(value, bool):
+        return value
+    if hint is str and isinstance(value, str):
+        return value
+    if typing.get_origin(hint) is typing.Literal and value in args:
+        return value
+    if origin is tuple and isinstance(value, list | tuple):
+        return tuple(value)
+    if hint not in (float, int, bool, str) and origin not in (typing.Literal, tuple):
+        return value
+    want = " or ".join(map(repr, args)) if origin is typing.Literal else hint.__name__
+    raise FormatError(source, f"expected {want}, got {value!r}", key=key)

@@ -1,0 +1,1 @@
+"""Fiberbond workbench: CLI, pipelines, synthetic bonds, dataset studies and review renders."""

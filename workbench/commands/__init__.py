@@ -1,0 +1,5 @@
+"""Subcommands of the ``fiberbond`` CLI, one module each (see ``workbench.cli``)."""
+
+import argparse
+
+HelpFormatter = argparse.ArgumentDefaultsHelpFormatter
