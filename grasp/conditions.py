@@ -1,0 +1,156 @@
+"""The grasp conditions of Section III.D: candidate sets (Eqs. 6-7), β angles and margins."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp.geometry import (
+    arc_length_um,
+    chord_angle_rad,
+    line_angle_between_rad,
+    nearest_distance_um,
+    polyline_distance_um,
+    project_arc_length_um,
+)
+from grasp.params import GraspParams
+
+
+@dataclass(frozen=True)
+class FiberCandidates:
+    """One fibre's resampled vertices and which of them may be grasped (Eqs. 6-7)."""
+
+    points_um: np.ndarray  # (K, 3) resampled vertices, end to end
+    s_um: np.ndarray  # (K,) arc length along the fibre
+    bond_distance_um: np.ndarray  # (K,) d(M, M_b), Conditions 1-2
+    side: np.ndarray  # (K,) int8: -1 before the bond point along the fibre, +1 after, 0 at it
+    chord_rad: np.ndarray  # (K,) xy direction of the grasp section in [0, π), NaN if none
+    primary: np.ndarray  # (K,) bool, member of X_prim (Eq. 6)
+    secondary: np.ndarray  # (K,) bool, member of X_sec (Eq. 7)
+
+
+def fiber_candidates(
+    fiber_um: np.ndarray, other_um: np.ndarray, bond_point_um: np.ndarray, params: GraspParams
+) -> FiberCandidates:
+    """Build X_prim and X_sec of Eqs. (6)-(7) for one fibre of the bond.
+
+    Condition 2 compares d(M, M_b) with d_p (primary) and d_s (secondary); Condition 4 compares
+    the distance to the nearer end of the same fibre with d_e; Condition 3 compares the distance
+    to every point of the other fibre with d_a, answered by a KD-tree over its vertices.
+
+    Parameters
+    ----------
+    fiber_um : (K, 3) the fibre, resampled densely (vertex queries are then exact to its
+        spacing squared over eight times the distance).
+    other_um : (M, 3) the other fibre, resampled as densely.
+    bond_point_um : (3,) the bond point M_b.
+    params : the thresholds.
+    """
+    s = arc_length_um(fiber_um)
+    bond_distance = np.linalg.norm(fiber_um - bond_point_um, axis=1)
+    end_distance = np.minimum(
+        np.linalg.norm(fiber_um - fiber_um[0], axis=1),
+        np.linalg.norm(fiber_um - fiber_um[-1], axis=1),
+    )
+    adjacent = nearest_distance_um(fiber_um, other_um)
+    common = (end_distance >= params.d_e_um) & (adjacent >= params.d_a_um)
+    s_bond = project_arc_length_um(bond_point_um, fiber_um)[0]
+    return FiberCandidates(
+        points_um=fiber_um,
+        s_um=s,
+        bond_distance_um=bond_distance,
+        side=np.sign(s - s_bond).astype(np.int8),
+        chord_rad=chord_angle_rad(fiber_um, s, s, params.l_grasp_um),
+        primary=common & (bond_distance >= params.d_p_um),
+        secondary=common & (bond_distance >= params.d_s_um),
+    )
+
+
+def beta_deg(primary_um: np.ndarray, chord_rad: np.ndarray) -> np.ndarray:
+    """Return the β angles of Condition 5 (Fig. 3a), (3,) degrees.
+
+    Parameters
+    ----------
+    primary_um : (2, 3) the two primary points; their xy line is the reference.
+    chord_rad : (3,) xy directions of the grasp sections of the two primaries and the secondary.
+
+    Returns
+    -------
+    (3,) for each primary the angle between its section and the line, for the secondary 90
+    degrees minus that angle; NaN where a section has no xy direction.
+    """
+    d = primary_um[1, :2] - primary_um[0, :2]
+    line = np.arctan2(d[1], d[0])
+    angle = np.rad2deg(line_angle_between_rad(chord_rad, line))
+    return np.array([angle[0], angle[1], 90.0 - angle[2]])
+
+
+@dataclass(frozen=True)
+class ConditionMargins:
+    """How far a grasp satisfies each condition; a condition holds where its margin is >= 0."""
+
+    bond_um: np.ndarray  # (3,) d(M, M_b) minus d_p, d_p, d_s (Condition 2)
+    adjacent_um: np.ndarray  # (3,) distance to the other fibre minus d_a (Condition 3)
+    end_um: np.ndarray  # (3,) distance to the nearer end of its fibre minus d_e (Condition 4)
+    beta_deg: np.ndarray  # (3,) β of the two primaries and the secondary (Condition 5)
+    straight_deg: np.ndarray  # (3,) γ minus β (Condition 5)
+    opposite_sides: bool  # the primaries lie on opposite sides of the bond along their fibre
+
+    def holds(self, *, tol_um: float = 0.0, tol_deg: float = 0.0) -> bool:
+        """Return whether every condition holds, allowing the given tolerances."""
+        spatial = np.concatenate([self.bond_um, self.adjacent_um, self.end_um])
+        return bool(
+            self.opposite_sides
+            and np.all(spatial >= -tol_um)
+            and np.all(self.straight_deg >= -tol_deg)
+        )
+
+
+def condition_margins(
+    primary_fiber_um: np.ndarray,
+    secondary_fiber_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    primary_um: np.ndarray,
+    secondary_um: np.ndarray,
+    params: GraspParams,
+) -> ConditionMargins:
+    """Measure Conditions 2-5 of a grasp on given polylines, independently of the search.
+
+    Distances to the other fibre are exact point-to-segment distances; each point's grasp
+    section is centred on its nearest point on its own fibre.
+
+    Parameters
+    ----------
+    primary_fiber_um, secondary_fiber_um : (N, 3), (M, 3) polylines of the two fibres.
+    bond_point_um : (3,) M_b.
+    primary_um : (2, 3) the primary points; secondary_um : (3,) the secondary point.
+    params : the thresholds.
+    """
+    points = np.vstack([primary_um, secondary_um])
+    own = (primary_fiber_um, primary_fiber_um, secondary_fiber_um)
+    other = (secondary_fiber_um, secondary_fiber_um, primary_fiber_um)
+    bond = np.linalg.norm(points - bond_point_um, axis=1)
+    adjacent = np.array([polyline_distance_um(p, o)[0] for p, o in zip(points, other, strict=True)])
+    end = np.array(
+        [
+            min(np.linalg.norm(p - f[0]), np.linalg.norm(p - f[-1]))
+            for p, f in zip(points, own, strict=True)
+        ]
+    )
+    chord = np.empty(3)
+    for i, (p, f) in enumerate(zip(points, own, strict=True)):
+        s = arc_length_um(f)
+        at = project_arc_length_um(p, f)
+        chord[i] = chord_angle_rad(f, s, at, params.l_grasp_um)[0]
+    s_prim = project_arc_length_um(primary_um, primary_fiber_um)
+    s_bond = project_arc_length_um(bond_point_um, primary_fiber_um)[0]
+    beta = beta_deg(primary_um, chord)
+    return ConditionMargins(
+        bond_um=bond - np.array([params.d_p_um, params.d_p_um, params.d_s_um]),
+        adjacent_um=adjacent - params.d_a_um,
+        end_um=end - params.d_e_um,
+        beta_deg=beta,
+        straight_deg=np.where(np.isnan(beta), -np.inf, params.gamma_deg - beta),
+        opposite_sides=bool((s_prim[0] - s_bond) * (s_prim[1] - s_bond) < 0),
+    )

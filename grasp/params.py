@@ -1,0 +1,42 @@
+"""Grasp search parameters (Table I), named as in ``result.json``'s ``params``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from recon.config import config_from_toml
+from recon.errors import InputError
+
+SECTION = "grasp"
+
+
+@dataclass(frozen=True)
+class GraspParams:
+    """Conditions 2-5 of Section III.D with the paper's Table I values."""
+
+    gamma_deg: float = 30.0
+    """Largest β of a grasp section, Condition 5 (degrees)."""
+    l_grasp_um: float = 200.0
+    """Length of the grasp section between the jaws, Condition 5 (µm)."""
+    d_p_um: float = 100.0
+    """Least distance from the bond point to a primary grasp point, Condition 2 (µm)."""
+    d_s_um: float = 350.0
+    """Least distance from the bond point to the secondary grasp point, Condition 2 (µm)."""
+    d_e_um: float = 100.0
+    """Least distance from a grasp point to the nearer end of its fibre, Condition 4 (µm)."""
+    d_a_um: float = 500.0
+    """Least distance from a grasp point to any point of the other fibre, Condition 3 (µm)."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not value >= 0.0:
+                raise InputError(None, f"expected a number >= 0, got {value!r}", key=f.name)
+        if self.gamma_deg > 90.0:
+            raise InputError(None, f"expected at most 90, got {self.gamma_deg!r}", key="gamma_deg")
+
+
+def load_grasp_params(path: str | Path | None) -> GraspParams:
+    """Load ``[grasp]`` of a TOML config (Table I defaults when ``path`` is None)."""
+    return config_from_toml(GraspParams, path, section=SECTION)

@@ -1,0 +1,266 @@
+"""Grasp point search of Section III.D: the best combination satisfying Conditions 1-5.
+
+The search is exact over the vertices of the resampled fibres. Candidate pairs of primary
+points (one from each side of the bond) are visited in blocks in order of their summed distance
+to the bond point, and for each pair the nearest admissible secondary point comes from a
+range-minimum query over the secondaries sorted by section direction, since Condition 5 admits
+exactly the secondaries whose direction lies within γ of the perpendicular to the primary line.
+The visit stops when no remaining pair, even with the nearest secondary, can beat the best.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from grasp.conditions import FiberCandidates, fiber_candidates
+from grasp.geometry import line_angle_between_rad, resample
+from grasp.params import GraspParams
+from recon.reasons import Reason
+
+DEFAULT_SPACING_UM = 1.0
+_PAIRS_PER_BLOCK = 200_000
+_SEED = 48
+
+
+@dataclass(frozen=True)
+class GraspChoice:
+    """The combination chosen by the search, in the fibres' frame."""
+
+    primary_fiber: Literal["A", "B"]
+    primary_um: np.ndarray  # (2, 3) the primaries, before then after the bond along the fibre
+    secondary_um: np.ndarray  # (3,) the secondary point on the other fibre
+    chord_rad: np.ndarray  # (3,) xy directions of the three grasp sections, [0, π)
+    summed_distance_um: float  # Condition 1: sum of the three distances to the bond point
+
+
+@dataclass(frozen=True)
+class SearchOutcome:
+    """The search's answer: a choice, or the reason there is none."""
+
+    choice: GraspChoice | None
+    reason: Reason | None
+
+
+def search_grasp(
+    fiber_a_um: np.ndarray,
+    fiber_b_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    params: GraspParams,
+    *,
+    spacing_um: float = DEFAULT_SPACING_UM,
+) -> SearchOutcome:
+    """Find the grasp with the smallest summed distance to the bond point (Conditions 1-5).
+
+    Both ways round are tried (A primary with B secondary, then B with A); the best of the two
+    wins, A on a tie.
+
+    Parameters
+    ----------
+    fiber_a_um, fiber_b_um : (N, 3), (M, 3) the fibres end to end, µm.
+    bond_point_um : (3,) the bond point M_b.
+    params : Table I thresholds.
+    spacing_um : the fibres are resampled at most this far apart; grasp points are vertices.
+
+    Returns
+    -------
+    SearchOutcome with reason ``no-primary-points`` when no fibre has primary candidates on
+    both sides of the bond, ``no-secondary-point`` when no such fibre's partner has secondary
+    candidates, ``no-straight-combination`` when no combination satisfies Condition 5.
+    """
+    return _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_pruned)
+
+
+def search_grasp_brute_force(
+    fiber_a_um: np.ndarray,
+    fiber_b_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    params: GraspParams,
+    *,
+    spacing_um: float = DEFAULT_SPACING_UM,
+) -> SearchOutcome:
+    """Same as `search_grasp`, by testing every triple: the reference for tests and benchmarks.
+
+    Cost grows as the cube of the number of vertices: use it on coarsely resampled fibres.
+    """
+    return _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_brute_force)
+
+
+def _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in) -> SearchOutcome:
+    bond = np.asarray(bond_point_um, dtype=np.float64)
+    a = resample(fiber_a_um, spacing_um)
+    b = resample(fiber_b_um, spacing_um)
+    cand_a = fiber_candidates(a, b, bond, params)
+    cand_b = fiber_candidates(b, a, bond, params)
+    both: list[tuple[Literal["A", "B"], FiberCandidates, FiberCandidates]] = [
+        ("A", cand_a, cand_b),
+        ("B", cand_b, cand_a),
+    ]
+    ways = [
+        way
+        for way in both
+        if np.any(way[1].primary & (way[1].side < 0)) and np.any(way[1].primary & (way[1].side > 0))
+    ]
+    if not ways:
+        return SearchOutcome(None, "no-primary-points")
+    ways = [w for w in ways if np.any(w[2].secondary)]
+    if not ways:
+        return SearchOutcome(None, "no-secondary-point")
+    gamma_rad = np.deg2rad(params.gamma_deg)
+    best_total = np.inf
+    choice = None
+    for name, prim, sec in ways:
+        found = best_in(prim, sec, gamma_rad, best_total)
+        if found is not None:
+            best_total, i, j, k = found
+            choice = GraspChoice(
+                primary_fiber=name,
+                primary_um=prim.points_um[[i, j]],
+                secondary_um=sec.points_um[k],
+                chord_rad=np.array([prim.chord_rad[i], prim.chord_rad[j], sec.chord_rad[k]]),
+                summed_distance_um=float(best_total),
+            )
+    if choice is None:
+        return SearchOutcome(None, "no-straight-combination")
+    return SearchOutcome(choice, None)
+
+
+def _sides(prim: FiberCandidates, sec: FiberCandidates):
+    """Indices of the two primary sides and the secondaries, each sorted by distance to M_b."""
+    out = []
+    for mask in (
+        prim.primary & (prim.side < 0) & ~np.isnan(prim.chord_rad),
+        prim.primary & (prim.side > 0) & ~np.isnan(prim.chord_rad),
+    ):
+        idx = np.flatnonzero(mask)
+        out.append(idx[np.argsort(prim.bond_distance_um[idx], kind="stable")])
+    idx = np.flatnonzero(sec.secondary & ~np.isnan(sec.chord_rad))
+    out.append(idx[np.argsort(sec.bond_distance_um[idx], kind="stable")])
+    return out
+
+
+def _best_pruned(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, bound: float):
+    """Best (total, i, j, k) of one way round beating ``bound``, or None; exact, pruned."""
+    idx1, idx2, idxs = _sides(prim, sec)
+    if len(idx1) == 0 or len(idx2) == 0 or len(idxs) == 0:
+        return None
+    d1 = prim.bond_distance_um[idx1]
+    d2 = prim.bond_distance_um[idx2]
+    xy1 = prim.points_um[idx1, :2]
+    xy2 = prim.points_um[idx2, :2]
+    c1 = prim.chord_rad[idx1]
+    c2 = prim.chord_rad[idx2]
+    nearest = _SecondaryQuery(sec.chord_rad[idxs], sec.bond_distance_um[idxs], gamma_rad)
+    ds_min = float(sec.bond_distance_um[idxs[0]])
+    best = bound
+    found = None
+
+    def block(rows: slice, jmax: int) -> None:
+        """Try pairs (rows, :jmax), keeping the best that beats ``best``."""
+        nonlocal best, found
+        pair_sum = d1[rows, None] + d2[None, :jmax]
+        ii, jj = np.nonzero(pair_sum + ds_min < best)
+        ii += rows.start
+        theta = np.mod(np.arctan2(xy2[jj, 1] - xy1[ii, 1], xy2[jj, 0] - xy1[ii, 0]), np.pi)
+        ok = (line_angle_between_rad(c1[ii], theta) <= gamma_rad) & (
+            line_angle_between_rad(c2[jj], theta) <= gamma_rad
+        )
+        ii, jj, theta = ii[ok], jj[ok], theta[ok]
+        if len(ii) == 0:
+            return
+        ds, ks = nearest(theta)
+        total = d1[ii] + d2[jj] + ds
+        m = int(np.argmin(total))
+        if total[m] < best:
+            best = float(total[m])
+            found = (best, idx1[ii[m]], idx2[jj[m]], idxs[ks[m]])
+
+    # A small block of the nearest pairs first, so that the bound prunes from the start.
+    block(slice(0, min(len(d1), _SEED)), min(len(d2), _SEED))
+    start = 0
+    while start < len(d1) and d1[start] + d2[0] + ds_min < best:
+        # Pairs with d1 + d2 + ds_min >= best cannot win, whatever their secondary.
+        jmax = int(np.searchsorted(d2, best - ds_min - d1[start], side="left"))
+        stop = min(len(d1), start + max(1, _PAIRS_PER_BLOCK // max(jmax, 1)))
+        block(slice(start, stop), jmax)
+        start = stop
+    return found
+
+
+class _SecondaryQuery:
+    """Nearest secondary whose section is within γ of perpendicular to a line, in O(1) a query.
+
+    Secondaries are sorted by section direction and repeated shifted by π, so the admissible
+    directions of any line form one contiguous index range; a sparse table answers the
+    range minimum of distance to the bond point.
+    """
+
+    def __init__(self, chord_rad: np.ndarray, distance_um: np.ndarray, gamma_rad: float) -> None:
+        order = np.argsort(chord_rad, kind="stable")
+        self._n = len(order)
+        self._angle = np.concatenate([chord_rad[order], chord_rad[order] + np.pi])
+        self._gamma = gamma_rad
+        value = np.concatenate([distance_um[order], distance_um[order]])
+        arg = np.concatenate([order, order])
+        levels_v = [value]
+        levels_a = [arg]
+        width = 1
+        while 2 * width <= len(value):
+            v, a = levels_v[-1], levels_a[-1]
+            pick = v[width:] < v[:-width]
+            levels_v.append(np.where(pick, v[width:], v[:-width]))
+            levels_a.append(np.where(pick, a[width:], a[:-width]))
+            width *= 2
+        size = len(value)
+        self._value = np.full((len(levels_v), size), np.inf)
+        self._arg = np.zeros((len(levels_v), size), dtype=np.int64)
+        for k, (v, a) in enumerate(zip(levels_v, levels_a, strict=True)):
+            self._value[k, : len(v)] = v
+            self._arg[k, : len(a)] = a
+
+    def __call__(self, line_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (distance, index into the secondaries) for each line; inf where none fits."""
+        lo = np.mod(line_rad + np.pi / 2 - self._gamma, np.pi)
+        hi = lo + 2 * self._gamma
+        left = np.searchsorted(self._angle, lo, side="left")
+        right = np.minimum(np.searchsorted(self._angle, hi, side="right"), left + self._n)
+        length = right - left
+        has = length > 0
+        k = np.zeros_like(length)
+        k[has] = np.floor(np.log2(length[has])).astype(length.dtype)
+        first = np.where(has, left, 0)
+        second = np.where(has, right - (1 << k), 0)
+        v1 = self._value[k, first]
+        v2 = self._value[k, second]
+        pick = v2 < v1
+        value = np.where(has, np.where(pick, v2, v1), np.inf)
+        arg = np.where(pick, self._arg[k, second], self._arg[k, first])
+        return value, arg
+
+
+def _best_brute_force(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, bound: float):
+    """Best (total, i, j, k) of one way round beating ``bound``, or None; every triple tried."""
+    idx1, idx2, idxs = _sides(prim, sec)
+    best = bound
+    found = None
+    for i in idx1:
+        p1 = prim.points_um[i]
+        p2 = prim.points_um[idx2]
+        theta = np.mod(np.arctan2(p2[:, 1] - p1[1], p2[:, 0] - p1[0]), np.pi)  # (n2,)
+        beta_1 = line_angle_between_rad(prim.chord_rad[i], theta)
+        beta_2 = line_angle_between_rad(prim.chord_rad[idx2], theta)
+        beta_s = np.pi / 2 - line_angle_between_rad(sec.chord_rad[idxs][None, :], theta[:, None])
+        ok = (beta_1 <= gamma_rad)[:, None] & (beta_2 <= gamma_rad)[:, None] & (beta_s <= gamma_rad)
+        total = (
+            prim.bond_distance_um[i]
+            + prim.bond_distance_um[idx2][:, None]
+            + sec.bond_distance_um[idxs][None, :]
+        )
+        total = np.where(ok, total, np.inf)
+        if total.size and total.min() < best:
+            jj, kk = np.unravel_index(int(np.argmin(total)), total.shape)
+            best = float(total[jj, kk])
+            found = (best, i, idx2[jj], idxs[kk])
+    return found
