@@ -1,0 +1,108 @@
+"""Alignment of Section III.E: the stage turn of Eqs. (8)-(9) and its effect on the bond."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recon.camera import project
+
+
+def alpha0_rad(primary_xy_um: np.ndarray) -> float:
+    """Return α0, the turn making the line through the primaries parallel to y, in [-π/2, π/2).
+
+    Counter-clockwise positive seen from above (about +z).
+
+    Parameters
+    ----------
+    primary_xy_um : (2, 2) xy coordinates of the two primary points.
+    """
+    d = primary_xy_um[1] - primary_xy_um[0]
+    psi = np.arctan2(d[1], d[0])
+    return float(np.mod(np.pi / 2 - psi + np.pi / 2, np.pi) - np.pi / 2)
+
+
+def rotation_z(angle_rad: float) -> np.ndarray:
+    """Return the (3, 3) counter-clockwise rotation about +z."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def alignment_angle_rad(primary_xy_um: np.ndarray, secondary_xy_um: np.ndarray) -> float:
+    """Return the stage turn α of Eq. (9), in [-π, π).
+
+    After turning by α the line through the primaries is parallel to y and the secondary lies
+    on its -x side (the west gripper's): Eq. (8) turns the points by α0, and Eq. (9) adds half
+    a turn when the secondary ends up on the +x side.
+
+    Parameters
+    ----------
+    primary_xy_um : (2, 2) xy of the primary points; secondary_xy_um : (2,) of the secondary.
+    """
+    a0 = alpha0_rad(primary_xy_um)
+    R = rotation_z(a0)[:2, :2]
+    x_p = float(np.mean((primary_xy_um @ R.T)[:, 0]))
+    x_s = float((R @ secondary_xy_um)[0])
+    if x_s < x_p:
+        return a0
+    return a0 + np.pi if a0 < 0 else a0 - np.pi
+
+
+def turn_points(
+    points_um: np.ndarray, alpha_rad: float, axis_point_um: np.ndarray, axis_dir: np.ndarray
+) -> np.ndarray:
+    """Turn points by ``alpha_rad`` about an axis (right-handed about ``axis_dir``), (N, 3).
+
+    This models the rotary stage carrying the sample: with the stage axis pointing up, a
+    positive angle is counter-clockwise seen from above.
+    """
+    u = np.asarray(axis_dir, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    R = np.eye(3) + np.sin(alpha_rad) * K + (1.0 - np.cos(alpha_rad)) * (K @ K)
+    p = np.asarray(points_um, dtype=np.float64).reshape(-1, 3) - axis_point_um
+    return p @ R.T + axis_point_um
+
+
+def centring_shift_um(
+    points_um: np.ndarray, axis_point_um: np.ndarray, axis_dir: np.ndarray
+) -> np.ndarray:
+    """Return the move, perpendicular to the stage axis, putting the bond's centre on the axis.
+
+    The centre is the middle of the points' xy bounding box; a bond centred on the axis stays
+    within its own radius of the axis whatever the turn, (3,) µm.
+    """
+    points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
+    centre = np.r_[(points[:, :2].min(axis=0) + points[:, :2].max(axis=0)) / 2, points[:, 2].mean()]
+    u = np.asarray(axis_dir, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    shift = axis_point_um - centre
+    return shift - np.dot(shift, u) * u
+
+
+def in_view(
+    P_cameras: tuple[np.ndarray, ...],
+    image_size: tuple[int, int],
+    points_um: np.ndarray,
+    *,
+    margin_px: float,
+) -> bool:
+    """Return whether every point projects at least ``margin_px`` inside every camera's image.
+
+    Parameters
+    ----------
+    P_cameras : (3, 4) camera matrices of the points' frame.
+    image_size : (width, height) px.
+    points_um : (N, 3) points.
+    """
+    width, height = image_size
+    for P in P_cameras:
+        m = project(P, points_um)
+        inside = (
+            (m[:, 0] >= margin_px)
+            & (m[:, 0] <= width - 1 - margin_px)
+            & (m[:, 1] >= margin_px)
+            & (m[:, 1] <= height - 1 - margin_px)
+        )
+        if not np.all(inside):
+            return False
+    return True

@@ -1,0 +1,187 @@
+"""The grasp step: search (III.D), alignment turn and frame transfer (III.E) for one bond."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from grasp.align import alignment_angle_rad, centring_shift_um, in_view, rotation_z, turn_points
+from grasp.conditions import beta_deg
+from grasp.params import GraspParams
+from grasp.search import DEFAULT_SPACING_UM, search_grasp
+from grasp.transfer import gripper_targets, transfer_points
+from recon.calib import Calibration
+from recon.errors import InputError
+from recon.reasons import Reason
+from recon.types import Fibers3D
+
+logger = logging.getLogger("fiberbond.grasp.plan")
+
+DEFAULT_VIEW_MARGIN_UM = 25.0
+
+
+@dataclass(frozen=True)
+class GraspResult:
+    """A bond's grasp plan in the fibres' frame, or why it has none.
+
+    ``primary[0]`` is the north gripper's point: of the two primaries, the one with the larger
+    y in frame N after the alignment turn; ``primary[1]`` is the south gripper's.
+    """
+
+    frame: str
+    graspable: bool
+    reason: Reason | None  # an ungraspable reason code, None when graspable
+    primary_fiber: Literal["A", "B"] | None
+    primary: np.ndarray | None  # (2, 3) µm, north's then south's
+    secondary: np.ndarray | None  # (3,) µm, the west gripper's point
+    beta_deg: np.ndarray | None  # (3,) β of primary[0], primary[1] and the secondary
+    summed_distance_um: float | None  # Condition 1
+    alpha_rad: float | None  # stage turn of Eq. (9), counter-clockwise seen from above
+    centring_shift_um: np.ndarray | None  # (3,) xy-stage move before the turn, frame N; None
+    # without a stage axis, zeros when the turned bond stays in both views
+    primary_after: np.ndarray | None  # (2, 3) µm, primary predicted after shift and turn
+    secondary_after: np.ndarray | None  # (3,) µm, secondary predicted after shift and turn
+    bond_point_after: np.ndarray | None  # (3,) µm, bond point predicted after shift and turn
+    targets: dict[str, np.ndarray] = field(default_factory=dict)  # frame -> (3,) sensor target
+
+
+def plan_grasp(
+    fibers: Fibers3D,
+    params: GraspParams,
+    calib: Calibration | None,
+    *,
+    spacing_um: float = DEFAULT_SPACING_UM,
+    view_margin_um: float = DEFAULT_VIEW_MARGIN_UM,
+) -> GraspResult:
+    """Plan the grasp of a reconstructed bond: points, stage turn, gripper targets.
+
+    The grasp points come from `grasp.search.search_grasp`. The stage turn α of Eq. (9) is
+    computed in frame N (the points are transferred there when the fibres are in another
+    frame). With a calibration holding the stage axis, the turn is modelled as a rotation
+    about that axis; if the turned bond would leave either camera's view (keeping
+    ``view_margin_um`` from the border), it is first centred on the axis with the xy stage. The
+    targets are the sensor positions for the points *after* the shift and the turn
+    (Eqs. 10-11 and the tool offsets), for every gripper frame the calibration has; without a
+    stage axis nothing after the turn is predicted and there are no targets.
+
+    Parameters
+    ----------
+    fibers : the bond's two fibres and bond point in one frame.
+    params : Table I thresholds.
+    calib : the calibration, or None (then the fibres must be in frame N).
+    spacing_um : resampling step of the search.
+    view_margin_um : least distance of the turned bond from the image border.
+    """
+    if calib is None and fibers.frame != "N":
+        raise InputError(
+            None, f"fibres are in frame {fibers.frame!r}; alignment needs frame N or a calibration"
+        )
+    outcome = search_grasp(
+        fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params, spacing_um=spacing_um
+    )
+    choice = outcome.choice
+    if choice is None:
+        return GraspResult(
+            frame=fibers.frame, graspable=False, reason=outcome.reason, primary_fiber=None,
+            primary=None, secondary=None, beta_deg=None, summed_distance_um=None,
+            alpha_rad=None, centring_shift_um=None, primary_after=None, secondary_after=None,
+            bond_point_after=None,
+        )  # fmt: skip
+    grasp_points = np.vstack([choice.primary_um, choice.secondary_um])
+    in_n = _to_frame(calib, grasp_points, fibers.frame, "N")
+    alpha = alignment_angle_rad(in_n[:2, :2], in_n[2, :2])
+    turned_y = (in_n[:2] @ rotation_z(alpha).T)[:, 1]
+    order = [0, 1] if turned_y[0] >= turned_y[1] else [1, 0]
+    primary = choice.primary_um[order]
+    chord = choice.chord_rad[[*order, 2]]
+    shift_n = primary_after = secondary_after = bond_after = None
+    targets: dict[str, np.ndarray] = {}
+    if calib is not None and calib.stage is not None:
+        axis = _to_frame(
+            calib,
+            np.vstack(
+                [calib.stage.point_um, calib.stage.point_um + 1000.0 * calib.stage.direction]
+            ),
+            calib.stage.frame,
+            fibers.frame,
+        )
+        point, direction = axis[0], axis[1] - axis[0]
+        bond = np.vstack([fibers.fiber_a_um, fibers.fiber_b_um])
+        cameras = calib.camera_pair(fibers.frame)
+        margin_px = view_margin_um / calib.pixel_size_um()
+
+        def visible(points_um: np.ndarray) -> bool:
+            turned = turn_points(points_um, alpha, point, direction)
+            return in_view(cameras, calib.image_size, turned, margin_px=margin_px)
+
+        shift = np.zeros(3)
+        if not visible(bond):
+            shift = centring_shift_um(bond, point, direction)
+            if not visible(bond + shift):
+                logger.warning("the bond leaves the view when turned even after centring")
+        moved = np.vstack([primary, choice.secondary_um, fibers.bond_point_um]) + shift
+        after = turn_points(moved, alpha, point, direction)
+        primary_after, secondary_after, bond_after = after[:2], after[2], after[3]
+        ends = _to_frame(
+            calib, fibers.bond_point_um + np.vstack([np.zeros(3), shift]), fibers.frame, "N"
+        )
+        shift_n = ends[1] - ends[0]
+        targets = gripper_targets(calib, fibers.frame, primary_after, secondary_after)
+    return GraspResult(
+        frame=fibers.frame,
+        graspable=True,
+        reason=None,
+        primary_fiber=choice.primary_fiber,
+        primary=primary,
+        secondary=choice.secondary_um,
+        beta_deg=beta_deg(primary, chord),
+        summed_distance_um=choice.summed_distance_um,
+        alpha_rad=float(alpha),
+        centring_shift_um=shift_n,
+        primary_after=primary_after,
+        secondary_after=secondary_after,
+        bond_point_after=bond_after,
+        targets=targets,
+    )
+
+
+def reference_graspable(
+    fiber_a_um: np.ndarray,
+    fiber_b_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    params: GraspParams | None = None,
+) -> bool:
+    """Answer truth.json's ``graspable``: do the conditions hold on the true centrelines?
+
+    Parameters
+    ----------
+    fiber_a_um, fiber_b_um : (N, 3), (M, 3) true centrelines; bond_point_um : (3,).
+    params : thresholds, Table I by default.
+    """
+    outcome = search_grasp(fiber_a_um, fiber_b_um, bond_point_um, params or GraspParams())
+    return outcome.choice is not None
+
+
+def grasp_to_json(result: GraspResult) -> dict[str, Any] | None:
+    """Return result.json's ``grasp`` object for a plan (None when ungraspable)."""
+    if not result.graspable or result.primary is None or result.secondary is None:
+        return None
+    return {
+        "primary_fiber": result.primary_fiber,
+        "primary": result.primary.tolist(),
+        "secondary": result.secondary.tolist(),
+        "beta_deg": np.asarray(result.beta_deg).tolist(),
+        "summed_distance_um": result.summed_distance_um,
+        "targets": {f: v.tolist() for f, v in result.targets.items()},
+    }
+
+
+def _to_frame(calib: Calibration | None, points_um: np.ndarray, src: str, dst: str) -> np.ndarray:
+    if src == dst:
+        return points_um
+    if calib is None:
+        raise InputError(None, f"mapping frame {src!r} to {dst!r} needs a calibration")
+    return transfer_points(calib, points_um, src, dst)
