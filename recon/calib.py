@@ -63,7 +63,11 @@ class Calibration:
 
     def pixel_size_um(self, frame: str = "N", camera: str = "C1") -> float:
         """µm per pixel on the sample plane (through the stage axis point, else near the origin)."""
-        P = self.P[camera][frame] if frame in self.P[camera] else next(iter(self.P[camera].values()))
+        P = (
+            self.P[camera][frame]
+            if frame in self.P[camera]
+            else next(iter(self.P[camera].values()))
+        )
         point = np.zeros(3)
         if self.stage is not None and self.stage.frame in self.P[camera]:
             P = self.P[camera][self.stage.frame]
@@ -109,23 +113,34 @@ def read_calib(path: str | Path) -> Calibration:
         frame = require(raw, "frame", path, prefix="stage.")
         if frame not in FRAMES:
             raise FormatError(path, f"expected one of {FRAMES}", key="stage.frame")
-        direction = as_array(require(raw, "axis_dir", path, prefix="stage."), (3,), path,
-                             "stage.axis_dir")
+        direction = as_array(
+            require(raw, "axis_dir", path, prefix="stage."), (3,), path, "stage.axis_dir"
+        )
         norm = np.linalg.norm(direction)
         if norm == 0:
             raise FormatError(path, "axis direction is the zero vector", key="stage.axis_dir")
-        point = as_array(require(raw, "axis_point", path, prefix="stage."), (3,), path,
-                         "stage.axis_point")
+        point = as_array(
+            require(raw, "axis_point", path, prefix="stage."), (3,), path, "stage.axis_point"
+        )
         stage = StageAxis(frame=frame, point_um=point, direction=direction / norm)
     offsets = {}
     for frame, value in (doc.get("tool_offsets") or {}).items():
         if frame not in FRAMES:
-            raise FormatError(path, f"unknown frame; expected one of {FRAMES}",
-                              key=f"tool_offsets.{frame}")
+            raise FormatError(
+                path, f"unknown frame; expected one of {FRAMES}", key=f"tool_offsets.{frame}"
+            )
         offsets[frame] = as_array(value, (3,), path, f"tool_offsets.{frame}")
     zoom = None if doc.get("zoom") is None else as_number(doc["zoom"], path, "zoom")
-    known = {"format", "image_size", "cameras", "t_c", "reprojection_rms_px", "stage",
-             "tool_offsets", "zoom"}
+    known = {
+        "format",
+        "image_size",
+        "cameras",
+        "t_c",
+        "reprojection_rms_px",
+        "stage",
+        "tool_offsets",
+        "zoom",
+    }
     return Calibration(
         image_size=(int(size[0]), int(size[1])),
         P=P,

@@ -22,9 +22,7 @@ def project(P: np.ndarray, points_um: np.ndarray) -> np.ndarray:
     return m[:, :2] / m[:, 2:3]
 
 
-def triangulate(
-    P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.ndarray
-) -> np.ndarray:
+def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.ndarray) -> np.ndarray:
     """Solve the equation pair of Eq. (4) for every pixel pair by linear least squares.
 
     Each point's homogeneous 4-vector is the right singular vector of the 4x4 DLT system

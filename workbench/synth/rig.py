@@ -80,8 +80,10 @@ def random_rig(rng: np.random.Generator, *, scale: float = 1.0) -> SyntheticRig:
     P_stage = {}
     for camera, sign in (("C1", 1.0), ("C2", -1.0)):
         tilt = sign * separation / 2
-        R = _rot_x(tilt) @ _rot_y(np.deg2rad(rng.normal(0, 0.3))) @ _rot_z(
-            np.deg2rad(rng.normal(0, 0.5))
+        R = (
+            _rot_x(tilt)
+            @ _rot_y(np.deg2rad(rng.normal(0, 0.3)))
+            @ _rot_z(np.deg2rad(rng.normal(0, 0.5)))
         )
         # Camera looking down: camera x = east, camera y = south (rows grow down), z = down.
         down = np.diag([1.0, -1.0, -1.0])
