@@ -11,8 +11,10 @@ from grasp.geometry import (
     chord_angle_rad,
     line_angle_between_rad,
     nearest_distance_um,
+    point_at,
     polyline_distance_um,
     project_arc_length_um,
+    resample,
 )
 from grasp.params import GraspParams
 
@@ -21,7 +23,7 @@ from grasp.params import GraspParams
 class FiberCandidates:
     """One fibre's resampled vertices and which of them may be grasped (Eqs. 6-7)."""
 
-    points_um: np.ndarray  # (K, 3) resampled vertices, end to end
+    points_um: np.ndarray  # (K, 3) vertices resampled on the fibre, end to end
     s_um: np.ndarray  # (K,) arc length along the fibre
     bond_distance_um: np.ndarray  # (K,) d(M, M_b), Conditions 1-2
     side: np.ndarray  # (K,) int8: -1 before the bond point along the fibre, +1 after, 0 at it
@@ -31,37 +33,50 @@ class FiberCandidates:
 
 
 def fiber_candidates(
-    fiber_um: np.ndarray, other_um: np.ndarray, bond_point_um: np.ndarray, params: GraspParams
+    fiber_um: np.ndarray,
+    other_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    params: GraspParams,
+    *,
+    spacing_um: float,
 ) -> FiberCandidates:
     """Build X_prim and X_sec of Eqs. (6)-(7) for one fibre of the bond.
 
-    Condition 2 compares d(M, M_b) with d_p (primary) and d_s (secondary); Condition 4 compares
-    the distance to the nearer end of the same fibre with d_e; Condition 3 compares the distance
-    to every point of the other fibre with d_a, answered by a KD-tree over its vertices.
+    The fibre is resampled at ``spacing_um``; its vertices are the candidates. Condition 2
+    compares d(M, M_b) with d_p (primary) and d_s (secondary); Condition 4 compares the
+    distance to the nearer end of the same fibre with d_e; Condition 3 compares the distance to
+    every point of the other fibre with d_a. Condition 3 is answered by a KD-tree over the
+    other fibre resampled as densely; a vertex distance exceeds the distance to the polyline by
+    at most half the spacing, so candidates that close to d_a are settled by exact
+    point-to-segment distances. Grasp sections are measured on the given polyline.
 
     Parameters
     ----------
-    fiber_um : (K, 3) the fibre, resampled densely (vertex queries are then exact to its
-        spacing squared over eight times the distance).
-    other_um : (M, 3) the other fibre, resampled as densely.
+    fiber_um : (N, 3) the fibre, end to end.
+    other_um : (M, 3) the other fibre.
     bond_point_um : (3,) the bond point M_b.
     params : the thresholds.
+    spacing_um : resampling step.
     """
-    s = arc_length_um(fiber_um)
-    bond_distance = np.linalg.norm(fiber_um - bond_point_um, axis=1)
+    s_own = arc_length_um(fiber_um)
+    s = np.linspace(0.0, s_own[-1], max(int(np.ceil(s_own[-1] / spacing_um)), 1) + 1)
+    points = point_at(fiber_um, s_own, s)
+    bond_distance = np.linalg.norm(points - bond_point_um, axis=1)
     end_distance = np.minimum(
-        np.linalg.norm(fiber_um - fiber_um[0], axis=1),
-        np.linalg.norm(fiber_um - fiber_um[-1], axis=1),
+        np.linalg.norm(points - fiber_um[0], axis=1),
+        np.linalg.norm(points - fiber_um[-1], axis=1),
     )
-    adjacent = nearest_distance_um(fiber_um, other_um)
+    adjacent = nearest_distance_um(points, resample(other_um, spacing_um))
+    near = np.flatnonzero((adjacent >= params.d_a_um) & (adjacent < params.d_a_um + spacing_um / 2))
+    adjacent[near] = polyline_distance_um(points[near], other_um)
     common = (end_distance >= params.d_e_um) & (adjacent >= params.d_a_um)
     s_bond = project_arc_length_um(bond_point_um, fiber_um)[0]
     return FiberCandidates(
-        points_um=fiber_um,
+        points_um=points,
         s_um=s,
         bond_distance_um=bond_distance,
         side=np.sign(s - s_bond).astype(np.int8),
-        chord_rad=chord_angle_rad(fiber_um, s, s, params.l_grasp_um),
+        chord_rad=chord_angle_rad(fiber_um, s_own, s, params.l_grasp_um),
         primary=common & (bond_distance >= params.d_p_um),
         secondary=common & (bond_distance >= params.d_s_um),
     )

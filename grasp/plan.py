@@ -85,11 +85,20 @@ def plan_grasp(
     choice = outcome.choice
     if choice is None:
         return GraspResult(
-            frame=fibers.frame, graspable=False, reason=outcome.reason, primary_fiber=None,
-            primary=None, secondary=None, beta_deg=None, summed_distance_um=None,
-            alpha_rad=None, centring_shift_um=None, primary_after=None, secondary_after=None,
+            frame=fibers.frame,
+            graspable=False,
+            reason=outcome.reason,
+            primary_fiber=None,
+            primary=None,
+            secondary=None,
+            beta_deg=None,
+            summed_distance_um=None,
+            alpha_rad=None,
+            centring_shift_um=None,
+            primary_after=None,
+            secondary_after=None,
             bond_point_after=None,
-        )  # fmt: skip
+        )
     grasp_points = np.vstack([choice.primary_um, choice.secondary_um])
     in_n = _to_frame(calib, grasp_points, fibers.frame, "N")
     alpha = alignment_angle_rad(in_n[:2, :2], in_n[2, :2])

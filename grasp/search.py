@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from grasp.conditions import FiberCandidates, fiber_candidates
-from grasp.geometry import line_angle_between_rad, resample
+from grasp.geometry import line_angle_between_rad
 from grasp.params import GraspParams
 from recon.reasons import Reason
 
@@ -90,10 +90,10 @@ def search_grasp_brute_force(
 
 def _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in) -> SearchOutcome:
     bond = np.asarray(bond_point_um, dtype=np.float64)
-    a = resample(fiber_a_um, spacing_um)
-    b = resample(fiber_b_um, spacing_um)
-    cand_a = fiber_candidates(a, b, bond, params)
-    cand_b = fiber_candidates(b, a, bond, params)
+    a = np.asarray(fiber_a_um, dtype=np.float64)
+    b = np.asarray(fiber_b_um, dtype=np.float64)
+    cand_a = fiber_candidates(a, b, bond, params, spacing_um=spacing_um)
+    cand_b = fiber_candidates(b, a, bond, params, spacing_um=spacing_um)
     both: list[tuple[Literal["A", "B"], FiberCandidates, FiberCandidates]] = [
         ("A", cand_a, cand_b),
         ("B", cand_b, cand_a),

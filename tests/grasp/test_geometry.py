@@ -1,0 +1,76 @@
+"""Polyline helpers: resampling, chords of grasp sections, KD-tree and exact distances."""
+
+import numpy as np
+import pytest
+
+from grasp.geometry import (
+    arc_length_um,
+    chord_angle_rad,
+    line_angle_between_rad,
+    nearest_distance_um,
+    polyline_distance_um,
+    project_arc_length_um,
+    resample,
+)
+
+
+def _arc(radius_um: float, count: int) -> np.ndarray:
+    t = np.linspace(0, np.pi / 2, count)
+    return np.c_[radius_um * np.cos(t), radius_um * np.sin(t), np.zeros(count)]
+
+
+def test_resample_keeps_ends_and_spacing_and_stays_on_the_polyline():
+    arc = _arc(1000.0, 40)
+    out = resample(arc, 2.0)
+    np.testing.assert_allclose(out[[0, -1]], arc[[0, -1]])
+    steps = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    assert steps.max() <= 2.0 + 1e-9
+    assert polyline_distance_um(out[::50], arc).max() < 1e-9
+    # Same length as the input polyline (resampled vertices lie on it, in order).
+    assert arc_length_um(out)[-1] == pytest.approx(arc_length_um(arc)[-1], rel=1e-4)
+
+
+def test_chord_of_a_straight_fibre_is_its_direction_and_is_cut_short_at_the_ends():
+    angle = np.deg2rad(120.0)
+    s = np.linspace(0, 1000, 101)
+    line = np.c_[s * np.cos(angle), s * np.sin(angle), np.linspace(0, 50, 101)]
+    got = chord_angle_rad(line, arc_length_um(line), np.array([0.0, 500.0, 1000.0]), 200.0)
+    np.testing.assert_allclose(got, angle, atol=1e-12)
+
+
+def test_chord_of_an_arc_is_perpendicular_to_the_radius_at_the_section_centre():
+    arc = _arc(1000.0, 2000)
+    s = arc_length_um(arc)
+    at = np.array([s[-1] / 2])
+    # Centre of the quarter circle at 45 degrees: the chord there runs at 135 degrees.
+    np.testing.assert_allclose(chord_angle_rad(arc, s, at, 200.0), np.deg2rad(135.0), atol=1e-6)
+    # Near an end the section is cut short: the chord runs from the end to 100 µm past it.
+    near_end = chord_angle_rad(arc, s, np.array([0.0]), 200.0)[0]
+    expected = np.pi / 2 + 0.5 * (100.0 / 1000.0)  # chord angle of an arc of 0.1 rad from 0
+    assert near_end == pytest.approx(expected, abs=1e-5)
+
+
+def test_vertical_section_has_no_direction():
+    line = np.c_[np.zeros(11), np.zeros(11), np.linspace(0, 500, 11)]
+    assert np.isnan(chord_angle_rad(line, arc_length_um(line), np.array([250.0]), 200.0)[0])
+
+
+def test_line_angle_between_is_acute_and_undirected():
+    a = np.deg2rad([10.0, 10.0, 170.0, 0.0])
+    b = np.deg2rad([100.0, 190.0, 10.0, 90.0])
+    np.testing.assert_allclose(np.rad2deg(line_angle_between_rad(a, b)), [90, 0, 20, 90], atol=1e-9)
+
+
+def test_kd_tree_distance_matches_brute_force():
+    rng = np.random.default_rng(3)
+    vertices = rng.uniform(0, 1000, (500, 3))
+    query = rng.uniform(0, 1000, (300, 3))
+    expected = np.linalg.norm(query[:, None] - vertices[None], axis=2).min(axis=1)
+    np.testing.assert_allclose(nearest_distance_um(query, vertices), expected, rtol=1e-12)
+
+
+def test_exact_polyline_distance_and_projection():
+    polyline = np.array([[0.0, 0, 0], [100, 0, 0], [100, 100, 0]])
+    points = np.array([[50.0, 30, 0], [130, 50, 40], [-30, -40, 0]])
+    np.testing.assert_allclose(polyline_distance_um(points, polyline), [30, 50, 50])
+    np.testing.assert_allclose(project_arc_length_um(points, polyline), [50, 150, 0])

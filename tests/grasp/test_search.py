@@ -1,0 +1,144 @@
+"""Grasp search: hand-checked optima, each condition failing by 1 µm, and brute force parity."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from grasp._testdata import crossing_fibers, random_fibers
+from grasp.conditions import condition_margins
+from grasp.geometry import polyline_distance_um
+from grasp.params import GraspParams
+from grasp.search import search_grasp, search_grasp_brute_force
+
+NONE = {"d_p_um": 0.0, "d_s_um": 0.0, "d_e_um": 0.0, "d_a_um": 0.0}
+
+
+def _cross(extent_a_um: float, extent_b_um: float | None = None, angle_deg: float = 90.0):
+    """Straight fibres on z = 0 crossing at the origin (the bond point), A along x."""
+    extent_b_um = extent_a_um if extent_b_um is None else extent_b_um
+    t_a = np.linspace(-extent_a_um, extent_a_um, 401)
+    t_b = np.linspace(-extent_b_um, extent_b_um, 401)
+    c, s = np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))
+    a = np.c_[t_a, np.zeros_like(t_a), np.zeros_like(t_a)]
+    b = np.c_[c * t_b, s * t_b, np.zeros_like(t_b)]
+    return a, b, np.zeros(3)
+
+
+def test_table_one_optimum_of_a_straight_cross_is_set_by_condition_3():
+    a, b, bond = _cross(1000.0)
+    out = search_grasp(a, b, bond, GraspParams())
+    assert out.reason is None and out.choice is not None
+    choice = out.choice
+    assert choice.primary_fiber == "A"  # B primary ties; A is tried first
+    np.testing.assert_allclose(np.sort(choice.primary_um[:, 0]), [-500.0, 500.0], atol=1e-9)
+    np.testing.assert_allclose(np.abs(choice.secondary_um[:2]), [0.0, 500.0], atol=1e-9)
+    assert choice.summed_distance_um == pytest.approx(1500.0)
+    np.testing.assert_allclose(choice.chord_rad, [0.0, 0.0, np.pi / 2], atol=1e-12)
+
+
+def test_condition_2_sets_the_optimum_when_fibres_may_be_grasped_close():
+    a, b, bond = _cross(1000.0)
+    out = search_grasp(a, b, bond, GraspParams(d_a_um=0.0))
+    assert out.choice is not None
+    # Primaries at d_p = 100 on each side, secondary at d_s = 350.
+    assert out.choice.summed_distance_um == pytest.approx(100 + 100 + 350)
+
+
+@pytest.mark.parametrize(
+    ("params", "reason"),
+    [
+        ({**NONE, "d_p_um": 300.0}, "no-primary-points"),
+        ({**NONE, "d_p_um": 100.0, "d_s_um": 300.0}, "no-secondary-point"),
+        ({**NONE, "d_a_um": 300.0}, "no-primary-points"),
+        ({**NONE, "d_e_um": 300.0}, "no-primary-points"),
+    ],
+)
+def test_a_threshold_1_um_past_the_geometry_makes_the_bond_ungraspable(params, reason):
+    a, b, bond = _cross(300.0)
+    key = next(k for k, v in params.items() if v == 300.0)
+    ok = search_grasp(a, b, bond, GraspParams(**{**params, key: 299.0}))
+    assert ok.choice is not None and ok.reason is None
+    bad = search_grasp(a, b, bond, GraspParams(**{**params, key: 301.0}))
+    assert bad.choice is None and bad.reason == reason
+
+
+def test_fibres_1_um_too_short_for_table_one_are_ungraspable():
+    # Table I needs d_a + d_e = 600 µm of fibre beyond the bond on each side of the primary.
+    assert search_grasp(*_cross(601.0), GraspParams()).choice is not None
+    assert search_grasp(*_cross(599.0), GraspParams()).reason == "no-primary-points"
+    # Long enough primary fibre, secondary fibre 1 µm too short.
+    assert search_grasp(*_cross(601.0, 599.0), GraspParams()).reason == "no-secondary-point"
+
+
+def test_condition_5_rejects_a_crossing_1_degree_too_oblique():
+    # Crossing at 60 degrees: the secondary's β is 90 - 60 = 30 either way round.
+    a, b, bond = _cross(1000.0, angle_deg=60.0)
+    assert search_grasp(a, b, bond, GraspParams(gamma_deg=31.0)).choice is not None
+    out = search_grasp(a, b, bond, GraspParams(gamma_deg=29.0))
+    assert out.choice is None and out.reason == "no-straight-combination"
+
+
+def test_pruned_search_finds_the_brute_force_optimum_on_coarse_skeletons():
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for _ in range(30):
+        fibers = random_fibers(rng)
+        params = GraspParams(
+            gamma_deg=rng.uniform(8.0, 45.0),
+            d_a_um=rng.uniform(100.0, 600.0),
+            d_p_um=rng.uniform(50.0, 400.0),
+            d_s_um=rng.uniform(100.0, 500.0),
+        )
+        args = (fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params)
+        fast = search_grasp(*args, spacing_um=25.0)
+        slow = search_grasp_brute_force(*args, spacing_um=25.0)
+        assert fast.reason == slow.reason
+        outcomes.add(fast.reason)
+        if fast.choice is not None and slow.choice is not None:
+            assert fast.choice.summed_distance_um == pytest.approx(slow.choice.summed_distance_um)
+            assert fast.choice.primary_fiber == slow.choice.primary_fiber
+            np.testing.assert_allclose(fast.choice.primary_um, slow.choice.primary_um)
+            np.testing.assert_allclose(fast.choice.secondary_um, slow.choice.secondary_um)
+    assert {None, "no-primary-points", "no-straight-combination"} <= outcomes
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    gamma_deg=st.floats(10.0, 45.0),
+    d_a_um=st.floats(150.0, 600.0),
+    d_e_um=st.floats(0.0, 200.0),
+)
+def test_every_returned_point_satisfies_every_condition(seed, gamma_deg, d_a_um, d_e_um):
+    fibers = random_fibers(np.random.default_rng(seed))
+    params = GraspParams(gamma_deg=gamma_deg, d_a_um=d_a_um, d_e_um=d_e_um)
+    out = search_grasp(
+        fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params, spacing_um=2.0
+    )
+    if out.choice is None:
+        return
+    c = out.choice
+    prim, sec = (
+        (fibers.fiber_a_um, fibers.fiber_b_um)
+        if c.primary_fiber == "A"
+        else (fibers.fiber_b_um, fibers.fiber_a_um)
+    )
+    assert polyline_distance_um(c.primary_um, prim).max() < 1e-9
+    assert polyline_distance_um(c.secondary_um, sec)[0] < 1e-9
+    m = condition_margins(prim, sec, fibers.bond_point_um, c.primary_um, c.secondary_um, params)
+    assert m.holds(tol_um=1e-9, tol_deg=1e-9), m
+    points = np.vstack([c.primary_um, c.secondary_um])
+    total = np.linalg.norm(points - fibers.bond_point_um, axis=1).sum()
+    assert c.summed_distance_um == pytest.approx(total, rel=1e-12)
+
+
+def test_the_other_fibre_is_primary_when_one_side_of_the_first_is_too_short():
+    # A reaches only 300 µm before the bond: no primary there, so B is the primary fibre and
+    # the secondary lies on A's long side.
+    fibers = crossing_fibers(extent_a_um=(300.0, 2000.0), extent_b_um=(1000.0, 1000.0))
+    out = search_grasp(fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, GraspParams())
+    assert out.choice is not None
+    assert out.choice.primary_fiber == "B"
+    assert out.choice.secondary_um[0] == pytest.approx(500.0, abs=1.0)
+    np.testing.assert_allclose(np.sort(out.choice.primary_um[:, 1]), [-500.0, 500.0], atol=1.0)
