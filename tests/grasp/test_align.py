@@ -1,0 +1,88 @@
+"""Alignment: α0 and α of Eqs. (8)-(9), the modelled stage turn, centring and the view test."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from grasp.align import (
+    alignment_angle_rad,
+    alpha0_rad,
+    centring_shift_um,
+    in_view,
+    rotation_z,
+    turn_points,
+)
+
+ALONG_X = np.array([[-500.0, 0.0], [500.0, 0.0]])
+
+
+def test_alpha0_turns_the_primary_line_onto_y():
+    assert alpha0_rad(ALONG_X) == pytest.approx(-np.pi / 2)
+    assert alpha0_rad(ALONG_X[::-1]) == pytest.approx(-np.pi / 2)
+    assert alpha0_rad(np.array([[0.0, 0.0], [0.0, 700.0]])) == pytest.approx(0.0)
+    assert alpha0_rad(np.array([[0.0, 0.0], [100.0, 100.0]])) == pytest.approx(np.pi / 4)
+
+
+@pytest.mark.parametrize(
+    ("primary", "secondary", "alpha"),
+    [
+        (ALONG_X, [0.0, -500.0], -np.pi / 2),  # already west after α0: α = α0
+        (ALONG_X, [0.0, 500.0], np.pi / 2),  # east after α0 < 0: α = α0 + π
+        ([[0.0, 0.0], [100.0, 100.0]], [100.0, -100.0], np.pi / 4 - np.pi),  # α0 >= 0: α0 - π
+        ([[0.0, 0.0], [100.0, 100.0]], [-100.0, 100.0], np.pi / 4),
+    ],
+)
+def test_eq_9_branches(primary, secondary, alpha):
+    got = alignment_angle_rad(np.asarray(primary), np.asarray(secondary))
+    assert got == pytest.approx(alpha)
+
+
+@settings(max_examples=50, deadline=None, derandomize=True)
+@given(points=st.lists(st.floats(-3000, 3000), min_size=6, max_size=6))
+def test_after_the_turn_the_primaries_align_with_y_and_the_secondary_is_west(points):
+    xy = np.reshape(points, (3, 2))
+    if np.linalg.norm(xy[1] - xy[0]) < 10.0:
+        return
+    line = (xy[1] - xy[0]) / np.linalg.norm(xy[1] - xy[0])
+    off = xy[2] - xy[0]
+    if abs(line[0] * off[1] - line[1] * off[0]) < 1.0:  # secondary (nearly) on the line
+        return
+    alpha = alignment_angle_rad(xy[:2], xy[2])
+    assert -np.pi <= alpha < np.pi
+    turned = xy @ rotation_z(alpha)[:2, :2].T
+    assert turned[0, 0] == pytest.approx(turned[1, 0], abs=1e-6)
+    assert turned[2, 0] < turned[0, 0]
+
+
+def test_turn_about_a_vertical_axis_is_a_planar_rotation_about_its_point():
+    axis_point = np.array([100.0, 200.0, 0.0])
+    got = turn_points(np.array([[110.0, 200.0, 5.0]]), np.pi / 2, axis_point, [0.0, 0.0, 2.0])
+    np.testing.assert_allclose(got, [[100.0, 210.0, 5.0]], atol=1e-12)
+
+
+def test_turn_about_a_tilted_axis_keeps_the_axis_and_distances_and_inverts():
+    rng = np.random.default_rng(4)
+    axis_point = np.array([4000.0, 3000.0, -20.0])
+    axis_dir = np.array([0.01, -0.005, 1.0])
+    points = rng.uniform(-2000, 2000, (50, 3)) + axis_point
+    turned = turn_points(points, 0.7, axis_point, axis_dir)
+    np.testing.assert_allclose(turn_points(turned, -0.7, axis_point, axis_dir), points, atol=1e-9)
+    on_axis = axis_point + np.outer([0.0, 500.0], axis_dir)
+    np.testing.assert_allclose(turn_points(on_axis, 0.7, axis_point, axis_dir), on_axis)
+    d = np.linalg.norm(points[:, None] - points[None], axis=2)
+    np.testing.assert_allclose(np.linalg.norm(turned[:, None] - turned[None], axis=2), d)
+
+
+def test_centring_moves_the_bounding_box_centre_onto_the_axis_across_it():
+    points = np.array([[1000.0, 0.0, 10.0], [3000.0, 400.0, 30.0]])
+    axis_dir = np.array([0.0, 0.0, 1.0])
+    shift = centring_shift_um(points, np.zeros(3), axis_dir)
+    np.testing.assert_allclose(shift, [-2000.0, -200.0, 0.0])
+
+
+def test_in_view_honours_the_margin():
+    P = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])  # u = x, v = y
+    points = np.array([[5.0, 5.0, 0.0], [94.0, 45.0, 0.0]])
+    assert in_view((P, P), (100, 50), points, margin_px=4.0)
+    assert not in_view((P, P), (100, 50), points, margin_px=5.0)

@@ -1,0 +1,177 @@
+"""plan_grasp end to end on a synthetic rig: turn, targets, centring, frames, invariance."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from grasp._testdata import crossing_fibers, moved, random_fibers
+from grasp.align import in_view, rotation_z, turn_points
+from grasp.params import GraspParams
+from grasp.plan import grasp_to_json, plan_grasp, reference_graspable
+from recon.errors import InputError
+from workbench.synth.rig import random_rig
+
+RIG = random_rig(np.random.default_rng(21))
+N_FROM_STAGE = np.linalg.inv(RIG.stage_from_frame["N"])
+
+
+def _in_n(fibers):
+    return moved(fibers, N_FROM_STAGE, "N")
+
+
+def _turned_truth(points_n, alpha, shift_n=None):
+    """Where the stage really carries frame-N points: a turn about the stage's own z axis."""
+    shift_n = np.zeros(3) if shift_n is None else shift_n
+    shift_stage = RIG.to_stage("N", shift_n[None]) - RIG.to_stage("N", np.zeros((1, 3)))
+    stage = RIG.to_stage("N", points_n) + shift_stage
+    return RIG.to_frame("N", stage @ rotation_z(alpha).T)
+
+
+def test_plan_predicts_the_turn_and_targets_match_the_rigid_transforms():
+    calib = RIG.calibration()
+    rng = np.random.default_rng(8)
+    planned = 0
+    while planned < 5:
+        result = plan_grasp(_in_n(random_fibers(rng)), GraspParams(), calib)
+        if not result.graspable:
+            continue
+        planned += 1
+        assert result.primary is not None and result.secondary is not None
+        assert result.primary_after is not None and result.alpha_rad is not None
+        points = np.vstack([result.primary, result.secondary])
+        after = _turned_truth(points, result.alpha_rad, result.centring_shift_um)
+        np.testing.assert_allclose(result.primary_after, after[:2], atol=1e-6)
+        np.testing.assert_allclose(result.secondary_after, after[2], atol=1e-6)
+        # Aligned: primaries on a line parallel to N's y, north's first, secondary to the west.
+        d = result.primary_after[0] - result.primary_after[1]
+        assert d[1] > 0
+        assert abs(np.degrees(np.arctan2(d[0], d[1]))) < 0.05
+        assert result.secondary_after[0] < result.primary_after[:, 0].min()
+        stage_after = RIG.to_stage("N", after)
+        for frame, index in (("N", 0), ("S", 1), ("W", 2)):
+            jaw = RIG.to_frame(frame, stage_after[index : index + 1])[0]
+            target = result.targets[frame] + RIG.tool_offsets_um[frame]
+            assert np.linalg.norm(target - jaw) < 1.0
+            np.testing.assert_allclose(target, jaw, atol=1e-6)
+
+
+def test_a_bond_the_turn_would_carry_out_of_view_is_centred_first():
+    calib = RIG.calibration()
+    fibers = _in_n(
+        crossing_fibers(
+            centre_um=(1800.0, 1000.0, 0.0),
+            angle_a_rad=np.deg2rad(70.0),
+            angle_b_rad=np.deg2rad(160.0),
+            extent_a_um=(900.0, 900.0),
+            extent_b_um=(700.0, 700.0),
+        )
+    )
+    result = plan_grasp(fibers, GraspParams(), calib)
+    assert result.alpha_rad is not None and result.centring_shift_um is not None
+    assert calib.stage is not None
+    axis, up = calib.stage.point_um, calib.stage.direction
+    bond = np.vstack([fibers.fiber_a_um, fibers.fiber_b_um])
+    cameras = calib.camera_pair("N")
+    margin = 25.0 / calib.pixel_size_um()
+    assert in_view(cameras, calib.image_size, bond, margin_px=margin)
+    assert not in_view(
+        cameras, calib.image_size, turn_points(bond, result.alpha_rad, axis, up), margin_px=margin
+    )
+    shift = result.centring_shift_um
+    assert np.linalg.norm(shift) > 1000.0
+    assert abs(np.dot(shift, up)) < 1e-9
+    turned = turn_points(bond + shift, result.alpha_rad, axis, up)
+    assert in_view(cameras, calib.image_size, turned, margin_px=margin)
+    after = _turned_truth(np.vstack([result.primary, result.secondary]), result.alpha_rad, shift)
+    np.testing.assert_allclose(result.primary_after, after[:2], atol=1e-6)
+    np.testing.assert_allclose(result.secondary_after, after[2], atol=1e-6)
+
+
+def test_a_reconstruction_in_another_frame_gives_the_same_plan():
+    calib = RIG.calibration()
+    # Curved, so that no two combinations tie (a tie may break differently in another frame).
+    stage_bond = crossing_fibers(
+        angle_a_rad=0.4,
+        angle_b_rad=2.0,
+        extent_a_um=(1200.0, 900.0),
+        curvature_a_per_um=1e-4,
+        curvature_b_per_um=2e-4,
+    )
+    in_n = plan_grasp(_in_n(stage_bond), GraspParams(), calib)
+    s_from_stage = np.linalg.inv(RIG.stage_from_frame["S"])
+    in_s = plan_grasp(moved(stage_bond, s_from_stage, "S"), GraspParams(), calib)
+    assert in_n.graspable and in_s.graspable and in_s.frame == "S"
+    assert in_s.alpha_rad == pytest.approx(in_n.alpha_rad, abs=1e-9)
+    assert in_s.summed_distance_um == pytest.approx(in_n.summed_distance_um, abs=1e-6)
+    for frame in ("N", "S", "W"):
+        np.testing.assert_allclose(in_s.targets[frame], in_n.targets[frame], atol=1e-5)
+
+
+def test_without_calibration_there_is_no_turn_prediction_and_no_target():
+    result = plan_grasp(crossing_fibers(), GraspParams(), None)
+    assert result.graspable and result.alpha_rad is not None
+    assert result.primary_after is None and result.centring_shift_um is None
+    assert result.targets == {}
+    with pytest.raises(InputError, match="frame N"):
+        plan_grasp(crossing_fibers(frame="S"), GraspParams(), None)
+
+
+def test_json_of_a_plan_and_of_an_ungraspable_bond():
+    calib = RIG.calibration()
+    result = plan_grasp(_in_n(crossing_fibers()), GraspParams(), calib)
+    doc = grasp_to_json(result)
+    assert doc is not None
+    assert set(doc) == {
+        "primary_fiber",
+        "primary",
+        "secondary",
+        "beta_deg",
+        "summed_distance_um",
+        "targets",
+    }
+    assert np.shape(doc["primary"]) == (2, 3) and set(doc["targets"]) == {"N", "S", "W"}
+    short = plan_grasp(
+        _in_n(crossing_fibers(extent_a_um=(400.0, 400.0), extent_b_um=(400.0, 400.0))),
+        GraspParams(),
+        calib,
+    )
+    assert not short.graspable and short.reason == "no-primary-points"
+    assert short.primary is None and short.targets == {} and short.alpha_rad is None
+    assert grasp_to_json(short) is None
+
+
+def test_reference_graspable_answers_truth_from_centrelines():
+    long = crossing_fibers()
+    assert reference_graspable(long.fiber_a_um, long.fiber_b_um, long.bond_point_um)
+    short = crossing_fibers(extent_a_um=(599.0, 599.0), extent_b_um=(599.0, 599.0))
+    assert not reference_graspable(short.fiber_a_um, short.fiber_b_um, short.bond_point_um)
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    turn_rad=st.floats(-np.pi, np.pi),
+    shift_x=st.floats(-3000, 3000),
+    shift_y=st.floats(-3000, 3000),
+)
+def test_moving_the_bond_in_xy_moves_the_plan_with_it(seed, turn_rad, shift_x, shift_y):
+    fibers = random_fibers(np.random.default_rng(seed))
+    transform = np.eye(4)
+    transform[:3, :3] = rotation_z(turn_rad)
+    transform[:3, 3] = [shift_x, shift_y, 0.0]
+    base = plan_grasp(fibers, GraspParams(), None, spacing_um=2.0)
+    other = plan_grasp(moved(fibers, transform, "N"), GraspParams(), None, spacing_um=2.0)
+    assert other.graspable == base.graspable and other.reason == base.reason
+    if not base.graspable:
+        return
+    assert base.primary is not None and other.primary is not None
+    assert base.alpha_rad is not None and other.alpha_rad is not None
+    expected = np.vstack([base.primary, base.secondary]) @ transform[:3, :3].T + transform[:3, 3]
+    np.testing.assert_allclose(np.vstack([other.primary, other.secondary]), expected, atol=1e-6)
+    assert other.primary_fiber == base.primary_fiber
+    assert other.summed_distance_um == pytest.approx(base.summed_distance_um, abs=1e-6)
+    np.testing.assert_allclose(other.beta_deg, base.beta_deg, atol=1e-6)
+    # The bond turned by φ needs φ less of a stage turn.
+    change = np.mod(other.alpha_rad - (base.alpha_rad - turn_rad) + np.pi, 2 * np.pi) - np.pi
+    assert abs(change) < 1e-9
