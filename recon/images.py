@@ -1,0 +1,79 @@
+"""Read and write the camera images: 8-bit greyscale PNG or TIFF, fibres bright on dark."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from recon.errors import ImageError
+
+_FORMATS = {"PNG", "TIFF"}
+
+
+def read_image(path: str | Path, *, size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read an 8-bit greyscale PNG or TIFF.
+
+    Parameters
+    ----------
+    path : the image file.
+    size : expected ``(width, height)`` in pixels (the calibration's ``image_size``), or None.
+
+    Returns
+    -------
+    (H, W) uint8 image.
+
+    Raises
+    ------
+    ImageError
+        The file is missing, not a PNG/TIFF, unreadable or truncated, not 8-bit greyscale, or
+        not of ``size``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(path, "image file does not exist")
+    try:
+        with Image.open(path) as im:
+            if im.format not in _FORMATS:
+                raise ImageError(path, f"expected a PNG or TIFF image, got {im.format}")
+            if im.mode != "L":
+                raise ImageError(path, f"expected 8-bit greyscale (mode 'L'), got mode {im.mode!r}")
+            im.load()
+            image = np.asarray(im, dtype=np.uint8).copy()
+    except UnidentifiedImageError:
+        raise ImageError(path, "not a readable PNG or TIFF image") from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise ImageError(path, f"unreadable or truncated image: {exc}") from None
+    if size is not None and (image.shape[1], image.shape[0]) != tuple(size):
+        raise ImageError(
+            path,
+            f"expected {size[0]}x{size[1]} px (width x height), "
+            f"got {image.shape[1]}x{image.shape[0]}",
+        )
+    return image
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write a (H, W) uint8 image as PNG atomically; the same array gives the same bytes."""
+    path = Path(path)
+    image = np.asarray(image)
+    if image.ndim != 2 or image.dtype != np.uint8:
+        raise ValueError(f"expected a (H, W) uint8 image, got {image.dtype} {image.shape}")
+    ok, buffer = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise ImageError(path, "PNG encoding failed")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(buffer.tobytes())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
