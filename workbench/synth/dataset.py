@@ -1,0 +1,118 @@
+"""The synth stage: write a dataset of synthetic bonds with their true calibration and truth.
+
+Randomness: from ``seed``, the rig draws from ``SeedSequence(seed, spawn_key=(0,))`` and bond
+``k`` (0-based) from ``SeedSequence(seed, spawn_key=(1, k))``, split into a generator for its
+case and geometry and one for the sensor noise; so bond k is the same whatever ``n`` is, and
+the same seed writes the same bytes.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from recon.calib import write_calib
+from recon.config import config_to_dict
+from recon.dataset import BondEntry, Dataset, write_dataset
+from recon.images import write_png
+from recon.jsonio import write_json
+from recon.truth import write_truth
+from workbench.synth.bond import CASES, DEFAULT_MIX, SynthConfig, bond_truth, make_bond
+from workbench.synth.render import render_pair
+from workbench.synth.rig import SyntheticRig, random_rig
+
+log = logging.getLogger("fiberbond.synth")
+
+
+def synth_rig(seed: int, *, scale: float = 1.0) -> SyntheticRig:
+    """The rig of the dataset made with ``seed`` at ``scale``."""
+    return random_rig(
+        np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,))), scale=scale
+    )
+
+
+def bond_generators(seed: int, k: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The (geometry, noise) generators of bond ``k`` (0-based) of the dataset of ``seed``."""
+    geometry, noise = np.random.SeedSequence(seed, spawn_key=(1, k)).spawn(2)
+    return np.random.default_rng(geometry), np.random.default_rng(noise)
+
+
+def choose_case(rng: np.random.Generator, k: int, cases: Sequence[str] | None) -> str:
+    """Case of bond ``k``: drawn from `DEFAULT_MIX` when ``cases`` is None, else cycled."""
+    if not cases:
+        names = list(DEFAULT_MIX)
+        return str(rng.choice(names, p=[DEFAULT_MIX[c] for c in names]))
+    return cases[k % len(cases)]
+
+
+def parse_cases(values: Sequence[str] | None) -> tuple[str, ...] | None:
+    """Split ``--cases`` values on commas and spaces and check each is one of `CASES`."""
+    if not values:
+        return None
+    names = tuple(part for v in values for part in v.replace(",", " ").split())
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise ValueError(f"unknown case(s) {', '.join(unknown)}; expected some of {CASES}")
+    return names or None
+
+
+def synth_dataset(
+    out: str | Path,
+    *,
+    n: int,
+    seed: int,
+    scale: float = 1.0,
+    cases: Sequence[str] | None = None,
+    config: SynthConfig | None = None,
+    name: str | None = None,
+) -> Path:
+    """Write ``n`` synthetic bonds under ``out``; return the path of ``dataset.json``.
+
+    Writes ``out/calib.json`` (the rig's true calibration), ``out/<id>/c1.png``, ``c2.png`` and
+    ``truth.json`` per bond (ids ``b0001``...), ``out/synth.json`` (the settings) and last
+    ``out/dataset.json``.
+
+    Parameters
+    ----------
+    out : folder to write into (created if needed).
+    n : number of bonds.
+    seed : master seed.
+    scale : image size factor (1.0: 2452x2056 px) at the same field of view.
+    cases : cases to cycle through (see `CASES`); None for the default mix.
+    config : drawing ranges (default `SynthConfig()`).
+    name : the dataset's name (default: the folder's name).
+    """
+    out = Path(out)
+    cfg = SynthConfig() if config is None else config
+    if n < 1:
+        raise ValueError(f"n must be at least 1, got {n}")
+    chosen = parse_cases(cases)
+    rig = synth_rig(seed, scale=scale)
+    calib_path = write_calib(out / "calib.json", rig.calibration())
+    entries = []
+    for k in range(n):
+        bond_id = f"b{k + 1:04d}"
+        geometry_rng, noise_rng = bond_generators(seed, k)
+        case = choose_case(geometry_rng, k, chosen)
+        bond = make_bond(geometry_rng, rig, case, config=cfg)
+        c1, c2 = render_pair(bond, rig, noise_rng)
+        folder = out / bond_id
+        images = {"C1": write_png(folder / "c1.png", c1), "C2": write_png(folder / "c2.png", c2)}
+        truth = write_truth(folder / "truth.json", bond_truth(bond, rig))
+        entries.append(BondEntry(id=bond_id, images=images, truth=truth))
+        log.info("%s: %s", bond_id, case)
+    write_json(
+        out / "synth.json",
+        {
+            "seed": seed,
+            "n": n,
+            "scale": scale,
+            "cases": list(chosen) if chosen else None,
+            "config": config_to_dict(cfg),
+        },
+    )
+    dataset = Dataset(name=name or out.resolve().name, calib=calib_path, bonds=tuple(entries))
+    return write_dataset(out / "dataset.json", dataset)
