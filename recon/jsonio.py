@@ -42,11 +42,19 @@ def write_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    # mkstemp creates files readable by the owner only; results are meant to be shared.
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def check_format(doc: Mapping[str, Any], name: str, major: int, path: Path) -> int:

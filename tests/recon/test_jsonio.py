@@ -1,5 +1,6 @@
 """JSON helpers: atomic writes, version checks, shape checks."""
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -45,3 +46,10 @@ def test_top_level_must_be_an_object(tmp_path):
     path.write_text("[1, 2]")
     with pytest.raises(FormatError, match="list.json: expected a JSON object"):
         load_json(path)
+
+
+def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
+    path = write_json(tmp_path / "shared.json", {"a": 1})
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
