@@ -25,8 +25,8 @@ def project(P: np.ndarray, points_um: np.ndarray) -> np.ndarray:
 def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.ndarray) -> np.ndarray:
     """Solve the equation pair of Eq. (4) for every pixel pair by linear least squares.
 
-    Each point's homogeneous 4-vector is the right singular vector of the 4x4 DLT system
-    built from both views; rows are normalised so that each view weighs by pixel error.
+    Each point solves the four DLT equations of both views in the least-squares sense for its
+    three coordinates; rows are normalised so that each view weighs by pixel error.
 
     Parameters
     ----------
@@ -55,9 +55,12 @@ def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.nda
     T = np.eye(4)
     T[:3, 3] = centre
     A = A @ T
-    _, _, vt = np.linalg.svd(A)
-    X = vt[:, -1, :]
-    return X[:, :3] / X[:, 3:4] + centre
+    # Inhomogeneous least squares: the homogeneous SVD solution weighs the scale coordinate
+    # against µm, so with noisy pixels and a point near the hint it can fly off to infinity.
+    M, b = A[:, :, :3], -A[:, :, 3]
+    MtM = np.einsum("nki,nkj->nij", M, M)
+    Mtb = np.einsum("nki,nk->ni", M, b)
+    return np.linalg.solve(MtM, Mtb[..., None])[..., 0] + centre
 
 
 def reprojection_error_px(P: np.ndarray, points_um: np.ndarray, m_px: np.ndarray) -> np.ndarray:
