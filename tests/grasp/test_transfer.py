@@ -71,6 +71,11 @@ def test_transfer_error_on_a_noisy_calibration_is_the_triangulation_error(rig):
             project(rig.P("C1", dst), truth),
             project(rig.P("C2", dst), truth),
         )
+        # One point at a time (as gripper targets go) gives the same answer as a batch.
+        one_by_one = np.vstack(
+            [transfer_points(noisy, p[None], "N", dst) for p in reconstructed[:20]]
+        )
+        np.testing.assert_allclose(one_by_one, got[:20], atol=1e-6)
         error = np.linalg.norm(got - truth, axis=1)
         tri_error = np.linalg.norm(direct - truth, axis=1)
         assert np.all(error <= tri_error + 0.05)
