@@ -37,7 +37,9 @@ def point_at(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np
     return np.stack([np.interp(at, s_um, polyline_um[:, c]) for c in range(3)], axis=1)
 
 
-def chord_angle_rad(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray, length_um: float):
+def chord_angle_rad(
+    polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray, length_um: float
+) -> np.ndarray:
     """Return the xy direction of each grasp section, Condition 5, as an angle in [0, π).
 
     The grasp section of the point at arc length ``at`` runs from ``at - length/2`` to
