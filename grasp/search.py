@@ -144,7 +144,14 @@ def _sides(prim: FiberCandidates, sec: FiberCandidates):
 def _best_pruned(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, bound: float):
     """Best (total, i, j, k) of one way round beating ``bound``, or None; exact, pruned."""
     idx1, idx2, idxs = _sides(prim, sec)
-    if len(idx1) == 0 or len(idx2) == 0 or len(idxs) == 0:
+    if len(idxs) == 0:
+        return None
+    nearest = _SecondaryQuery(sec.chord_rad[idxs], sec.bond_distance_um[idxs], gamma_rad)
+    # A primary whose section is not within 2γ of perpendicular to some secondary's cannot
+    # be within γ of a line that the secondary is within γ of perpendicular to.
+    idx1 = idx1[nearest.reachable(prim.chord_rad[idx1])]
+    idx2 = idx2[nearest.reachable(prim.chord_rad[idx2])]
+    if len(idx1) == 0 or len(idx2) == 0:
         return None
     d1 = prim.bond_distance_um[idx1]
     d2 = prim.bond_distance_um[idx2]
@@ -152,7 +159,6 @@ def _best_pruned(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, 
     xy2 = prim.points_um[idx2, :2]
     c1 = prim.chord_rad[idx1]
     c2 = prim.chord_rad[idx2]
-    nearest = _SecondaryQuery(sec.chord_rad[idxs], sec.bond_distance_um[idxs], gamma_rad)
     ds_min = float(sec.bond_distance_um[idxs[0]])
     best = bound
     found = None
@@ -219,6 +225,16 @@ class _SecondaryQuery:
         for k, (v, a) in enumerate(zip(levels_v, levels_a, strict=True)):
             self._value[k, : len(v)] = v
             self._arg[k, : len(a)] = a
+
+    def reachable(self, chord_rad: np.ndarray) -> np.ndarray:
+        """Whether some secondary's section is within 2γ of perpendicular to each chord."""
+        half = 2 * self._gamma + 1e-9  # the slack keeps boundary cases, never drops one
+        if half >= np.pi / 2:
+            return np.ones(len(chord_rad), dtype=bool)
+        lo = np.mod(chord_rad + np.pi / 2 - half, np.pi)
+        left = np.searchsorted(self._angle, lo, side="left")
+        right = np.searchsorted(self._angle, lo + 2 * half, side="right")
+        return right > left
 
     def __call__(self, line_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return (distance, index into the secondaries) for each line; inf where none fits."""
