@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
+from recon.calib import Calibration
+from recon.camera import project, triangulate
 from recon.types import Fibers3D
 
 LIFT_UM = 25.0  # how far the top fibre rises over the bottom one at the crossing
@@ -79,3 +82,32 @@ def moved(fibers: Fibers3D, transform: np.ndarray, frame: str) -> Fibers3D:
         fiber_b_um=apply(fibers.fiber_b_um),
         bond_point_um=apply(fibers.bond_point_um[None, :])[0],
     )
+
+
+def simulate_reconstruction(
+    calib: Calibration,
+    points_um: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    noise_px: float,
+    frame: str = "N",
+) -> np.ndarray:
+    """Triangulate a polyline back from its two projections disturbed by smooth pixel noise.
+
+    The noise is white noise smoothed along the polyline (Gaussian, 8 vertices) and scaled to
+    ``noise_px`` RMS per view, like the correspondence errors of a stereo reconstruction; a
+    single point gets white noise.
+
+    Returns
+    -------
+    (N, 3) the reconstructed points in ``frame``.
+    """
+    P1, P2 = calib.camera_pair(frame)
+    pixels = []
+    for P in (P1, P2):
+        noise = rng.normal(0.0, 1.0, (len(points_um), 2))
+        if len(points_um) > 1:
+            noise = gaussian_filter1d(noise, 8.0, axis=0, mode="nearest")
+            noise /= float(noise.std())
+        pixels.append(project(P, points_um) + noise_px * noise)
+    return triangulate(P1, P2, pixels[0], pixels[1])

@@ -1,7 +1,8 @@
 """Time the grasp search against the brute-force baseline on the same synthetic bonds.
 
-Each bond is two fibres of 1-4 mm sampled 5 µm apart (the reconstruction's resolution), with
-optional Gaussian jitter standing in for triangulation noise. The pruned search runs at its
+Each bond is a legal bond of the synthetic generator (curly fibres of 1-4 mm, centrelines
+2.5 µm apart), reconstructed in frame N by triangulating its projections disturbed by smooth
+pixel noise (`grasp._testdata.simulate_reconstruction`). The pruned search runs at its
 default resampling step (1 µm) and, like for like with the brute force, at the coarser
 ``--brute-spacing-um``; the brute force tries every triple, so it is only affordable coarse.
 Both must find the same optimum; the script fails if they do not.
@@ -18,23 +19,15 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from grasp._testdata import random_fibers
+from grasp._testdata import simulate_reconstruction
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
 from recon.types import Fibers3D
-from workbench.synth.rig import random_rig
+from workbench.synth.bond import bond_truth, make_bond
+from workbench.synth.dataset import bond_generators, synth_rig
 
 T = TypeVar("T")
-
-
-def _jittered(fibers: Fibers3D, rng: np.random.Generator, noise_um: float) -> Fibers3D:
-    return Fibers3D(
-        frame=fibers.frame,
-        fiber_a_um=fibers.fiber_a_um + rng.normal(0, noise_um, fibers.fiber_a_um.shape),
-        fiber_b_um=fibers.fiber_b_um + rng.normal(0, noise_um, fibers.fiber_b_um.shape),
-        bond_point_um=fibers.bond_point_um,
-    )
 
 
 def _time_ms(fn: Callable[..., T], *args: Any, **kwargs: Any) -> tuple[float, T]:
@@ -49,24 +42,30 @@ def main() -> int:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--bonds", type=int, default=40, help="number of synthetic bonds")
-    parser.add_argument("--seed", type=int, default=0, help="random seed of the bonds")
-    parser.add_argument("--noise-um", type=float, default=0.5, help="jitter on every vertex, µm")
+    parser.add_argument("--seed", type=int, default=0, help="dataset seed (rig and bonds)")
+    parser.add_argument("--noise-px", type=float, default=0.3, help="RMS pixel noise per view")
     parser.add_argument(
         "--brute-spacing-um", type=float, default=5.0, help="resampling step of the comparison"
     )
     args = parser.parse_args()
-    rng = np.random.default_rng(args.seed)
-    rig = random_rig(rng)
+    rig = synth_rig(args.seed)
     calib = rig.calibration()
-    n_from_stage = np.linalg.inv(rig.stage_from_frame["N"])
     params = GraspParams()
     rows: dict[str, list[float]] = {"search": [], "plan": [], "search_coarse": [], "brute": []}
     graspable = 0
-    for _ in range(args.bonds):
-        stage = _jittered(random_fibers(rng), rng, args.noise_um)
-        a = stage.fiber_a_um @ n_from_stage[:3, :3].T + n_from_stage[:3, 3]
-        b = stage.fiber_b_um @ n_from_stage[:3, :3].T + n_from_stage[:3, 3]
-        bond = n_from_stage[:3, :3] @ stage.bond_point_um + n_from_stage[:3, 3]
+    searched: list[int] = []  # bonds whose coarse search reached Condition 5 (tried triples)
+    for k in range(args.bonds):
+        geometry, noise = bond_generators(args.seed, k)
+        truth = bond_truth(make_bond(geometry, rig, "legal"), rig)
+        a, b = (
+            simulate_reconstruction(
+                calib, truth.fibers[n].centerline_um, noise, noise_px=args.noise_px
+            )
+            for n in ("A", "B")
+        )
+        bond = simulate_reconstruction(
+            calib, truth.bond_point_um[None], noise, noise_px=args.noise_px
+        )[0]
         fibers = Fibers3D(frame="N", fiber_a_um=a, fiber_b_um=b, bond_point_um=bond)
         ms, out = _time_ms(search_grasp, a, b, bond, params)
         rows["search"].append(ms)
@@ -81,13 +80,14 @@ def main() -> int:
             print("pruned search and brute force disagree on a bond: a bug")
             return 1
         graspable += out.choice is not None
+        if fast.reason in (None, "no-straight-combination"):
+            searched.append(len(rows["brute"]) - 1)
     print(
-        f"{args.bonds} bonds ({graspable} graspable), seed {args.seed}, "
-        f"jitter {args.noise_um} µm, Table I parameters\n"
+        f"{args.bonds} legal bonds ({graspable} graspable), seed {args.seed}, "
+        f"{args.noise_px} px smooth noise, Table I parameters\n"
     )
-    print("| method | resampling | median ms | p90 ms | speed-up (median) |")
+    print("| method | resampling | median ms | p90 ms | median ms, Condition 5 reached |")
     print("| --- | --- | --- | --- | --- |")
-    brute_median = float(np.median(rows["brute"]))
     labels = {
         "search": ("pruned search", DEFAULT_SPACING_UM),
         "plan": ("plan_grasp (search, turn, targets)", DEFAULT_SPACING_UM),
@@ -96,11 +96,17 @@ def main() -> int:
     }
     for key, (label, spacing) in labels.items():
         times = np.asarray(rows[key])
-        median = float(np.median(times))
-        speed = f"{brute_median / median:.0f}x" if key == "search_coarse" else ""
+        reached = f"{np.median(times[searched]):.1f}" if searched else "n/a"
         print(
-            f"| {label} | {spacing:g} µm | {median:.1f} | {np.percentile(times, 90):.1f} "
-            f"| {speed} |"
+            f"| {label} | {spacing:g} µm | {np.median(times):.1f} "
+            f"| {np.percentile(times, 90):.1f} | {reached} |"
+        )
+    if searched:
+        ratio = np.asarray(rows["brute"])[searched] / np.asarray(rows["search_coarse"])[searched]
+        print(
+            f"\nspeed-up of the pruned search over brute force at {args.brute_spacing_um:g} µm on "
+            f"the {len(searched)} bonds that reach Condition 5: median {np.median(ratio):.0f}x, "
+            f"p10 {np.percentile(ratio, 10):.0f}x, p90 {np.percentile(ratio, 90):.0f}x"
         )
     return 0
 

@@ -17,30 +17,14 @@ import argparse
 import time
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
+from grasp._testdata import simulate_reconstruction
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp, reference_graspable
 from grasp.validate import check_on_truth, match_fibers
-from recon.calib import Calibration
-from recon.camera import project, triangulate
 from recon.types import Fibers3D
 from workbench.synth.bond import bond_truth, make_bond
 from workbench.synth.dataset import bond_generators, synth_rig
-
-
-def _reconstruct(
-    calib: Calibration, points_um: np.ndarray, rng: np.random.Generator, noise_px: float
-) -> np.ndarray:
-    P1, P2 = calib.camera_pair("N")
-    pixels = []
-    for P in (P1, P2):
-        noise = rng.normal(0.0, 1.0, (len(points_um), 2))
-        if len(points_um) > 1:
-            noise = gaussian_filter1d(noise, 8.0, axis=0, mode="nearest")
-            noise /= float(noise.std())
-        pixels.append(project(P, points_um) + noise_px * noise)
-    return triangulate(P1, P2, pixels[0], pixels[1])
 
 
 def main() -> int:
@@ -62,8 +46,13 @@ def main() -> int:
         truth = bond_truth(make_bond(geometry, rig, "legal"), rig)
         true_fibers = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
         expected = reference_graspable(true_fibers["A"], true_fibers["B"], truth.bond_point_um)
-        rec = {n: _reconstruct(calib, f, noise, args.noise_px) for n, f in true_fibers.items()}
-        bond_point = _reconstruct(calib, truth.bond_point_um[None], noise, args.noise_px)[0]
+        rec = {
+            n: simulate_reconstruction(calib, f, noise, noise_px=args.noise_px)
+            for n, f in true_fibers.items()
+        }
+        bond_point = simulate_reconstruction(
+            calib, truth.bond_point_um[None], noise, noise_px=args.noise_px
+        )[0]
         fibers = Fibers3D("N", rec["A"], rec["B"], bond_point)
         start = time.perf_counter()
         plan = plan_grasp(fibers, params, calib)
