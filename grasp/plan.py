@@ -28,7 +28,10 @@ class GraspResult:
     """A bond's grasp plan in the fibres' frame, or why it has none.
 
     ``primary[0]`` is the north gripper's point: of the two primaries, the one with the larger
-    y in frame N after the alignment turn; ``primary[1]`` is the south gripper's.
+    y in frame N after the alignment turn; ``primary[1]`` is the south gripper's. The ``*_after``
+    points are predicted for after the centring shift and the turn, and ``targets`` are for
+    them; both need the calibration's stage axis (else None and empty).
+    ``centring_shift_um`` is zero when the turned bond stays in both views.
     """
 
     frame: str
@@ -40,8 +43,7 @@ class GraspResult:
     beta_deg: np.ndarray | None  # (3,) β of primary[0], primary[1] and the secondary
     summed_distance_um: float | None  # Condition 1
     alpha_rad: float | None  # stage turn of Eq. (9), counter-clockwise seen from above
-    centring_shift_um: np.ndarray | None  # (3,) xy-stage move before the turn, frame N; None
-    # without a stage axis, zeros when the turned bond stays in both views
+    centring_shift_um: np.ndarray | None  # (3,) µm, xy-stage move before the turn, frame N
     primary_after: np.ndarray | None  # (2, 3) µm, primary predicted after shift and turn
     secondary_after: np.ndarray | None  # (3,) µm, secondary predicted after shift and turn
     bond_point_after: np.ndarray | None  # (3,) µm, bond point predicted after shift and turn
