@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import cv2
@@ -37,16 +38,21 @@ def read_image(path: str | Path, *, size: tuple[int, int] | None = None) -> np.n
     if not path.is_file():
         raise ImageError(path, "image file does not exist")
     try:
-        with Image.open(path) as im:
-            if im.format not in _FORMATS:
-                raise ImageError(path, f"expected a PNG or TIFF image, got {im.format}")
-            if im.mode != "L":
-                raise ImageError(path, f"expected 8-bit greyscale (mode 'L'), got mode {im.mode!r}")
-            im.load()
-            image = np.asarray(im, dtype=np.uint8).copy()
+        # Pillow reports some corrupt files only by a warning: treat it as the fault it is.
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with Image.open(path) as im:
+                if im.format not in _FORMATS:
+                    raise ImageError(path, f"expected a PNG or TIFF image, got {im.format}")
+                if im.mode != "L":
+                    raise ImageError(
+                        path, f"expected 8-bit greyscale (mode 'L'), got mode {im.mode!r}"
+                    )
+                im.load()
+                image = np.asarray(im, dtype=np.uint8).copy()
     except UnidentifiedImageError:
         raise ImageError(path, "not a readable PNG or TIFF image") from None
-    except (OSError, SyntaxError, ValueError) as exc:
+    except (OSError, SyntaxError, ValueError, Warning) as exc:
         raise ImageError(path, f"unreadable or truncated image: {exc}") from None
     if size is not None and (image.shape[1], image.shape[0]) != tuple(size):
         raise ImageError(

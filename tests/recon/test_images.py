@@ -1,0 +1,85 @@
+"""recon.images: 8-bit greyscale PNG/TIFF round trip and one clear ImageError per fault."""
+
+import cv2
+import numpy as np
+import pytest
+from PIL import Image
+
+from recon.errors import ImageError
+from recon.images import read_image, write_png
+
+
+@pytest.fixture()
+def image():
+    return np.random.default_rng(3).integers(0, 256, size=(48, 64), dtype=np.uint8)
+
+
+def test_png_round_trip_is_exact_and_repeatable(tmp_path, image):
+    a = write_png(tmp_path / "a.png", image)
+    b = write_png(tmp_path / "sub" / "b.png", image)
+    np.testing.assert_array_equal(read_image(a, size=(64, 48)), image)
+    assert a.read_bytes() == b.read_bytes()
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_reads_8_bit_tiff(tmp_path, image):
+    path = tmp_path / "a.tif"
+    assert cv2.imwrite(str(path), image)
+    np.testing.assert_array_equal(read_image(path), image)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ImageError, match="does not exist") as info:
+        read_image(tmp_path / "nope.png")
+    assert info.value.path == tmp_path / "nope.png"
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif"])
+def test_truncated_file(tmp_path, image, suffix):
+    full = tmp_path / f"full{suffix}"
+    assert cv2.imwrite(str(full), image)
+    cut = tmp_path / f"cut{suffix}"
+    cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
+    with pytest.raises(ImageError, match="truncated|readable") as info:
+        read_image(cut)
+    assert info.value.path == cut
+
+
+def test_not_an_image(tmp_path):
+    path = tmp_path / "x.png"
+    path.write_text("hello")
+    with pytest.raises(ImageError, match="not a readable PNG or TIFF"):
+        read_image(path)
+
+
+def test_colour_image(tmp_path, image):
+    path = tmp_path / "rgb.png"
+    Image.fromarray(np.dstack([image] * 3)).save(path)
+    with pytest.raises(ImageError, match="greyscale.*'RGB'"):
+        read_image(path)
+
+
+def test_16_bit_image(tmp_path, image):
+    path = tmp_path / "deep.png"
+    assert cv2.imwrite(str(path), image.astype(np.uint16) * 256)
+    with pytest.raises(ImageError, match="8-bit greyscale"):
+        read_image(path)
+
+
+def test_other_format(tmp_path, image):
+    path = tmp_path / "a.bmp"
+    Image.fromarray(image).save(path)
+    with pytest.raises(ImageError, match="PNG or TIFF image, got BMP"):
+        read_image(path)
+
+
+def test_wrong_size(tmp_path, image):
+    path = write_png(tmp_path / "a.png", image)
+    with pytest.raises(ImageError, match="expected 2452x2056 px.*got 64x48"):
+        read_image(path, size=(2452, 2056))
+
+
+def test_write_refuses_non_uint8(tmp_path):
+    with pytest.raises(ValueError, match="uint8"):
+        write_png(tmp_path / "a.png", np.zeros((4, 4), np.float32))
+    assert not (tmp_path / "a.png").exists()
