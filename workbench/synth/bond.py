@@ -556,7 +556,7 @@ def _dust(
 def _look(rng: np.random.Generator) -> Look:
     return Look(
         blur_sigma_um=rng.uniform(2.5, 4.4),
-        background_dn=rng.uniform(3.0, 12.0, size=(2, 4, 5)),
+        background_dn=rng.uniform(2.0, 10.0, size=(2, 4, 5)),
         gain_e_per_dn=rng.uniform(4.0, 8.0),
         read_noise_dn=rng.uniform(1.0, 2.0),
         transmission=0.3,
