@@ -63,11 +63,11 @@ def test_whole_bond_in_view_with_margin(rig, case):
             assert outside_px(rig, fiber.centerline_um) < -margin_px
 
 
-def test_border_bond_runs_off_the_image(rig):
+def test_border_bond_runs_off_both_images_with_the_crossing_inside(rig):
     for bond in _bonds(rig, "border"):
-        worst = max(outside_px(rig, f.centerline_um) for f in bond.fibers)
-        assert worst > 0
+        assert max(outside_px(rig, f.centerline_um, in_both=True) for f in bond.fibers) > 0
         truth = bond_truth(bond, rig)
+        assert outside_px(rig, rig.to_stage("N", truth.bond_point_um[None])) < -100
         assert not truth.legal
 
 

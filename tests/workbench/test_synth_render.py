@@ -85,7 +85,7 @@ def test_binary_topology_per_case(rig_half, case):
                 for i in fibre
             )
             if case == "border":
-                assert touches or camera == "C2"
+                assert touches
             else:
                 assert not touches
             m = _centerline_pixels(truth, rig_half, camera, image)

@@ -211,17 +211,21 @@ def bond_truth(bond: SyntheticBond, rig: SyntheticRig, *, frame: str = "N") -> T
     )
 
 
-def outside_px(rig: SyntheticRig, points_um: np.ndarray) -> float:
-    """How far the farthest stage point falls outside either image, px (negative: inside)."""
+def outside_px(rig: SyntheticRig, points_um: np.ndarray, *, in_both: bool = False) -> float:
+    """How far the farthest stage point falls outside an image, px (negative: inside).
+
+    The larger of the two cameras' figures, or with ``in_both`` the smaller (how far the
+    points reach outside both images).
+    """
     width, height = rig.image_size
-    worst = -np.inf
+    per_camera = []
     for P in rig.P_stage.values():
         m = project(P, points_um)
         beyond = np.maximum.reduce(
             [-m[:, 0], m[:, 0] - (width - 1), -m[:, 1], m[:, 1] - (height - 1)]
         )
-        worst = max(worst, float(beyond.max()))
-    return worst
+        per_camera.append(float(beyond.max()))
+    return min(per_camera) if in_both else max(per_camera)
 
 
 # --- fibre shapes ---------------------------------------------------------------------------
@@ -291,13 +295,16 @@ def _pose(line: _Line, i: int, at: np.ndarray, heading: float) -> _Line:
 
 
 def _arm_index(rng: np.random.Generator, line: _Line, reach_um: float) -> int | None:
-    """A random index leaving at least ``reach_um`` of fibre on both sides, or None."""
+    """A random index leaving at least ``reach_um`` of fibre on both sides, or None.
+
+    Drawn from Beta(2, 2) over the allowed stretch: mostly central, sometimes near an end.
+    """
     n = len(line.xy)
     ds = _step(line.xy)
     lo = int(np.ceil(reach_um / ds))
     if n - 1 - lo <= lo:
         return None
-    return int(rng.integers(lo, n - lo))
+    return lo + round(float(rng.beta(2.0, 2.0)) * (n - 1 - 2 * lo))
 
 
 def _step(xy: np.ndarray) -> float:
@@ -467,7 +474,7 @@ def _place_in_view(
     """Centre the bond on the stage axis (so it stays in view when turned), check the view.
 
     Case 'border' is then pushed along one of its fibres until that fibre's end lies 100-500
-    µm beyond the image edge, with the crossing still well inside.
+    µm beyond the edge of both images, with the crossing still well inside.
     """
     every = np.vstack([f.xyz for f in layout.fibers])
     shift = -(every[:, :2].min(0) + every[:, :2].max(0)) / 2 + rng.normal(0, 80.0, 2)
@@ -481,7 +488,7 @@ def _place_in_view(
         lo, hi = -3000.0, 6000.0
         for _ in range(40):
             mid = (lo + hi) / 2
-            if outside_px(rig, np.r_[end + mid * direction, 0.0][None]) < target_px:
+            if outside_px(rig, np.r_[end + mid * direction, 0.0][None], in_both=True) < target_px:
                 lo = mid
             else:
                 hi = mid
