@@ -130,6 +130,10 @@ def test_config_file_overrides_and_refuses_misspelt_keys(tmp_path, capsys):
     bad.write_text("[synth]\nlenght_max_um = 1200.0\n")
     assert main(["synth", str(tmp_path / "h"), "--config", str(bad)]) == 1
     assert "lenght_max_um" in capsys.readouterr().err
+    inverted = tmp_path / "inverted.toml"
+    inverted.write_text("[synth]\nlength_min_um = 3000.0\nlength_max_um = 2000.0\n")
+    assert main(["synth", str(tmp_path / "i"), "--config", str(inverted)]) == 1
+    assert "length_min_um <= length_max_um" in capsys.readouterr().err
 
 
 def test_default_mix_and_cycled_cases():

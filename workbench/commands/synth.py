@@ -50,7 +50,10 @@ def _run(args: argparse.Namespace) -> int:
         cases = parse_cases(args.cases)
     except ValueError as exc:
         raise InputError(None, str(exc), key="--cases") from None
-    config = config_from_toml(SynthConfig, args.config, section="synth")
+    try:
+        config = config_from_toml(SynthConfig, args.config, section="synth")
+    except ValueError as exc:
+        raise InputError(args.config, str(exc), key="synth") from None
     path = synth_dataset(
         args.out, n=args.n, seed=args.seed, scale=args.scale, cases=cases, config=config
     )

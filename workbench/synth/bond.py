@@ -72,6 +72,20 @@ class SynthConfig:
     dust_clearance_um: float = 60.0
     """Least distance between a dust speck and a fibre edge, µm."""
 
+    def __post_init__(self) -> None:
+        for low, high in (
+            ("length_min_um", "length_max_um"),
+            ("width_min_um", "width_max_um"),
+            ("thickness_min_um", "thickness_max_um"),
+            ("drape_min_um", "drape_max_um"),
+        ):
+            if not 0 < getattr(self, low) <= getattr(self, high):
+                raise ValueError(f"SynthConfig: need 0 < {low} <= {high}")
+        if not 0 < self.min_crossing_deg < 90:
+            raise ValueError("SynthConfig: min_crossing_deg must be between 0 and 90")
+        if not 0 <= self.kink_probability <= 1:
+            raise ValueError("SynthConfig: kink_probability must be between 0 and 1")
+
 
 @dataclass(frozen=True)
 class SyntheticFiber:
