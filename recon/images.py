@@ -77,9 +77,16 @@ def write_png(path: str | Path, image: np.ndarray) -> Path:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(buffer.tobytes())
-        os.chmod(tmp, 0o644)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    # mkstemp creates files readable by the owner only; images are meant to be shared.
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

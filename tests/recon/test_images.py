@@ -1,5 +1,7 @@
 """recon.images: 8-bit greyscale PNG/TIFF round trip and one clear ImageError per fault."""
 
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -20,6 +22,9 @@ def test_png_round_trip_is_exact_and_repeatable(tmp_path, image):
     np.testing.assert_array_equal(read_image(a, size=(64, 48)), image)
     assert a.read_bytes() == b.read_bytes()
     assert not list(tmp_path.glob(".*.tmp"))
+    mask = os.umask(0)
+    os.umask(mask)
+    assert a.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 def test_reads_8_bit_tiff(tmp_path, image):
