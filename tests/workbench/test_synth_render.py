@@ -163,9 +163,9 @@ def test_render_at_angle_turns_the_bond_and_its_truth(rig_half):
     assert truth.extra["alpha_rad"] == pytest.approx(np.pi / 3)
     p0 = rig_half.to_stage("N", straight.fibers["A"].centerline_um[:1])[0]
     p1 = rig_half.to_stage("N", truth.fibers["A"].centerline_um[:1])[0]
-    assert np.arctan2(p1[1], p1[0]) - np.arctan2(p0[1], p0[0]) == pytest.approx(
-        np.pi / 3, abs=1e-9
-    ) or np.isclose(np.arctan2(p1[1], p1[0]) - np.arctan2(p0[1], p0[0]) + 2 * np.pi, np.pi / 3)
+    turn = np.angle(complex(p1[0], p1[1]) / complex(p0[0], p0[1]))
+    assert turn == pytest.approx(np.pi / 3, abs=1e-9)
+    assert np.hypot(*p1[:2]) == pytest.approx(np.hypot(*p0[:2]))
     for camera, image in (("C1", c1), ("C2", c2)):
         m = _centerline_pixels(truth, rig_half, camera, image)
         assert np.mean(image[m[:, 1], m[:, 0]] > T_DN) >= 0.95
