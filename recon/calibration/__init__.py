@@ -1,0 +1,48 @@
+"""Camera calibration from dot-grid sequences (seed paper, Section II.C)."""
+
+from recon.calibration.dlt import CameraFit, DegenerateError, fit_camera_matrix, solve_dlt
+from recon.calibration.grid import (
+    GRIPPER_LAYOUTS,
+    TARGET_LAYOUT,
+    DetectorConfig,
+    GridDetection,
+    GridLayout,
+    detect_grid,
+)
+from recon.calibration.run import (
+    CalibrateConfig,
+    CalibrationReport,
+    MatrixReport,
+    Rejection,
+    calibrate,
+    calibrate_sequence,
+    solve_calibration,
+)
+from recon.calibration.sequence import CalibrationSequence, read_sequence, write_sequence
+from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
+
+__all__ = [
+    "GRIPPER_LAYOUTS",
+    "TARGET_LAYOUT",
+    "CalibrateConfig",
+    "CalibrationReport",
+    "CalibrationSequence",
+    "CameraFit",
+    "DegenerateError",
+    "DetectorConfig",
+    "GridDetection",
+    "GridLayout",
+    "MatrixReport",
+    "Rejection",
+    "StageAxisFit",
+    "calibrate",
+    "calibrate_sequence",
+    "detect_grid",
+    "fit_camera_matrix",
+    "fit_stage_axis",
+    "measure_t_c",
+    "read_sequence",
+    "solve_calibration",
+    "solve_dlt",
+    "write_sequence",
+]
