@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from recon.errors import InputError
 
-COMMANDS: tuple[str, ...] = ()
+COMMANDS: tuple[str, ...] = ("synth_calibration", "calibrate")
 
 
 def build_parser() -> argparse.ArgumentParser:
