@@ -92,11 +92,10 @@ def calibrate_sequence(
     for m in sequence.manipulators.values():
         for p in m.positions:
             jobs.update({path: m.layout for path in p.images.values()})
-    if sequence.target is not None:
-        t = sequence.target
-        jobs.update({path: t.layout for path in t.pair.values()})
-        for turn in t.turns:
-            jobs.update({path: t.layout for path in turn.images.values()})
+    t = sequence.target
+    jobs.update({path: t.layout for path in t.pair.values()})
+    for turn in t.turns:
+        jobs.update({path: t.layout for path in turn.images.values()})
     args = [(path, layout, sequence.image_size, config.detector) for path, layout in jobs.items()]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -159,8 +158,6 @@ def solve_calibration(
             P[cam][frame] = fit.P
             rms[cam][frame] = fit.rms_px
             reports.append(MatrixReport(cam, frame, fit.n_points, fit.rms_px, fit.max_px))
-    if sequence.target is None:
-        raise InputError(source, "missing: t_c needs the test target", key="target")
     target = sequence.target
     if target.frame not in sequence.manipulators:
         raise InputError(

@@ -62,7 +62,7 @@ class CalibrationSequence:
 
     image_size: tuple[int, int]  # (width, height) px
     manipulators: dict[str, ManipulatorSequence]
-    target: TargetSequence | None = None
+    target: TargetSequence
     tool_offsets_um: dict[str, np.ndarray] = field(default_factory=dict)  # frame -> (3,)
     zoom: float | None = None
     source: Path | None = None
@@ -106,9 +106,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
             images = _images(require(item, "images", path, prefix=f"{pkey}."), path, pkey)
             positions.append(GridPosition(reading_um=reading, images=images))
         manipulators[frame] = ManipulatorSequence(frame, layout, tuple(positions))
-    target = None
-    if doc.get("target") is not None:
-        target = _target(doc["target"], path)
+    target = _target(require(doc, "target", path), path)
     offsets = {}
     for frame, value in (doc.get("tool_offsets") or {}).items():
         if frame not in FRAMES:
@@ -150,14 +148,13 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
             for frame, m in sequence.manipulators.items()
         },
     }
-    if sequence.target is not None:
-        t = sequence.target
-        doc["target"] = {
-            "grid": _layout_doc(t.layout),
-            "frame": t.frame,
-            "pair": rel(t.pair),
-            "turns": [{"angle_rad": s.angle_rad, "images": rel(s.images)} for s in t.turns],
-        }
+    t = sequence.target
+    doc["target"] = {
+        "grid": _layout_doc(t.layout),
+        "frame": t.frame,
+        "pair": rel(t.pair),
+        "turns": [{"angle_rad": s.angle_rad, "images": rel(s.images)} for s in t.turns],
+    }
     if sequence.tool_offsets_um:
         doc["tool_offsets"] = sequence.tool_offsets_um
     if sequence.zoom is not None:
