@@ -115,17 +115,20 @@ def detect_grid(
     candidates = np.flatnonzero(areas >= 5) + 1
     if candidates.size == 0:
         return _rejected("no-dots", "no bright dots above the threshold")
-    keep = candidates[areas[candidates - 1] >= 0.15 * np.median(areas[candidates - 1])]
     h, w = img.shape
-    x0, y0 = stats[keep, cv2.CC_STAT_LEFT], stats[keep, cv2.CC_STAT_TOP]
-    x1 = x0 + stats[keep, cv2.CC_STAT_WIDTH]
-    y1 = y0 + stats[keep, cv2.CC_STAT_HEIGHT]
+    # Checked before the size filter: the sliver of a dot cut by the border is small.
+    x0, y0 = stats[candidates, cv2.CC_STAT_LEFT], stats[candidates, cv2.CC_STAT_TOP]
+    x1 = x0 + stats[candidates, cv2.CC_STAT_WIDTH]
+    y1 = y0 + stats[candidates, cv2.CC_STAT_HEIGHT]
     if np.any((x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h)):
         return _rejected("out-of-view", "a dot touches the image border")
+    keep = candidates[areas[candidates - 1] >= 0.15 * np.median(areas[candidates - 1])]
     centres = np.array([_centroid(img, labels, stats, k, background) for k in keep])
     dot_areas = areas[keep - 1].astype(np.float64)
     big = np.flatnonzero(dot_areas > config.origin_area_ratio * np.median(dot_areas))
     if big.size == 0:
+        if _near_border(centres, (w, h)):
+            return _rejected("out-of-view", "no origin mark, and the grid reaches the border")
         return _rejected("no-origin", "no dot is large enough to be the origin mark")
     if big.size > 1:
         return _rejected("ambiguous", f"{big.size} origin marks")
@@ -179,14 +182,24 @@ def _centroid(
     # weighs in; a centroid of only the thresholded pixels is biased by the noisy cut.
     x, y = stats[k, cv2.CC_STAT_LEFT] - 3, stats[k, cv2.CC_STAT_TOP] - 3
     x, y = max(x, 0), max(y, 0)
-    xe = stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] + 3
-    ye = stats[k, cv2.CC_STAT_TOP] + stats[k, cv2.CC_STAT_HEIGHT] + 3
+    xe = min(stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] + 3, img.shape[1])
+    ye = min(stats[k, cv2.CC_STAT_TOP] + stats[k, cv2.CC_STAT_HEIGHT] + 3, img.shape[0])
     window = img[y:ye, x:xe] - background
     own = cv2.dilate((labels[y:ye, x:xe] == k).astype(np.uint8), np.ones((5, 5), np.uint8))
     weights = np.where(own > 0, np.clip(window, 0.0, None), 0.0)
     vv, uu = np.mgrid[y:ye, x:xe]
     total = weights.sum()
     return np.array([(weights * uu).sum() / total, (weights * vv).sum() / total])
+
+
+def _near_border(centres: np.ndarray, size: tuple[int, int]) -> bool:
+    """Whether a dot lies within 1.5 lattice pitches of the image border."""
+    if len(centres) < 2:
+        return False
+    dist = np.linalg.norm(centres[None] - centres[:, None], axis=2)
+    np.fill_diagonal(dist, np.inf)
+    reach = 1.5 * float(np.median(dist.min(axis=1)))
+    return bool(np.any(centres < reach) or np.any(centres > np.array(size) - 1 - reach))
 
 
 def _lattice_index(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -207,11 +220,16 @@ def _lattice_index(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     first = unit @ ref > np.cos(np.deg2rad(25))
     perp = np.array([-ref[1], ref[0]])
     side = np.abs(unit @ perp) > np.cos(np.deg2rad(25))
-    if not first.any() or not side.any():
+    if not first.any():
         return None
-    second = vectors[side]
-    second = np.where((second @ perp)[:, None] < 0, -second, second)
-    basis = np.stack([vectors[first].mean(axis=0), second.mean(axis=0)], axis=1)  # (2, 2)
+    a = vectors[first].mean(axis=0)
+    if side.any():
+        second = vectors[side]
+        b = np.where((second @ perp)[:, None] < 0, -second, second).mean(axis=0)
+    else:
+        # A single row of dots (the rest out of view): assume the square lattice's other axis.
+        b = np.linalg.norm(a) * perp
+    basis = np.stack([a, b], axis=1)  # (2, 2)
     affine = np.c_[basis, centres[0]]
     for _ in range(2):
         coords = np.linalg.solve(affine[:, :2], (centres - affine[:, 2]).T).T
@@ -220,6 +238,8 @@ def _lattice_index(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
             return None
         if len({tuple(c) for c in index}) != len(index):
             return None
+        if np.ptp(index[:, 0]) == 0 or np.ptp(index[:, 1]) == 0:
+            break
         design = np.c_[index, np.ones(len(index))]
         affine = np.linalg.lstsq(design, centres, rcond=None)[0].T  # (2, 3)
     # Shift the indices so the first dot (the origin mark) is (0, 0), and the fit with them.

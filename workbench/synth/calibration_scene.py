@@ -263,7 +263,7 @@ def _add_pattern(signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: 
     nodes = layout.index * layout.pitch_um
     dots_px = _apply_h(H, nodes)
     cell = _apply_h(H, np.array([[0.0, 0.0], [layout.pitch_um, 0.0], [0.0, layout.pitch_um]]))
-    px_per_pitch = np.sqrt(abs(np.cross(cell[1] - cell[0], cell[2] - cell[0])))
+    px_per_pitch = np.sqrt(abs(np.linalg.det(np.stack([cell[1] - cell[0], cell[2] - cell[0]]))))
     pix_um = layout.pitch_um / px_per_pitch
     margin = layout.origin_diameter_um / 2 / pix_um + 4 * style.blur_px + 3
     height, width = signal.shape
