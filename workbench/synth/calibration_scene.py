@@ -130,7 +130,7 @@ def plan_calibration(
         layout = GRIPPER_LAYOUTS[frame]
 
         def to_frame(X: np.ndarray, frame: str = frame) -> np.ndarray:
-            return _transfer(calibration, stage.frame, frame, X)
+            return transfer_points(calibration, stage.frame, frame, X)
 
         up = _unit(to_frame(a + 1000.0 * d) - to_frame(a))
         gx = _unit(np.array([1.0, 0.0, 0.0]) - up[0] * up)
@@ -300,7 +300,7 @@ def _in_view(calib: Calibration, frame: str, pattern: DotPattern, style: ImageSt
     return True
 
 
-def _transfer(calib: Calibration, src: str, dst: str, points_um: np.ndarray) -> np.ndarray:
+def transfer_points(calib: Calibration, src: str, dst: str, points_um: np.ndarray) -> np.ndarray:
     """Map points of frame ``src`` into frame ``dst`` through both cameras' matrices."""
     X = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
     if src == dst:

@@ -1,0 +1,72 @@
+"""``synth-calibration`` then ``calibrate``, end to end through the CLI on a reduced scale."""
+
+import cv2
+import numpy as np
+import pytest
+
+from recon.calib import CAMERAS, read_calib
+from recon.camera import project
+from workbench.cli import main
+from workbench.synth.calibration_scene import transfer_points
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("calibration")
+    seq = out / "seq"
+    assert main(["synth-calibration", str(seq), "--scale", "0.3", "--seed", "4"]) == 0
+    lost = seq / "S" / "c2_04.png"
+    cv2.imwrite(str(lost), np.zeros(cv2.imread(str(lost), cv2.IMREAD_UNCHANGED).shape, np.uint8))
+    return seq, out / "calib.json"
+
+
+def test_calibrate_writes_calib_and_prints_the_report(run, capsys):
+    seq, calib_path = run
+    assert main(["calibrate", str(seq), "--out", str(calib_path), "--workers", "2"]) == 0
+    printed = capsys.readouterr().out
+    for cam in CAMERAS:
+        for frame in ("N", "S", "W"):
+            n = 31 if (cam, frame) == ("C2", "S") else 32
+            assert f"{cam:<6} {frame:<5} {n:>6}" in printed
+    assert "rejected: 1" in printed and "S/c2_04.png: no-dots" in printed
+    assert f"wrote {calib_path}" in printed
+    solved, truth = read_calib(calib_path), read_calib(seq / "calib_true.json")
+    assert solved.frames == ("N", "S", "W")
+    assert solved.image_size == truth.image_size
+    rng = np.random.default_rng(0)
+    assert truth.stage is not None and solved.stage is not None
+    for frame in solved.frames:
+        np.testing.assert_array_equal(solved.tool_offset_um(frame), truth.tool_offset_um(frame))
+        for cam in CAMERAS:
+            assert solved.reprojection_rms_px[cam][frame] < 0.2
+        # Held-out points above the sample plane, through the truth into this frame.
+        stage_pts = (
+            truth.stage.point_um
+            + np.c_[rng.uniform(-1800, 1800, (200, 2)), rng.uniform(0, 1500, 200)]
+        )
+        X = transfer_points(truth, truth.stage.frame, frame, stage_pts)
+        for cam in CAMERAS:
+            err = project(solved.P[cam][frame], X) - project(truth.P[cam][frame], X)
+            assert np.sqrt(np.mean(np.sum(err**2, axis=1))) < 0.2
+    assert solved.zoom == truth.zoom
+    assert np.linalg.norm(solved.t_c_px - truth.t_c_px) < 0.5
+    assert np.linalg.norm(solved.stage.point_um - truth.stage.point_um) < 5.0
+    report = solved.extra["calibration_report"]
+    assert report["rejected_images"] == [{"image": "S/c2_04.png", "reason": "no-dots"}]
+    assert report["config"]["warn_rms_px"] == 0.2
+
+
+def test_missing_sequence_is_a_clear_error(tmp_path, capsys):
+    assert main(["calibrate", str(tmp_path), "--out", str(tmp_path / "c.json")]) == 1
+    err = capsys.readouterr().err
+    assert "sequence.json" in err and "does not exist" in err
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_bad_flags_are_usage_errors(tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["synth-calibration", str(tmp_path), "--scale", "-1"])
+    assert info.value.code == 2
+    with pytest.raises(SystemExit) as info:
+        main(["calibrate", str(tmp_path), "--workers", "0"])
+    assert info.value.code == 2

@@ -1,0 +1,120 @@
+"""Synthetic calibration sequences: geometry of the plan, pixels of the rendered images."""
+
+import cv2
+import numpy as np
+import pytest
+
+from recon.calib import CAMERAS, read_calib, write_calib
+from recon.calibration.grid import GRIPPER_LAYOUTS
+from recon.calibration.sequence import read_sequence
+from recon.camera import pixel_size_um, project
+from workbench.synth.calibration_scene import (
+    SENSOR_NOISE_UM,
+    DotPattern,
+    ImageStyle,
+    plan_calibration,
+    render_image,
+    synth_calibration,
+)
+from workbench.synth.rig import random_rig
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return random_rig(np.random.default_rng(12), scale=0.25)
+
+
+@pytest.fixture(scope="module")
+def plan(rig):
+    return plan_calibration(rig.calibration(), np.random.default_rng(1))
+
+
+def test_positions_fill_the_working_volume_inside_both_views(rig, plan):
+    truth = plan.calibration
+    up = truth.stage.direction
+    for frame, patterns in plan.grids.items():
+        assert len(patterns) == 32 and patterns[0].layout == GRIPPER_LAYOUTS[frame]
+        origins = np.array([p.origin_um for p in patterns])
+        spread = np.linalg.svd(origins - origins.mean(axis=0), compute_uv=False)
+        assert spread[2] > 0.2 * spread[0]  # far from coplanar: the DLT is well posed
+        heights = rig.to_stage(frame, origins) @ np.array([0.0, 0.0, 1.0])
+        assert np.ptp(heights) > 1000.0
+        for p in patterns:
+            for cam in CAMERAS:
+                m = project(truth.P[cam][frame], p.dots_um)
+                assert np.all(m > 5) and np.all(m < np.array(truth.image_size) - 6)
+        # The grid plane is fixed in its frame and tilted a little from the sample plane.
+        normal = np.cross(*patterns[0].axes)
+        normal_stage = rig.stage_from_frame[frame][:3, :3] @ normal
+        tilt = np.degrees(np.arccos(abs(normal_stage @ [0.0, 0.0, 1.0])))
+        assert 1.0 < tilt < 7.0
+        assert all(np.array_equal(p.axes, patterns[0].axes) for p in patterns)
+    assert up @ [0.0, 0.0, 1.0] > 0.99  # frame N is nearly level
+
+
+def test_readings_carry_small_sensor_noise(plan):
+    noise = np.concatenate(
+        [plan.readings_um[f] - [p.origin_um for p in plan.grids[f]] for f in plan.grids]
+    )
+    assert noise.std() == pytest.approx(SENSOR_NOISE_UM, rel=0.2)
+    assert np.abs(noise.mean()) < 0.02
+
+
+def test_target_turns_counter_clockwise_about_the_axis(plan):
+    stage = plan.calibration.stage
+    r0 = plan.target[0].origin_um - stage.point_um
+    assert abs(r0 @ stage.direction) < 1e-6  # on the sample plane
+    for angle, pattern in zip(plan.angles_rad, plan.target, strict=True):
+        r = pattern.origin_um - stage.point_um
+        turned = np.arctan2(np.cross(r0, r) @ stage.direction, r0 @ r)
+        assert np.angle(np.exp(1j * (turned - angle))) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_dot_renders_with_its_area_and_its_centre_brightest(rig):
+    P = rig.P("C1", "N")
+    centre = rig.to_frame("N", np.zeros((1, 3)))[0]
+    layout = GRIPPER_LAYOUTS["N"]
+    pattern = DotPattern(layout, centre, np.eye(3)[:2])
+    quiet = ImageStyle(blur_px=0.6, read_noise_dn=0.0, gain_dn=0.0)
+    image = render_image(rig.image_size, P, [pattern], np.random.default_rng(0), style=quiet)
+    u, v = np.rint(project(P, pattern.dots_um[1:2])[0]).astype(int)
+    pixel_um = pixel_size_um(P, centre)  # the pattern lies in the frame's xy plane
+    window = image[v - 12 : v + 13, u - 12 : u + 13].astype(float)
+    area_px = np.pi * (layout.dot_diameter_um / 2 / pixel_um) ** 2
+    assert window.sum() == pytest.approx(quiet.peak_dn * area_px, rel=0.03)
+    assert window[12, 12] == window.max() > 0.9 * quiet.peak_dn
+    assert image[:50, :50].max() == 0
+
+
+def test_rendering_is_seeded(rig):
+    P = rig.P("C2", "W")
+    pattern = DotPattern(
+        GRIPPER_LAYOUTS["W"], rig.to_frame("W", np.zeros((1, 3)))[0], np.eye(3)[:2]
+    )
+    a, b, c = (
+        render_image(rig.image_size, P, [pattern], np.random.default_rng(s)) for s in (1, 1, 2)
+    )
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_sequence_on_disk_like_a_given_calibration(tmp_path, rig):
+    like = write_calib(tmp_path / "like.json", rig.calibration())
+    out = synth_calibration(tmp_path / "seq", like=like, seed=3, scale=0.5)
+    sequence = read_sequence(out)
+    truth, given = read_calib(tmp_path / "seq" / "calib_true.json"), read_calib(like)
+    assert truth.image_size == sequence.image_size == (306, 257)
+    # The like cameras, resized: pixel centres map by u' = s (u + 0.5) - 0.5.
+    X = rig.to_frame("S", np.array([[100.0, -300.0, 50.0]]))
+    for cam in CAMERAS:
+        want = 0.5 * (project(given.P[cam]["S"], X) + 0.5) - 0.5
+        np.testing.assert_allclose(project(truth.P[cam]["S"], X), want, atol=1e-9)
+    assert {f: m.layout for f, m in sequence.manipulators.items()} == GRIPPER_LAYOUTS
+    np.testing.assert_array_equal(sequence.tool_offsets_um["W"], given.tool_offsets_um["W"])
+    assert sequence.zoom == given.zoom
+    images = sorted((tmp_path / "seq").rglob("*.png"))
+    assert len(images) == 3 * 2 * 32 + 2 * len(sequence.target.turns)
+    image = cv2.imread(
+        str(sequence.manipulators["N"].positions[0].images["C1"]), cv2.IMREAD_UNCHANGED
+    )
+    assert image.dtype == np.uint8 and image.shape == (257, 306)
+    assert np.median(image) == 0 and image.max() > 100
