@@ -1,5 +1,6 @@
 """The calibration against the truth of a full-resolution synthetic sequence (Section V figures)."""
 
+import logging
 from dataclasses import replace
 from pathlib import Path
 
@@ -112,3 +113,17 @@ def test_reported_rms_matches_a_direct_fit():
     (row,) = [r for r in report.matrices if (r.camera, r.frame) == ("C1", "N")]
     assert row.rms_px == pytest.approx(fit.rms_px) and row.max_px == pytest.approx(fit.max_px)
     assert row.n_points == 32
+
+
+def test_poor_readings_warn_above_0_2_px(caplog):
+    rig = random_rig(np.random.default_rng(6), scale=0.25)
+    _, sequence, detections, _ = _solve_in_memory(rig, ("N",), scale=0.25, seed=2)
+    m = sequence.manipulators["N"]
+    rng = np.random.default_rng(0)
+    # 5 µm of reading noise is about half a pixel at this scale.
+    noisy = tuple(replace(p, reading_um=p.reading_um + rng.normal(0, 5.0, 3)) for p in m.positions)
+    bad = replace(sequence, manipulators={"N": replace(m, positions=noisy)})
+    with caplog.at_level(logging.WARNING, logger="fiberbond.calibration"):
+        report = solve_calibration(bad, detections)
+    assert all(r.rms_px > 0.2 for r in report.matrices)
+    assert caplog.text.count("exceeds 0.200 px") == 2
