@@ -1,5 +1,7 @@
 """Synthetic calibration sequences: geometry of the plan, pixels of the rendered images."""
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -118,3 +120,11 @@ def test_sequence_on_disk_like_a_given_calibration(tmp_path, rig):
     )
     assert image.dtype == np.uint8 and image.shape == (257, 306)
     assert np.median(image) == 0 and image.max() > 100
+
+
+def test_background_is_clipped_quantised_read_noise(rig):
+    image = render_image(rig.image_size, rig.P("C1", "N"), [], np.random.default_rng(4))
+    share = np.bincount(image.ravel(), minlength=4) / image.size
+    # round(max(0, N(0, 0.4 DN))): 1 where the noise exceeds 0.5 DN, 2 beyond 1.5 DN.
+    assert share[1] == pytest.approx(0.5 * math.erfc(0.5 / (0.4 * math.sqrt(2))), rel=0.03)
+    assert share[2] < 1e-3 and share[3:].sum() == 0

@@ -10,6 +10,7 @@ area-coverage edge (anti-aliased), blurred by the optics and given shot and read
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -94,11 +95,26 @@ def render_image(
     style = style or ImageStyle()
     width, height = size
     signal = np.zeros((height, width), dtype=np.float32)
-    for pattern in patterns:
-        _add_pattern(signal, P, pattern, style)
-    noise = rng.standard_normal((height, width), dtype=np.float32)
-    sigma = np.sqrt(style.read_noise_dn**2 + style.gain_dn * signal)
-    return np.clip(np.rint(signal + sigma * noise), 0, 255).astype(np.uint8)
+    boxes = [_add_pattern(signal, P, pattern, style) for pattern in patterns]
+    # Away from the dots a pixel is quantised read noise clipped at 0: draw its level from
+    # one uniform number by the levels' exact probabilities, four times faster than normals.
+    uniform = rng.random((height, width), dtype=np.float32)
+    image = np.zeros((height, width), dtype=np.uint8)
+    if style.read_noise_dn > 0:
+        for level in range(1, 8):
+            p = 0.5 * math.erfc((level - 0.5) / (style.read_noise_dn * math.sqrt(2)))
+            if p < 1e-9:
+                break
+            image += uniform < p
+    boxes = [b for b in boxes if b is not None]
+    if boxes:
+        y0, x0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
+        y1, x1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
+        local = signal[y0:y1, x0:x1]
+        sigma = np.sqrt(style.read_noise_dn**2 + style.gain_dn * local)
+        noise = rng.standard_normal(local.shape, dtype=np.float32)
+        image[y0:y1, x0:x1] = np.clip(np.rint(local + sigma * noise), 0, 255).astype(np.uint8)
+    return image
 
 
 def plan_calibration(
@@ -257,7 +273,10 @@ def _render_file(task: tuple) -> None:
     tmp.replace(path)
 
 
-def _add_pattern(signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: ImageStyle) -> None:
+def _add_pattern(
+    signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: ImageStyle
+) -> tuple[int, int, int, int] | None:
+    """Add the pattern's dots to ``signal``; return the rows and columns touched, or None."""
     layout = pattern.layout
     H = np.c_[P[:, :3] @ pattern.axes.T, P[:, :3] @ pattern.origin_um + P[:, 3]]
     nodes = layout.index * layout.pitch_um
@@ -271,7 +290,7 @@ def _add_pattern(signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: 
     x1 = min(int(np.ceil(dots_px[:, 0].max() + margin)) + 1, width)
     y1 = min(int(np.ceil(dots_px[:, 1].max() + margin)) + 1, height)
     if x1 <= x0 or y1 <= y0:
-        return
+        return None
     vv, uu = np.mgrid[y0:y1, x0:x1].astype(np.float64)
     st = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ np.linalg.inv(H).T
     s, t = st[..., 0] / st[..., 2], st[..., 1] / st[..., 2]
@@ -287,6 +306,7 @@ def _add_pattern(signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: 
     cover = np.where(r > 0, np.clip((r - dist) / pix_um + 0.5, 0.0, 1.0), 0.0)
     patch = cv2.GaussianBlur((style.peak_dn * cover).astype(np.float32), (0, 0), style.blur_px)
     signal[y0:y1, x0:x1] += patch
+    return int(y0), int(y1), int(x0), int(x1)
 
 
 def _in_view(calib: Calibration, frame: str, pattern: DotPattern, style: ImageStyle) -> bool:
