@@ -102,10 +102,10 @@ def detect_grid(
     GridDetection, with ``reason`` None when the grid was found.
     """
     config = config or DetectorConfig()
-    img = np.asarray(image, dtype=np.float32)
+    img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError(f"expected a greyscale (H, W) image, got shape {img.shape}")
-    sample = img[::4, ::4]
+    sample = img[::4, ::4].astype(np.float32)
     background = float(np.median(sample))
     noise = 1.4826 * float(np.median(np.abs(sample - background)))
     threshold = background + max(config.threshold_sigma * noise, config.min_threshold_dn)
@@ -184,7 +184,7 @@ def _centroid(
     x, y = max(x, 0), max(y, 0)
     xe = min(stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] + 3, img.shape[1])
     ye = min(stats[k, cv2.CC_STAT_TOP] + stats[k, cv2.CC_STAT_HEIGHT] + 3, img.shape[0])
-    window = img[y:ye, x:xe] - background
+    window = img[y:ye, x:xe].astype(np.float64) - background
     own = cv2.dilate((labels[y:ye, x:xe] == k).astype(np.uint8), np.ones((5, 5), np.uint8))
     weights = np.where(own > 0, np.clip(window, 0.0, None), 0.0)
     vv, uu = np.mgrid[y:ye, x:xe]

@@ -12,7 +12,12 @@ import numpy as np
 from recon.calib import CAMERAS, Calibration, StageAxis, write_calib
 from recon.calibration.dlt import DegenerateError, fit_camera_matrix
 from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, detect_grid
-from recon.calibration.sequence import CalibrationSequence, read_image, read_sequence
+from recon.calibration.sequence import (
+    CalibrationSequence,
+    StageTurn,
+    read_image,
+    read_sequence,
+)
 from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
 from recon.camera import pixel_size_um, project, triangulate
 from recon.config import config_to_dict
@@ -240,7 +245,14 @@ def _common_dots(d1: GridDetection, d2: GridDetection) -> tuple[np.ndarray, np.n
     return d1.dots_px[i1], d2.dots_px[i2]
 
 
-def _stage_axis(turns, detections, P1, P2, config, source) -> StageAxisFit | None:
+def _stage_axis(
+    turns: tuple[StageTurn, ...],
+    detections: dict[Path, GridDetection],
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CalibrateConfig,
+    source: Path | None,
+) -> StageAxisFit | None:
     """Triangulate the target's dots at every turn seen in both views and fit the axis."""
     seen = [
         (t.angle_rad, detections[t.images["C1"]], detections[t.images["C2"]])
