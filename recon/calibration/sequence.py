@@ -19,6 +19,7 @@ from recon.jsonio import as_array, as_number, as_str, check_format, load_json, r
 
 FORMAT = "fiberbond-sequence"
 MAJOR = 1
+_KNOWN = {"format", "image_size", "manipulators", "target", "tool_offsets", "zoom"}
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,7 @@ class CalibrationSequence:
     target: TargetSequence
     tool_offsets_um: dict[str, np.ndarray] = field(default_factory=dict)  # frame -> (3,)
     zoom: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
     source: Path | None = None
 
 
@@ -121,6 +123,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
         target=target,
         tool_offsets_um=offsets,
         zoom=zoom,
+        extra={k: v for k, v in doc.items() if k not in _KNOWN},
         source=path,
     )
 
@@ -136,6 +139,7 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
         }
 
     doc: dict[str, Any] = {
+        **sequence.extra,
         "format": f"{FORMAT}/{MAJOR}",
         "image_size": list(sequence.image_size),
         "manipulators": {

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -257,6 +257,15 @@ def synth_calibration(
         target=TargetSequence(TARGET_LAYOUT, plan.stage_frame, turns[0].images, tuple(turns)),
         tool_offsets_um=dict(truth.tool_offsets_um),
         zoom=truth.zoom,
+        extra={
+            "synth": {
+                "like": None if like is None else str(like),
+                "seed": seed,
+                "scale": scale,
+                "style": asdict(style),
+                "sensor_noise_um": SENSOR_NOISE_UM,
+            }
+        },
     )
     write_calib(out / "calib_true.json", replace(truth, reprojection_rms_px={}))
     return write_sequence(out / "sequence.json", sequence)

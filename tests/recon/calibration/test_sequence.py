@@ -49,6 +49,7 @@ def folder(tmp_path):
         target=TargetSequence(TARGET_LAYOUT, "N", pair, (StageTurn(0.5, pair),)),
         tool_offsets_um={"N": np.array([1.0, -2.0, -900.0])},
         zoom=2.5,
+        extra={"note": {"kept": True}},
     )
     write_sequence(tmp_path / "sequence.json", sequence)
     return tmp_path
@@ -67,6 +68,7 @@ def test_round_trip(folder):
     assert seq.target.layout == TARGET_LAYOUT
     np.testing.assert_array_equal(seq.tool_offsets_um["N"], [1, -2, -900])
     assert seq.zoom == 2.5
+    assert seq.extra == {"note": {"kept": True}}
 
 
 def _edit(folder, change):
