@@ -123,7 +123,10 @@ def test_sequence_on_disk_like_a_given_calibration(tmp_path, rig):
 
 
 def test_background_is_clipped_quantised_read_noise(rig):
-    image = render_image(rig.image_size, rig.P("C1", "N"), [], np.random.default_rng(4))
+    style = ImageStyle(read_noise_dn=0.4)
+    image = render_image(
+        rig.image_size, rig.P("C1", "N"), [], np.random.default_rng(4), style=style
+    )
     share = np.bincount(image.ravel(), minlength=4) / image.size
     # round(max(0, N(0, 0.4 DN))): 1 where the noise exceeds 0.5 DN, 2 beyond 1.5 DN.
     assert share[1] == pytest.approx(0.5 * math.erfc(0.5 / (0.4 * math.sqrt(2))), rel=0.03)

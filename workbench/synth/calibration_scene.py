@@ -60,7 +60,7 @@ class ImageStyle:
     """Standard deviation of the optics' Gaussian blur, px."""
     peak_dn: float = 200.0
     """Grey level of a dot's flat top, DN."""
-    read_noise_dn: float = 0.4
+    read_noise_dn: float = 0.3
     """Read noise standard deviation, DN; the background sits at 0 DN (crossed polarisers)."""
     gain_dn: float = 0.5
     """Shot-noise variance per DN of signal."""
@@ -274,7 +274,14 @@ def synth_calibration(
 def _render_file(task: tuple) -> None:
     path, size, P, patterns, seed, style = task
     image = render_image(size, P, patterns, np.random.default_rng(seed), style=style)
-    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    # Run-length deflate suits dark frames with sparse noise: smaller and faster than the default.
+    params = [
+        cv2.IMWRITE_PNG_COMPRESSION,
+        PNG_COMPRESSION,
+        cv2.IMWRITE_PNG_STRATEGY,
+        cv2.IMWRITE_PNG_STRATEGY_RLE,
+    ]
+    ok, data = cv2.imencode(".png", image, params)
     if not ok:
         raise OSError(f"cannot encode {path}")
     tmp = path.with_suffix(".tmp")
