@@ -131,3 +131,18 @@ def test_background_is_clipped_quantised_read_noise(rig):
     # round(max(0, N(0, 0.4 DN))): 1 where the noise exceeds 0.5 DN, 2 beyond 1.5 DN.
     assert share[1] == pytest.approx(0.5 * math.erfc(0.5 / (0.4 * math.sqrt(2))), rel=0.03)
     assert share[2] < 1e-3 and share[3:].sum() == 0
+
+
+def test_same_seed_same_bytes_whatever_the_workers(tmp_path):
+    a = synth_calibration(tmp_path / "a", seed=9, scale=0.2, workers=1).parent
+    b = synth_calibration(tmp_path / "b", seed=9, scale=0.2, workers=2).parent
+    c = synth_calibration(tmp_path / "c", seed=10, scale=0.2, workers=1).parent
+    for name in (
+        "sequence.json",
+        "calib_true.json",
+        "N/c1_00.png",
+        "W/c2_31.png",
+        "target/c2_05.png",
+    ):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert (a / "N/c1_00.png").read_bytes() != (c / "N/c1_00.png").read_bytes()

@@ -214,37 +214,28 @@ def synth_calibration(
         truth = random_rig(rng, scale=scale).calibration()
     style = ImageStyle(blur_px=max(0.5, 1.0 * scale))
     plan = plan_calibration(truth, rng, style=style)
-    tasks = []
-    seeds = iter(np.random.SeedSequence(seed).spawn(10_000))
+    jobs: list[tuple[Path, np.ndarray, DotPattern]] = []  # image, camera matrix, pattern
     manipulators = {}
     for frame, patterns in plan.grids.items():
         positions = []
         for i, pattern in enumerate(patterns):
             images = {c: out / frame / f"{c.lower()}_{i:02d}.png" for c in CAMERAS}
-            for cam, path in images.items():
-                tasks.append(
-                    (path, truth.image_size, truth.P[cam][frame], [pattern], next(seeds), style)
-                )
+            jobs.extend((path, truth.P[cam][frame], pattern) for cam, path in images.items())
             positions.append(GridPosition(plan.readings_um[frame][i], images))
         manipulators[frame] = ManipulatorSequence(frame, GRIPPER_LAYOUTS[frame], tuple(positions))
     turns = []
     for k, (angle, pattern) in enumerate(zip(plan.angles_rad, plan.target, strict=True)):
         images = {c: out / "target" / f"{c.lower()}_{k:02d}.png" for c in CAMERAS}
-        for cam, path in images.items():
-            tasks.append(
-                (
-                    path,
-                    truth.image_size,
-                    truth.P[cam][plan.stage_frame],
-                    [pattern],
-                    next(seeds),
-                    style,
-                )
-            )
+        jobs.extend((path, truth.P[cam][plan.stage_frame], pattern) for cam, path in images.items())
         turns.append(StageTurn(float(angle), images))
-    for frame in manipulators:
-        (out / frame).mkdir(parents=True, exist_ok=True)
-    (out / "target").mkdir(parents=True, exist_ok=True)
+    for folder in {path.parent for path, _, _ in jobs}:
+        folder.mkdir(parents=True, exist_ok=True)
+    # One child seed per image, so an image's noise does not depend on the worker drawing it.
+    seeds = np.random.SeedSequence(seed).spawn(len(jobs))
+    tasks = [
+        (path, truth.image_size, P, [pattern], child, style)
+        for (path, P, pattern), child in zip(jobs, seeds, strict=True)
+    ]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             list(pool.map(_render_file, tasks, chunksize=4))
