@@ -15,13 +15,13 @@ from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, de
 from recon.calibration.sequence import (
     CalibrationSequence,
     StageTurn,
-    read_image,
     read_sequence,
 )
 from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
 from recon.camera import pixel_size_um, project, triangulate
 from recon.config import config_to_dict
 from recon.errors import InputError
+from recon.images import read_image
 
 log = logging.getLogger("fiberbond.calibration")
 
@@ -234,7 +234,7 @@ def calibrate(
 
 def _detect_file(args: tuple[Path, GridLayout, tuple[int, int], DetectorConfig]) -> GridDetection:
     path, layout, size, config = args
-    return detect_grid(read_image(path, size), layout, config=config)
+    return detect_grid(read_image(path, size=size), layout, config=config)
 
 
 def _common_dots(d1: GridDetection, d2: GridDetection) -> tuple[np.ndarray, np.ndarray]:

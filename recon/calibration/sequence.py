@@ -9,12 +9,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from recon.calib import CAMERAS, FRAMES
 from recon.calibration.grid import GridLayout
-from recon.errors import FormatError, ImageError
+from recon.errors import FormatError
 from recon.jsonio import as_array, as_number, as_str, check_format, load_json, require, write_json
 
 FORMAT = "fiberbond-sequence"
@@ -164,20 +163,6 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
     if sequence.zoom is not None:
         doc["zoom"] = sequence.zoom
     return write_json(path, doc)
-
-
-def read_image(path: Path, size: tuple[int, int]) -> np.ndarray:
-    """Read an 8-bit greyscale image of ``size`` (width, height); `ImageError` otherwise."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise ImageError(path, "cannot be read as an image")
-    if image.ndim != 2 or image.dtype != np.uint8:
-        raise ImageError(path, f"expected 8-bit greyscale, got {image.dtype} {image.shape}")
-    if (image.shape[1], image.shape[0]) != tuple(size):
-        raise ImageError(
-            path, f"expected {size[0]}x{size[1]} px, got {image.shape[1]}x{image.shape[0]}"
-        )
-    return image
 
 
 def _target(raw: Any, path: Path) -> TargetSequence:

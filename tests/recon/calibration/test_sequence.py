@@ -13,11 +13,10 @@ from recon.calibration.sequence import (
     ManipulatorSequence,
     StageTurn,
     TargetSequence,
-    read_image,
     read_sequence,
     write_sequence,
 )
-from recon.errors import FormatError, ImageError
+from recon.errors import FormatError
 
 
 @pytest.fixture
@@ -122,15 +121,3 @@ def test_not_json(folder):
     with pytest.raises(FormatError, match="not valid JSON") as info:
         read_sequence(folder)
     assert info.value.path == folder / "sequence.json"
-
-
-def test_read_image_checks_size_and_depth(folder):
-    assert read_image(folder / "N/c1_00.png", (8, 6)).shape == (6, 8)
-    with pytest.raises(ImageError, match="expected 9x6 px"):
-        read_image(folder / "N/c1_00.png", (9, 6))
-    cv2.imwrite(str(folder / "rgb.png"), np.zeros((6, 8, 3), np.uint8))
-    with pytest.raises(ImageError, match="8-bit greyscale"):
-        read_image(folder / "rgb.png", (8, 6))
-    (folder / "junk.png").write_bytes(b"not a png")
-    with pytest.raises(ImageError, match="cannot be read"):
-        read_image(folder / "junk.png", (8, 6))
