@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from recon.errors import InputError
 
-COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate")
+COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,99 @@
+"""The main job on a dataset: calibrate from its dot-grid sequence, then check the result.
+
+Each stage takes paths, skips work whose artifact already exists (unless ``overwrite``),
+writes one artifact and returns its path; `run_pipeline` only chains them.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from recon.calib import read_calib
+from recon.calibration.compare import compare_calibrations
+from recon.calibration.run import calibrate
+from recon.dataset import read_dataset
+from recon.jsonio import load_json, write_json
+from workbench.synth.calibration_scene import synth_calibration
+
+log = logging.getLogger("fiberbond.pipeline")
+
+SEQUENCE_SEED = 0
+
+
+@dataclass(frozen=True)
+class PipelineOutputs:
+    """Where the main job put what it made."""
+
+    sequence: Path  # sequence.json of the calibration sequence used
+    calib: Path  # the solved calib.json
+    calibration_check: Path  # calibration_check.json: solved vs the dataset's calibration
+
+
+def calibration_sequence_stage(dataset_dir: Path, *, workers: int) -> Path:
+    """Return the dataset's calibration ``sequence.json``, rendering it first if it is missing.
+
+    A synthetic dataset ships only its true ``calib.json``; its dot-grid sequence is rendered
+    with those cameras into ``DATASET/calibration/`` (git-ignored) the first time it is needed.
+    """
+    dataset = read_dataset(dataset_dir / "dataset.json")
+    sequence_dir = dataset_dir / "calibration"
+    sequence = sequence_dir / "sequence.json"
+    if sequence.is_file():
+        return sequence
+    log.info("rendering the calibration sequence into %s", sequence_dir)
+    return synth_calibration(sequence_dir, like=dataset.calib, seed=SEQUENCE_SEED, workers=workers)
+
+
+def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: bool) -> Path:
+    """Solve ``calib.json`` from a calibration sequence (Section II.C), unless already there."""
+    if out.is_file() and not overwrite:
+        return out
+    path, _ = calibrate(sequence, out, workers=workers)
+    return path
+
+
+def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
+    """Compare the solved calibration with the reference one on held-out points."""
+    comparison = compare_calibrations(read_calib(solved), read_calib(reference))
+    return write_json(
+        out, {"solved": str(solved), "reference": str(reference)} | asdict(comparison)
+    )
+
+
+def run_pipeline(
+    dataset_dir: str | Path, out_dir: str | Path, *, workers: int = 2, overwrite: bool = False
+) -> PipelineOutputs:
+    """Run the main job on a dataset and return where its outputs are."""
+    dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
+    dataset = read_dataset(dataset_dir / "dataset.json")
+    sequence = calibration_sequence_stage(dataset_dir, workers=workers)
+    calib = calibration_stage(
+        sequence, out_dir / "calib.json", workers=workers, overwrite=overwrite
+    )
+    check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
+    return PipelineOutputs(sequence=sequence, calib=calib, calibration_check=check)
+
+
+def calibration_summary(outputs: PipelineOutputs) -> list[str]:
+    """Lines summarising the solved calibration and its check, for the CLI to print."""
+    calib = load_json(outputs.calib)
+    check = load_json(outputs.calibration_check)
+    lines = ["camera frame  fit RMS px  held-out RMS px vs reference  triangulation RMS/max µm"]
+    fit = calib.get("reprojection_rms_px", {})
+    for frame_check in check["frames"]:
+        frame = frame_check["frame"]
+        for cam, rms in frame_check["reprojection_rms_px"].items():
+            lines.append(
+                f"{cam:6} {frame:5}  {fit.get(cam, {}).get(frame, float('nan')):9.3f}"
+                f"  {rms:28.3f}  {frame_check['triangulation_rms_um']:7.2f} /"
+                f" {frame_check['triangulation_max_um']:.2f}"
+            )
+    lines.append(f"t_c error {check['t_c_error_px']:.3f} px")
+    if check["axis_point_error_um"] is not None:
+        lines.append(
+            f"stage axis error {check['axis_point_error_um']:.2f} µm,"
+            f" {check['axis_angle_error_deg']:.4f} deg"
+        )
+    return lines
