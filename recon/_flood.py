@@ -1,0 +1,133 @@
+"""Compiled flooding kernel: object counts of a masked image at every grey level in one pass.
+
+Pixels are added in decreasing grey level and joined to their added 8-neighbours with a
+union-find (union by size, path halving). Each root keeps its component's bounding box, so the
+"diameter" (the larger side of the bounding box) of a merged component is known at once and
+the number of components whose diameter reaches a size is updated on every union.
+Numba caches the compiled code in ``NUMBA_CACHE_DIR`` (the test script sets ``.numba_cache``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(parent: np.ndarray, i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def flood_counts(
+    image: np.ndarray, mask: np.ndarray, low_dn: int, size_a_px: int, size_b_px: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Count the 8-connected components of ``{image >= t} & mask`` for every level ``t``.
+
+    Parameters
+    ----------
+    image : (H, W) uint8.
+    mask : (H, W) bool, the pixels that may be foreground.
+    low_dn : lowest level to flood down to.
+    size_a_px, size_b_px : two diameters (larger bounding-box side, px).
+
+    Returns
+    -------
+    counts_all, counts_a, counts_b : (256,) int64; components at each level ``t >= low_dn``,
+    all of them and those whose diameter reaches ``size_a_px`` and ``size_b_px``.
+    """
+    h, w = image.shape
+    hist = np.zeros(257, np.int64)
+    for r in range(h):
+        for c in range(w):
+            if mask[r, c] and image[r, c] >= low_dn:
+                hist[image[r, c]] += 1
+    # Bucket start of each level when levels are laid out from 255 down.
+    start = np.zeros(257, np.int64)
+    for level in range(254, -1, -1):
+        start[level] = start[level + 1] + hist[level + 1]
+    n = start[0] + hist[0]
+    fill = start.copy()
+    order = np.empty(n, np.int64)
+    index = np.full(h * w, -1, np.int32)
+    for r in range(h):
+        for c in range(w):
+            if mask[r, c] and image[r, c] >= low_dn:
+                level = image[r, c]
+                order[fill[level]] = r * w + c
+                fill[level] += 1
+    parent = np.empty(n, np.int64)
+    size = np.empty(n, np.int64)
+    rmin = np.empty(n, np.int64)
+    rmax = np.empty(n, np.int64)
+    cmin = np.empty(n, np.int64)
+    cmax = np.empty(n, np.int64)
+    counts_all = np.zeros(256, np.int64)
+    counts_a = np.zeros(256, np.int64)
+    counts_b = np.zeros(256, np.int64)
+    n_all = 0
+    n_a = 0
+    n_b = 0
+    for level in range(255, low_dn - 1, -1):
+        for k in range(start[level], start[level] + hist[level]):
+            flat = order[k]
+            r = flat // w
+            c = flat - r * w
+            index[flat] = k
+            parent[k] = k
+            size[k] = 1
+            rmin[k] = r
+            rmax[k] = r
+            cmin[k] = c
+            cmax[k] = c
+            n_all += 1
+            if size_a_px <= 1:
+                n_a += 1
+            if size_b_px <= 1:
+                n_b += 1
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= h:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if (dr == 0 and dc == 0) or cc < 0 or cc >= w:
+                        continue
+                    q = int(index[rr * w + cc])
+                    if q < 0:
+                        continue
+                    ra = _find(parent, k)
+                    rb = _find(parent, q)
+                    if ra == rb:
+                        continue
+                    da = max(rmax[ra] - rmin[ra], cmax[ra] - cmin[ra]) + 1
+                    db = max(rmax[rb] - rmin[rb], cmax[rb] - cmin[rb]) + 1
+                    if da >= size_a_px:
+                        n_a -= 1
+                    if db >= size_a_px:
+                        n_a -= 1
+                    if da >= size_b_px:
+                        n_b -= 1
+                    if db >= size_b_px:
+                        n_b -= 1
+                    if size[ra] < size[rb]:
+                        ra, rb = rb, ra
+                    parent[rb] = ra
+                    size[ra] += size[rb]
+                    rmin[ra] = min(rmin[ra], rmin[rb])
+                    rmax[ra] = max(rmax[ra], rmax[rb])
+                    cmin[ra] = min(cmin[ra], cmin[rb])
+                    cmax[ra] = max(cmax[ra], cmax[rb])
+                    dm = max(rmax[ra] - rmin[ra], cmax[ra] - cmin[ra]) + 1
+                    if dm >= size_a_px:
+                        n_a += 1
+                    if dm >= size_b_px:
+                        n_b += 1
+                    n_all -= 1
+        counts_all[level] = n_all
+        counts_a[level] = n_a
+        counts_b[level] = n_b
+    return counts_all, counts_a, counts_b

@@ -1,0 +1,154 @@
+"""Per-image analysis: iterative threshold, clean-up, skeleton, graph and sorted branches.
+
+`analyse_image` runs the paper's steps 1-3a on one view (III.A and the first half of III.B):
+the bond's binary image, its pruned skeleton and graph, the legality checks and, for a legal
+bond, the `recon.types.BondSkeleton2D` with B1..B4 (B5) and F, F' of Eq. (5).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from recon.branches import sort_branches
+from recon.errors import InputError
+from recon.preprocess import Variant, clean_mask, threshold_fast, threshold_literal
+from recon.reasons import Reason
+from recon.skeleton import SkeletonGraph, Thinning, skeleton_graph, thin
+from recon.types import BondSkeleton2D
+
+logger = logging.getLogger("fiberbond.analyse")
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Parameters of preprocessing, skeletons and branch sorting (Table I where named so)."""
+
+    T: int = 30
+    """Low global threshold (DN), Table I."""
+    D_px: int = 100
+    """Maximum trash diameter (px, larger side of the bounding box), Table I."""
+    W_um: float = 50.0
+    """Maximum fibre width (µm), Table I: the furthest two branch points of one crossing."""
+    variant: Variant = "paper"
+    """Counting rule above T: "paper" (every object counts) or "ignore-small" (fragments < D)."""
+    arm_um: float = 50.0
+    """"ignore-small" only: a piece at least this large (µm) breaking off is a fibre arm."""
+    margin_dn: int = 0
+    """Use the level this many DN below the highest one-object threshold (not below T)."""
+    method: Literal["fast", "literal"] = "fast"
+    """Threshold implementation: one flooding pass, or one labelling per level (reference)."""
+    hole_area_um2: float = 2500.0
+    """Largest hole in the mask to fill (µm²); W² = 2500: smaller gaps cannot part two fibres."""
+    smooth_radius_um: float = 5.0
+    """Radius of the closing/opening disc that smooths the mask before thinning (µm)."""
+    thinning: Thinning = "zhang"
+    """Thinning method standing for the paper's [17]: "zhang" (Zhang-Suen) or "lee"."""
+    spur_um: float = 40.0
+    """Tips shorter than this (µm, about a fibre width) are spurs and are pruned."""
+    direction_um: float = 50.0
+    """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
+
+
+@dataclass(frozen=True)
+class ImageAnalysis:
+    """One view's bond: binary image, skeleton, graph and sorted branches, or why not."""
+
+    reason: Reason | None  # None for a legal bond, else a recon.reasons code
+    threshold_dn: int  # level of the binary image (T when the bond failed at T)
+    stable_levels: int  # grey levels from T the bond stays one object (0 when failed at T)
+    levels_walked: int  # labellings the literal loop needs above T
+    counts: np.ndarray  # (256,) int64 objects counted at each level; -1 where not computed
+    binary: np.ndarray  # (H, W) bool, the cleaned mask that was thinned
+    skeleton: np.ndarray  # (H, W) bool, the pruned skeleton
+    graph: SkeletonGraph | None  # None when the bond failed at the threshold
+    bond: BondSkeleton2D | None  # None unless legal
+    timings_s: dict[str, float] = field(default_factory=dict)  # step -> seconds, and "total"
+
+
+def analyse_image(
+    image_u8: np.ndarray, config: PreprocessConfig, *, pixel_size_um: float
+) -> ImageAnalysis:
+    """Find the bond in one image and sort its skeleton into fibres F and F' (III.A-B, Eq. 5).
+
+    Parameters
+    ----------
+    image_u8 : (H, W) uint8 greyscale image, fibres bright on dark.
+    config : preprocessing parameters.
+    pixel_size_um : µm per pixel on the sample plane (converts W and the µm sizes to px).
+
+    Returns
+    -------
+    ImageAnalysis
+        ``reason`` is ``no-object``, ``several-objects`` or ``out-of-view`` from the threshold,
+        ``end-points`` or ``branch-points`` from the skeleton, or None with ``bond`` set.
+    """
+    if not np.isfinite(pixel_size_um) or pixel_size_um <= 0:
+        raise InputError(None, f"expected a positive pixel size, got {pixel_size_um!r}")
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    run = threshold_fast if config.method == "fast" else threshold_literal
+    result = run(
+        image_u8,
+        low_dn=config.T,
+        diameter_px=config.D_px,
+        variant=config.variant,
+        arm_px=max(1, round(config.arm_um / pixel_size_um)),
+        margin_dn=config.margin_dn,
+    )
+    t1 = time.perf_counter()
+    times["threshold"] = t1 - t0
+    common = dict(
+        threshold_dn=result.threshold_dn,
+        stable_levels=result.stable_levels,
+        levels_walked=result.levels_walked,
+        counts=result.counts,
+    )
+    if result.reason is not None:
+        times["total"] = t1 - t0
+        empty = np.zeros_like(result.binary)
+        return ImageAnalysis(
+            reason=result.reason,
+            binary=result.binary,
+            skeleton=empty,
+            graph=None,
+            bond=None,
+            timings_s=times,
+            **common,  # type: ignore[arg-type]
+        )
+    binary = clean_mask(
+        result.binary,
+        hole_area_px=round(config.hole_area_um2 / pixel_size_um**2),
+        smooth_radius_px=round(config.smooth_radius_um / pixel_size_um),
+    )
+    t2 = time.perf_counter()
+    times["clean"] = t2 - t1
+    raw = thin(binary, method=config.thinning)
+    t3 = time.perf_counter()
+    times["thin"] = t3 - t2
+    graph = skeleton_graph(raw, spur_px=config.spur_um / pixel_size_um)
+    t4 = time.perf_counter()
+    times["graph"] = t4 - t3
+    reason, bond = sort_branches(
+        graph,
+        max_width_px=config.W_um / pixel_size_um,
+        direction_px=config.direction_um / pixel_size_um,
+    )
+    t5 = time.perf_counter()
+    times["sort"] = t5 - t4
+    times["total"] = t5 - t0
+    if reason is not None:
+        logger.info("illegal skeleton: %s", reason)
+    return ImageAnalysis(
+        reason=reason,
+        binary=binary,
+        skeleton=graph.to_mask(binary.shape),
+        graph=graph,
+        bond=bond,
+        timings_s=times,
+        **common,  # type: ignore[arg-type]
+    )

@@ -1,0 +1,195 @@
+"""Legality checks and branch sorting of a bond skeleton (III.A end, III.B first half, Eq. 5).
+
+A legal skeleton has four end points and one or two branch points no further apart than the
+maximum fibre width ``W``. Branch points (after pruning) closer than ``W`` form one crossing;
+three or more of them in one crossing (a small cycle at a messy overlap) are merged into a
+single branch point at their mean.
+
+"Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
+``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from
+the horizontal pointing right (+u) and growing towards +v (down the screen), i.e. clockwise on
+screen. B1 is the first branch clockwise from that horizontal. The direction point of a branch
+is the pixel ``direction_px`` along it (smoothed arc length) from its branch point, not its
+first pixels, which the thinning bends towards the other fibre.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+
+import numpy as np
+
+from recon.reasons import Reason
+from recon.skeleton import SkeletonGraph, path_length_px
+from recon.types import BondSkeleton2D
+
+logger = logging.getLogger("fiberbond.branches")
+
+
+def sort_branches(
+    graph: SkeletonGraph, *, max_width_px: float, direction_px: float
+) -> tuple[Reason | None, BondSkeleton2D | None]:
+    """Check a skeleton graph is a legal bond and split it into B1..B4 (B5) and F, F' (Eq. 5).
+
+    Parameters
+    ----------
+    graph : the pruned skeleton graph of one object.
+    max_width_px : the maximum fibre width W in pixels (Table I: 50 µm).
+    direction_px : arc length along each branch at which its direction is measured (px).
+
+    Returns
+    -------
+    reason, bond : ``("end-points", None)`` unless there are four end points,
+        ``("branch-points", None)`` unless one or two branch points no further apart than W
+        (after merging as in the module docstring) hold the four branches; else
+        ``(None, BondSkeleton2D)``.
+    """
+    ends = graph.end_nodes
+    if len(ends) != 4:
+        return "end-points", None
+    junctions = graph.branch_nodes
+    if len(junctions) == 0:
+        return "branch-points", None
+    groups = _groups(graph.nodes_px[junctions], max_width_px)
+    if len(groups) != 1:
+        return "branch-points", None
+    crossing_nodes = {int(j) for j in junctions}
+    arms: list[tuple[int, np.ndarray]] = []  # (branch node, path from it to the free end)
+    for end in ends:
+        (e,) = np.flatnonzero((graph.edges == end).any(axis=1))
+        a, b = (int(x) for x in graph.edges[e])
+        path = graph.paths_px[e]
+        start = b if a == end else a
+        if start not in crossing_nodes:
+            return "branch-points", None
+        arms.append((start, path[::-1] if a == end else path))
+    internal = [
+        i for i, (a, b) in enumerate(graph.edges) if a in crossing_nodes and b in crossing_nodes
+    ]
+    n_edges_expected = len(crossing_nodes) - 1 + 4
+    is_tree = len(graph.edges) == n_edges_expected and len(internal) == len(crossing_nodes) - 1
+    if len(crossing_nodes) == 2 and not is_tree:
+        logger.info("two branch points joined by %d paths: merged into one", len(internal))
+    merged = len(crossing_nodes) > 2 or not is_tree
+    if merged:
+        mean = graph.nodes_px[junctions].mean(axis=0)
+        branch_points = mean[None, :]
+        crossing = mean
+    else:
+        branch_points = graph.nodes_px[junctions]
+        crossing = branch_points.mean(axis=0)
+    angles = np.array([_angle(path, crossing, direction_px) for _, path in arms])
+    order = np.argsort(angles, kind="stable")
+    arms = [arms[i] for i in order]
+    links = _Links(graph, internal)
+    fiber_f = _join(arms[0], arms[2], links)
+    fiber_g = _join(arms[1], arms[3], links)
+    branches = [path.copy() for _, path in arms]
+    if not merged and len(crossing_nodes) == 2:
+        first = arms[0][0]
+        second = next(n for n in crossing_nodes if n != first)
+        branches.append(links.path(first, second))
+        branch_points = graph.nodes_px[[first, second]]
+    bond = BondSkeleton2D(
+        fibers_px=(fiber_f, fiber_g),
+        branches_px=tuple(branches),
+        branch_points_px=np.asarray(branch_points, np.float64).copy(),
+        end_points_px=np.array([path[-1] for _, path in arms], np.float64),
+        crossing_px=np.asarray(crossing, np.float64).copy(),
+    )
+    return None, bond
+
+
+def _groups(points: np.ndarray, max_dist: float) -> list[list[int]]:
+    """Single-linkage groups of points closer than ``max_dist`` (inclusive)."""
+    n = len(points)
+    label = list(range(n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.linalg.norm(points[i] - points[j]) <= max_dist:
+                old, new = label[j], label[i]
+                label = [new if x == old else x for x in label]
+    out: dict[int, list[int]] = {}
+    for i, g in enumerate(label):
+        out.setdefault(g, []).append(i)
+    return list(out.values())
+
+
+def _angle(path: np.ndarray, centre: np.ndarray, direction_px: float) -> float:
+    """Clockwise-on-screen polar angle in [0, 2*pi) of the branch's direction point."""
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    total = path_length_px(path)
+    scale = total / arc[-1] if arc[-1] > 0 else 1.0
+    k = int(np.searchsorted(arc * scale, direction_px))
+    point = path[min(k, len(path) - 1)]
+    du, dv = point - centre
+    return float(np.arctan2(dv, du) % (2 * np.pi))
+
+
+class _Links:
+    """Shortest paths between branch points along the crossing's internal edges."""
+
+    def __init__(self, graph: SkeletonGraph, internal: list[int]) -> None:
+        self.graph = graph
+        self.adj: dict[int, list[tuple[int, int]]] = {}
+        for e in internal:
+            a, b = (int(x) for x in graph.edges[e])
+            if a != b:
+                self.adj.setdefault(a, []).append((b, e))
+                self.adj.setdefault(b, []).append((a, e))
+
+    def path(self, start: int, goal: int) -> np.ndarray:
+        """Pixels from ``start`` to ``goal`` (Dijkstra on path lengths), (K, 2)."""
+        if start == goal:
+            return self.graph.nodes_px[[start]].copy()
+        best = {start: 0.0}
+        back: dict[int, tuple[int, int]] = {}
+        heap = [(0.0, start)]
+        while heap:
+            d, node = heapq.heappop(heap)
+            if node == goal:
+                break
+            if d > best[node]:
+                continue
+            for nxt, e in self.adj.get(node, []):
+                nd = d + float(self.graph.lengths_px[e])
+                if nd < best.get(nxt, np.inf):
+                    best[nxt] = nd
+                    back[nxt] = (node, e)
+                    heapq.heappush(heap, (nd, nxt))
+        pieces: list[np.ndarray] = []
+        node = goal
+        while node != start:
+            prev, e = back[node]
+            p = self.graph.paths_px[e]
+            pieces.append(p if int(self.graph.edges[e, 1]) == node else p[::-1])
+            node = prev
+        return _concat(pieces[::-1])
+
+
+def _join(
+    arm_a: tuple[int, np.ndarray], arm_b: tuple[int, np.ndarray], links: _Links
+) -> np.ndarray:
+    """One fibre from arm A's free end through the crossing to arm B's free end."""
+    (node_a, path_a), (node_b, path_b) = arm_a, arm_b
+    middle = links.path(node_a, node_b) if node_a != node_b else path_a[:1]
+    return _concat([path_a[::-1], middle, path_b])
+
+
+def _concat(pieces: list[np.ndarray]) -> np.ndarray:
+    """Concatenate pixel paths, dropping a pixel repeated where one ends and the next starts."""
+    out: list[np.ndarray] = []
+    for p in pieces:
+        if out and len(p) and np.array_equal(out[-1][-1], p[0]):
+            p = p[1:]
+        if out and len(p):
+            # Entry and exit pixels of a branch-point cluster may differ: bridge the gap.
+            a, b = out[-1][-1], p[0]
+            n = int(np.max(np.abs(b - a)))
+            if n > 1:
+                out.append(np.round(a + (b - a) * (np.arange(1, n)[:, None] / n)))
+        if len(p):
+            out.append(p)
+    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 2))

@@ -1,0 +1,271 @@
+"""Iterative thresholding of Sec. III.A: the bond as the brightest image that is still one object.
+
+A pixel is foreground at threshold ``t`` when its grey value is ``>= t``. An object's "diameter"
+is the larger side of its bounding box (px): it is what the paper's "blobs which have smaller
+diameters than D pixels" needs, it is cheap, and it merges exactly under union-find (the box of
+a union is the box of the boxes).
+
+At the low threshold ``T`` every 8-connected blob with a diameter below ``D`` is trash and is
+removed; the single remaining object ``O_T`` is the mask. Then the threshold rises one grey
+level at a time, thresholding the masked image, until the image no longer holds exactly one
+object; the last one-object image is kept. Two counting rules (``variant``):
+
+``"paper"``
+    The paper's: small blobs are removed once, at ``T``; at every higher level every object
+    counts, however small.
+``"ignore-small"``
+    Fragments smaller than ``D`` are ignored at every level, so noise pixels breaking off a
+    ragged edge do not end the walk. A short fibre arm that breaks off below ``D`` would then
+    vanish and the bond would lose an end, so a fragment of diameter ``>= arm_px`` (a fibre
+    piece, not noise: a fibre width's worth) also counts. ``arm_px >= D`` gives the pure
+    variant.
+
+Because each level masks by the previous object, the walk goes down the component tree of the
+image inside ``O_T``: one flooding pass (`recon._flood.flood_counts`) gives the count at every
+level at once. `threshold_literal` is the loop as written (one labelling per level), the
+reference for `threshold_fast`. The count is not monotone in ``t`` (1, 2, 1 happens), so no
+bisection.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from recon._flood import flood_counts
+from recon.errors import ImageError, InputError
+from recon.reasons import Reason
+
+logger = logging.getLogger("fiberbond.preprocess")
+
+Variant = Literal["paper", "ignore-small"]
+VARIANTS: tuple[Variant, ...] = ("paper", "ignore-small")
+
+
+@dataclass(frozen=True)
+class ThresholdResult:
+    """The outcome of the iterative threshold on one image."""
+
+    reason: Reason | None  # None, "no-object", "several-objects" or "out-of-view"
+    threshold_dn: int  # level of `binary` (T when the image has no single object at T)
+    single_max_dn: int  # highest level of the one-object range starting at T
+    stable_levels: int  # grey levels T..single_max_dn the bond stays one object (0 if reason)
+    levels_walked: int  # labellings the literal loop does above T (the last one splits)
+    counts: np.ndarray  # (256,) int64 objects counted at each level; -1 where not computed
+    binary: np.ndarray  # (H, W) bool, the bond at `threshold_dn` (objects >= D if reason)
+
+
+def threshold_literal(
+    image_u8: np.ndarray,
+    *,
+    low_dn: int = 30,
+    diameter_px: int = 100,
+    variant: Variant = "paper",
+    arm_px: int = 20,
+    margin_dn: int = 0,
+) -> ThresholdResult:
+    """Run the iterative threshold as the paper describes it: one labelling per grey level.
+
+    Parameters
+    ----------
+    image_u8 : (H, W) uint8 image, fibres bright.
+    low_dn : the low threshold T (DN), Table I.
+    diameter_px : the maximum trash diameter D (px), Table I.
+    variant : counting rule at the levels above T (module docstring).
+    arm_px : in ``"ignore-small"``, fragments at least this large count as objects.
+    margin_dn : use the level this many DN below the highest one-object level (not below T).
+
+    Returns
+    -------
+    ThresholdResult
+    """
+    image = _check(image_u8, variant)
+    early, obj = _object_at_low(image, low_dn, diameter_px)
+    if early is not None:
+        return early
+    arm = min(arm_px, diameter_px)
+    counts = np.full(256, -1, np.int64)
+    counts[low_dn] = 1
+    last = obj
+    level = low_dn + 1
+    while level <= 255:
+        binary = (image >= level) & obj
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(
+            binary.view(np.uint8), connectivity=8
+        )
+        diam = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+        count = _count(variant, n - 1, int(np.sum(diam >= diameter_px)), int(np.sum(diam >= arm)))
+        counts[level] = count
+        if count != 1:
+            break
+        if variant == "paper":
+            last = binary
+        else:
+            last = labels == 1 + int(np.argmax(diam))
+        level += 1
+    single_max = level - 1
+    use = max(low_dn, single_max - margin_dn)
+    if use != single_max:
+        last = _object_at(image, obj, use, variant, diameter_px)
+    return ThresholdResult(
+        reason=None,
+        threshold_dn=use,
+        single_max_dn=single_max,
+        stable_levels=single_max - low_dn + 1,
+        levels_walked=min(level, 255) - low_dn,
+        counts=counts,
+        binary=last,
+    )
+
+
+def threshold_fast(
+    image_u8: np.ndarray,
+    *,
+    low_dn: int = 30,
+    diameter_px: int = 100,
+    variant: Variant = "paper",
+    arm_px: int = 20,
+    margin_dn: int = 0,
+) -> ThresholdResult:
+    """Give `threshold_literal`'s result from one flooding pass over the object at T.
+
+    The counts of every level come from `recon._flood.flood_counts` on the bounding box of
+    ``O_T``; one labelling at the chosen level then gives the binary image. Parameters and
+    result as `threshold_literal` (``counts`` is filled for every level from T up).
+    """
+    image = _check(image_u8, variant)
+    early, obj = _object_at_low(image, low_dn, diameter_px)
+    if early is not None:
+        return early
+    arm = min(arm_px, diameter_px)
+    rows = np.flatnonzero(obj.any(axis=1))
+    cols = np.flatnonzero(obj.any(axis=0))
+    box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    n_all, n_d, n_arm = flood_counts(
+        np.ascontiguousarray(image[box]), np.ascontiguousarray(obj[box]), low_dn, diameter_px, arm
+    )
+    if variant == "paper":
+        counts = n_all
+    else:
+        counts = np.where(n_d >= 1, n_arm, 0)
+    counts[:low_dn] = -1
+    above = np.flatnonzero(counts[low_dn + 1 :] != 1)
+    stop = low_dn + 1 + int(above[0]) if above.size else 256
+    single_max = stop - 1
+    use = max(low_dn, single_max - margin_dn)
+    binary = np.zeros_like(obj)
+    binary[box] = _object_at(image[box], obj[box], use, variant, diameter_px)
+    return ThresholdResult(
+        reason=None,
+        threshold_dn=use,
+        single_max_dn=single_max,
+        stable_levels=single_max - low_dn + 1,
+        levels_walked=min(stop, 255) - low_dn,
+        counts=counts,
+        binary=binary,
+    )
+
+
+def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_radius_px: int) -> np.ndarray:
+    """Fill small holes and smooth the ragged one-object mask before thinning.
+
+    Holes (4-connected background regions enclosed by the object) of at most ``hole_area_px``
+    pixels are filled; then a closing and an opening with a disc of ``smooth_radius_px`` smooth
+    the outline. The opening is dropped when it would split the object (at the highest
+    one-object level the bond has a thin neck by construction).
+
+    Parameters
+    ----------
+    binary : (H, W) bool, one 8-connected object.
+    hole_area_px : largest hole to fill (px).
+    smooth_radius_px : radius of the smoothing disc (px); 0 skips smoothing.
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    if not binary.any():
+        return binary.copy()
+    pad = smooth_radius_px + 2
+    rows = np.flatnonzero(binary.any(axis=1))
+    cols = np.flatnonzero(binary.any(axis=0))
+    r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, binary.shape[0])
+    c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, binary.shape[1])
+    crop = np.zeros((r1 - r0 + 2, c1 - c0 + 2), np.uint8)
+    crop[1:-1, 1:-1] = binary[r0:r1, c0:c1]
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(1 - crop, connectivity=4)
+    outside = labels[0, 0]
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] <= hole_area_px)
+    small = small[small != outside]
+    if small.size:
+        crop[np.isin(labels, small)] = 1
+    if smooth_radius_px > 0:
+        k = 2 * smooth_radius_px + 1
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        closed = cv2.morphologyEx(crop, cv2.MORPH_CLOSE, disc)
+        opened = cv2.morphologyEx(closed, cv2.MORPH_OPEN, disc)
+        n_open = cv2.connectedComponents(opened, connectivity=8)[0] - 1
+        crop = opened if n_open == 1 else closed
+    out = np.zeros_like(binary)
+    out[r0:r1, c0:c1] = crop[1:-1, 1:-1].astype(bool)
+    return out
+
+
+def _check(image_u8: np.ndarray, variant: str) -> np.ndarray:
+    if not isinstance(image_u8, np.ndarray) or image_u8.ndim != 2 or image_u8.dtype != np.uint8:
+        got = getattr(image_u8, "dtype", type(image_u8).__name__)
+        shape = getattr(image_u8, "shape", "?")
+        raise ImageError(None, f"expected a 2D uint8 image, got {got} of shape {shape}")
+    if variant not in VARIANTS:
+        raise InputError(None, f"expected one of {VARIANTS}, got {variant!r}", key="variant")
+    return image_u8
+
+
+def _object_at_low(
+    image: np.ndarray, low_dn: int, diameter_px: int
+) -> tuple[ThresholdResult | None, np.ndarray]:
+    """Label ``image >= T``, drop trash below ``D``; return a failed result or the object."""
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(
+        (image >= low_dn).view(np.uint8), connectivity=8
+    )
+    diam = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+    big = 1 + np.flatnonzero(diam >= diameter_px)
+    keep = np.isin(labels, big) if big.size != 1 else labels == big[0]
+    reason: Reason | None = None
+    if big.size == 0:
+        reason = "no-object"
+    elif big.size > 1:
+        reason = "several-objects"
+    else:
+        x, y, w, h = stats[big[0], :4]
+        if x == 0 or y == 0 or x + w == image.shape[1] or y + h == image.shape[0]:
+            reason = "out-of-view"
+    if reason is None:
+        return None, keep
+    logger.info("iterative threshold stops at T=%d: %s", low_dn, reason)
+    counts = np.full(256, -1, np.int64)
+    counts[low_dn] = big.size
+    early = ThresholdResult(reason, low_dn, low_dn, 0, 0, counts, keep)
+    return early, keep
+
+
+def _count(variant: Variant, n_all: int, n_d: int, n_arm: int) -> int:
+    if variant == "paper":
+        return n_all
+    return n_arm if n_d >= 1 else 0
+
+
+def _object_at(
+    image: np.ndarray, obj: np.ndarray, level: int, variant: Variant, diameter_px: int
+) -> np.ndarray:
+    """The bond at ``level`` inside ``obj``: all of it, or its one piece ``>= D``."""
+    binary = (image >= level) & obj
+    if variant == "paper":
+        return binary
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(binary.view(np.uint8), connectivity=8)
+    diam = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+    return labels == 1 + int(np.argmax(diam))

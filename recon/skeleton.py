@@ -1,0 +1,304 @@
+"""One-pixel skeletons and their graph view: end points, branch points, pruned spurs (III.A).
+
+The paper thins with "the thinning method described in [17]" and prunes with "the pruning
+method presented in [18]"; our copy of the paper lacks its reference list, so we stand in
+for them with what is standard and checked here:
+
+- [17], thinning: Zhang-Suen parallel thinning (`skimage.morphology.skeletonize`, the
+  default; Lee's 3D-capable method as an option). It is the classic one-pixel-wide,
+  8-connected, topology-preserving thinning of the period, and the fastest available here
+  (~90 ms a full frame, much less on the bond's bounding box).
+- [18], pruning: iterative spur removal on the skeleton graph. A spur is an edge from an end
+  point to a branch point shorter than ``spur_px``; each round removes the shortest spur at
+  every branch point, dissolves branch points left with two edges (rejoining the paths), and
+  repeats until nothing changes. Removing only the shortest spur per branch point keeps the
+  longer prong of the fork a thinning leaves at a blunt fibre end, so true fibre ends survive.
+
+End and branch points come from one 3x3 neighbour count (what the hit-and-miss kernels of the
+paper find): end points have one skeleton neighbour, branch points three or more. Adjacent
+branch pixels form one cluster (one node). Edge lengths are measured on the path smoothed with
+a Gaussian of ``sigma = 2 px`` (ends held by point reflection), which removes the staircase
+inflation of 8-connected paths (a digital line at 22.5 degrees counts 8 % long pixel by pixel).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
+
+import cv2
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from skimage.morphology import skeletonize
+
+logger = logging.getLogger("fiberbond.skeleton")
+
+Thinning = Literal["zhang", "lee"]
+_NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], np.uint8)
+_STEPS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
+LENGTH_SIGMA_PX = 2.0
+
+
+@dataclass(frozen=True)
+class SkeletonGraph:
+    """A skeleton as a graph: nodes are end points and branch-point clusters, edges pixel paths.
+
+    Pixels are ``[u, v]`` (column, row) pixel centres as float64. Path ``i`` runs from the
+    pixel of node ``edges[i, 0]`` where it leaves to the pixel of node ``edges[i, 1]`` where it
+    arrives, both included (a branch-point cluster may hold a few pixels; ``nodes_px`` names
+    one of them).
+    """
+
+    nodes_px: np.ndarray  # (N, 2) float64 [u, v], one pixel per node (nearest its centroid)
+    edges: np.ndarray  # (E, 2) int64 node indices
+    paths_px: tuple[np.ndarray, ...]  # E arrays, each (K, 2) float64 [u, v]
+    lengths_px: np.ndarray  # (E,) float64, smoothed path lengths
+
+    @cached_property
+    def degrees(self) -> np.ndarray:
+        """(N,) int64 number of edge ends at each node (a loop counts twice)."""
+        return np.bincount(self.edges.ravel(), minlength=len(self.nodes_px)).astype(np.int64)
+
+    @cached_property
+    def end_nodes(self) -> np.ndarray:
+        """(n_end,) int64 indices of the nodes with one edge: the end points."""
+        return np.flatnonzero(self.degrees == 1)
+
+    @cached_property
+    def branch_nodes(self) -> np.ndarray:
+        """(n_branch,) int64 indices of the nodes with three or more edges: the branch points."""
+        return np.flatnonzero(self.degrees >= 3)
+
+    def to_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """Rasterise the graph's pixels into a (H, W) bool skeleton image of ``shape``."""
+        mask = np.zeros(shape, bool)
+        for path in (*self.paths_px, self.nodes_px):
+            ij = np.round(path).astype(np.int64)
+            mask[ij[:, 1], ij[:, 0]] = True
+        return mask
+
+
+def thin(mask: np.ndarray, *, method: Thinning = "zhang") -> np.ndarray:
+    """Thin a (H, W) bool mask to a one-pixel-wide 8-connected skeleton (the paper's [17])."""
+    out = np.zeros_like(mask, dtype=bool)
+    if not mask.any():
+        return out
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, mask.shape[0])
+    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, mask.shape[1])
+    out[r0:r1, c0:c1] = skeletonize(mask[r0:r1, c0:c1].astype(bool), method=method)
+    return out
+
+
+def neighbour_counts(skeleton: np.ndarray) -> np.ndarray:
+    """Return the (H, W) uint8 number of 8-neighbours on the skeleton (0 off the skeleton)."""
+    nb = cv2.filter2D(
+        skeleton.view(np.uint8) if skeleton.dtype == bool else skeleton.astype(np.uint8),
+        -1,
+        _NEIGHBOURS,
+        borderType=cv2.BORDER_CONSTANT,
+    )
+    return nb * skeleton.astype(np.uint8)
+
+
+def skeleton_graph(skeleton: np.ndarray, *, spur_px: float) -> SkeletonGraph:
+    """Build the pruned graph of a (H, W) bool one-pixel skeleton (the paper's [18]).
+
+    Parameters
+    ----------
+    skeleton : (H, W) bool, one pixel wide.
+    spur_px : edges from an end point to a branch point shorter than this are spurs.
+
+    Returns
+    -------
+    SkeletonGraph
+    """
+    work = _Graph.from_skeleton(skeleton)
+    work.prune(spur_px)
+    return work.freeze()
+
+
+def path_length_px(path_px: np.ndarray, *, sigma_px: float = LENGTH_SIGMA_PX) -> float:
+    """Length of a pixel path (K, 2) smoothed by a Gaussian, without staircase inflation."""
+    path = np.asarray(path_px, np.float64)
+    if len(path) < 3:
+        return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    k = min(len(path) - 1, int(np.ceil(3 * sigma_px)))
+    # Point reflection about each end keeps straight paths straight up to their end pixels.
+    before = 2 * path[0] - path[k:0:-1]
+    after = 2 * path[-1] - path[-2 : -k - 2 : -1]
+    padded = np.concatenate([before, path, after])
+    smooth = gaussian_filter1d(padded, sigma_px, axis=0, mode="nearest")[k : k + len(path)]
+    return float(np.sum(np.linalg.norm(np.diff(smooth, axis=0), axis=1)))
+
+
+def _bridge(a: tuple[int, int], b: tuple[int, int]) -> list[tuple[int, int]]:
+    """Pixels strictly between two pixels of one branch-point cluster, 8-connected."""
+    n = max(abs(b[0] - a[0]), abs(b[1] - a[1]))
+    return [
+        (round(a[0] + (b[0] - a[0]) * k / n), round(a[1] + (b[1] - a[1]) * k / n))
+        for k in range(1, n)
+    ]
+
+
+class _Graph:
+    """Mutable graph used while pruning; `freeze` gives the `SkeletonGraph`."""
+
+    def __init__(self) -> None:
+        self.node_rc: dict[int, tuple[int, int]] = {}
+        self.edge_ends: dict[int, tuple[int, int]] = {}
+        self.edge_path: dict[int, list[tuple[int, int]]] = {}
+        self.edge_len: dict[int, float] = {}
+        self.adj: dict[int, set[int]] = {}
+        self._next_edge = 0
+
+    @classmethod
+    def from_skeleton(cls, skeleton: np.ndarray) -> _Graph:
+        graph = cls()
+        skel = np.pad(skeleton.astype(bool), 1)
+        nb = neighbour_counts(skel)
+        is_node = skel & (nb != 2)
+        junction = (skel & (nb >= 3)).view(np.uint8)
+        n_clusters, cluster = cv2.connectedComponents(junction, connectivity=8)
+        node_of = np.full(skel.shape, -1, np.int64)
+        node_of[junction.astype(bool)] = cluster[junction.astype(bool)] - 1
+        singles = np.argwhere(skel & (nb <= 1))
+        node_of[singles[:, 0], singles[:, 1]] = (n_clusters - 1) + np.arange(len(singles))
+        for rc in np.argwhere(is_node):
+            graph.adj.setdefault(int(node_of[rc[0], rc[1]]), set())
+        # A node's pixel: the member nearest the cluster's centroid (no sub-pixel positions).
+        members: dict[int, list[tuple[int, int]]] = {}
+        for r, c in np.argwhere(is_node):
+            members.setdefault(int(node_of[r, c]), []).append((int(r), int(c)))
+        for node, pixels in members.items():
+            arr = np.array(pixels, np.float64)
+            best = int(np.argmin(np.sum((arr - arr.mean(axis=0)) ** 2, axis=1)))
+            graph.node_rc[node] = pixels[best]
+        visited = np.zeros(skel.shape, bool)
+        seen_pairs: set[tuple[int, int, int, int]] = set()
+        for r, c in np.argwhere(is_node):
+            r, c = int(r), int(c)
+            a = int(node_of[r, c])
+            for dr, dc in _STEPS:
+                rr, cc = r + dr, c + dc
+                if not skel[rr, cc]:
+                    continue
+                if is_node[rr, cc]:
+                    b = int(node_of[rr, cc])
+                    key = (min(r, rr), min(c, cc), max(r, rr), max(c, cc))
+                    if b != a and key not in seen_pairs:
+                        seen_pairs.add(key)
+                        graph.add_edge(a, b, [(r, c), (rr, cc)])
+                    continue
+                if visited[rr, cc]:
+                    continue
+                path = [(r, c), (rr, cc)]
+                visited[rr, cc] = True
+                prev, cur = (r, c), (rr, cc)
+                while True:
+                    nxt = None
+                    for sr, sc in _STEPS:
+                        cand = (cur[0] + sr, cur[1] + sc)
+                        if cand != prev and skel[cand]:
+                            nxt = cand
+                            break
+                    if nxt is None:
+                        break
+                    path.append(nxt)
+                    if is_node[nxt]:
+                        graph.add_edge(a, int(node_of[nxt]), path)
+                        break
+                    visited[nxt] = True
+                    prev, cur = cur, nxt
+        loose = int(np.sum(skel & ~is_node & ~visited))
+        if loose:
+            logger.debug("%d skeleton pixels on closed loops without nodes are left out", loose)
+        # Back to unpadded coordinates.
+        graph.node_rc = {k: (r - 1, c - 1) for k, (r, c) in graph.node_rc.items()}
+        graph.edge_path = {k: [(r - 1, c - 1) for r, c in p] for k, p in graph.edge_path.items()}
+        return graph
+
+    def add_edge(self, a: int, b: int, path: list[tuple[int, int]]) -> int:
+        e = self._next_edge
+        self._next_edge += 1
+        self.edge_ends[e] = (a, b)
+        self.edge_path[e] = path
+        self.edge_len[e] = path_length_px(np.array(path, np.float64))
+        self.adj[a].add(e)
+        self.adj[b].add(e)
+        return e
+
+    def remove_edge(self, e: int) -> None:
+        a, b = self.edge_ends.pop(e)
+        del self.edge_path[e], self.edge_len[e]
+        self.adj[a].discard(e)
+        self.adj[b].discard(e)
+
+    def degree(self, node: int) -> int:
+        return sum(2 if self.edge_ends[e][0] == self.edge_ends[e][1] else 1 for e in self.adj[node])
+
+    def other(self, e: int, node: int) -> int:
+        a, b = self.edge_ends[e]
+        return b if a == node else a
+
+    def dissolve(self, node: int) -> bool:
+        """Join the two edges of a degree-2 node into one; False if it is a bare loop."""
+        e1, e2 = sorted(self.adj[node])
+        p1 = self.edge_path[e1] if self.edge_ends[e1][1] == node else self.edge_path[e1][::-1]
+        p2 = self.edge_path[e2] if self.edge_ends[e2][0] == node else self.edge_path[e2][::-1]
+        a, b = self.other(e1, node), self.other(e2, node)
+        self.remove_edge(e1)
+        self.remove_edge(e2)
+        self.add_edge(a, b, p1 + _bridge(p1[-1], p2[0]) + (p2[1:] if p2[0] == p1[-1] else p2))
+        del self.adj[node], self.node_rc[node]
+        return True
+
+    def prune(self, spur_px: float) -> None:
+        changed = True
+        while changed:
+            changed = False
+            for e in [e for e, (a, b) in self.edge_ends.items() if a == b]:
+                if self.edge_len[e] < spur_px:
+                    self.remove_edge(e)
+                    changed = True
+            changed |= self._dissolve_all()
+            for node in [n for n in self.adj if self.degree(n) >= 3]:
+                spurs = [
+                    e
+                    for e in self.adj[node]
+                    if self.edge_len[e] < spur_px
+                    and self.other(e, node) != node
+                    and self.degree(self.other(e, node)) == 1
+                ]
+                if spurs and self.degree(node) >= 3:
+                    e = min(spurs, key=lambda k: (self.edge_len[k], k))
+                    tip = self.other(e, node)
+                    self.remove_edge(e)
+                    del self.adj[tip], self.node_rc[tip]
+                    changed = True
+            changed |= self._dissolve_all()
+        for node in [n for n in self.adj if not self.adj[n]]:
+            if len(self.adj) > 1:
+                del self.adj[node], self.node_rc[node]
+
+    def _dissolve_all(self) -> bool:
+        done = False
+        for node in list(self.adj):
+            if node in self.adj and len(self.adj[node]) == 2 and self.degree(node) == 2:
+                done |= self.dissolve(node)
+        return done
+
+    def freeze(self) -> SkeletonGraph:
+        order = sorted(self.node_rc)
+        index = {n: i for i, n in enumerate(order)}
+        nodes = np.array([self.node_rc[n][::-1] for n in order], np.float64).reshape(-1, 2)
+        keys = sorted(self.edge_ends)
+        edges = np.array(
+            [[index[self.edge_ends[e][0]], index[self.edge_ends[e][1]]] for e in keys], np.int64
+        ).reshape(-1, 2)
+        paths = tuple(np.array(self.edge_path[e], np.float64)[:, ::-1].copy() for e in keys)
+        lengths = np.array([self.edge_len[e] for e in keys], np.float64)
+        return SkeletonGraph(nodes_px=nodes, edges=edges, paths_px=paths, lengths_px=lengths)
