@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
 from recon.config import config_from_mapping
 from recon.errors import FormatError, ImageError, InputError
-from tests.recon._images import FULL_PIXEL_UM, make_case
+from tests.recon._images import FULL_PIXEL_UM, BondImage, make_case
 
 EXPECTED = {
     "cross": None,
@@ -18,7 +18,7 @@ EXPECTED = {
 }
 
 
-def _analyse(case: str, seed: int, **overrides) -> tuple[ImageAnalysis, object]:
+def _analyse(case: str, seed: int, **overrides) -> tuple[ImageAnalysis, BondImage]:
     drawn = make_case(case, np.random.default_rng(seed), scale=0.5)
     config = PreprocessConfig(**overrides)
     return analyse_image(drawn.image, config, pixel_size_um=drawn.pixel_size_um), drawn
@@ -37,7 +37,7 @@ def test_legal_bond_fibres_follow_the_drawn_strokes():
     analysis, drawn = _analyse("cross", 3)
     bond = analysis.bond
     assert bond is not None and analysis.graph is not None
-    trees = [cKDTree(s) for s in drawn.strokes_px]
+    trees = [KDTree(s) for s in drawn.strokes_px]
     # F and F' are each one stroke: every pixel within a couple of px of the same stroke.
     assigned = set()
     for fibre in bond.fibers_px:
