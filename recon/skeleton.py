@@ -116,9 +116,14 @@ def skeleton_graph(skeleton: np.ndarray, *, spur_px: float) -> SkeletonGraph:
     -------
     SkeletonGraph
     """
-    work = _Graph.from_skeleton(skeleton)
+    if not skeleton.any():
+        return _Graph().freeze()
+    rows = np.flatnonzero(skeleton.any(axis=1))
+    cols = np.flatnonzero(skeleton.any(axis=0))
+    crop = skeleton[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    work = _Graph.from_skeleton(crop)
     work.prune(spur_px)
-    return work.freeze()
+    return work.freeze(offset_uv=(float(cols[0]), float(rows[0])))
 
 
 def path_length_px(path_px: np.ndarray, *, sigma_px: float = LENGTH_SIGMA_PX) -> float:
@@ -160,60 +165,59 @@ class _Graph:
         graph = cls()
         skel = np.pad(skeleton.astype(bool), 1)
         nb = neighbour_counts(skel)
-        is_node = skel & (nb != 2)
-        junction = (skel & (nb >= 3)).view(np.uint8)
+        coords = np.argwhere(skel)
+        counts = nb[coords[:, 0], coords[:, 1]]
+        junction = (nb >= 3).view(np.uint8)
         n_clusters, cluster = cv2.connectedComponents(junction, connectivity=8)
-        node_of = np.full(skel.shape, -1, np.int64)
-        node_of[junction.astype(bool)] = cluster[junction.astype(bool)] - 1
-        singles = np.argwhere(skel & (nb <= 1))
-        node_of[singles[:, 0], singles[:, 1]] = (n_clusters - 1) + np.arange(len(singles))
-        for rc in np.argwhere(is_node):
-            graph.adj.setdefault(int(node_of[rc[0], rc[1]]), set())
+        node_at: dict[tuple[int, int], int] = {}
+        for r, c in coords[counts >= 3]:
+            node_at[(int(r), int(c))] = int(cluster[r, c]) - 1
+        for k, (r, c) in enumerate(coords[counts <= 1]):
+            node_at[(int(r), int(c))] = n_clusters - 1 + k
+        on_skeleton = {(int(r), int(c)) for r, c in coords}
         # A node's pixel: the member nearest the cluster's centroid (no sub-pixel positions).
         members: dict[int, list[tuple[int, int]]] = {}
-        for r, c in np.argwhere(is_node):
-            members.setdefault(int(node_of[r, c]), []).append((int(r), int(c)))
+        for rc, node in node_at.items():
+            members.setdefault(node, []).append(rc)
         for node, pixels in members.items():
             arr = np.array(pixels, np.float64)
             best = int(np.argmin(np.sum((arr - arr.mean(axis=0)) ** 2, axis=1)))
             graph.node_rc[node] = pixels[best]
-        visited = np.zeros(skel.shape, bool)
-        seen_pairs: set[tuple[int, int, int, int]] = set()
-        for r, c in np.argwhere(is_node):
-            r, c = int(r), int(c)
-            a = int(node_of[r, c])
+            graph.adj[node] = set()
+        visited: set[tuple[int, int]] = set()
+        seen_pairs: set[frozenset[tuple[int, int]]] = set()
+        for (r, c), a in node_at.items():
             for dr, dc in _STEPS:
-                rr, cc = r + dr, c + dc
-                if not skel[rr, cc]:
+                q = (r + dr, c + dc)
+                if q not in on_skeleton:
                     continue
-                if is_node[rr, cc]:
-                    b = int(node_of[rr, cc])
-                    key = (min(r, rr), min(c, cc), max(r, rr), max(c, cc))
-                    if b != a and key not in seen_pairs:
-                        seen_pairs.add(key)
-                        graph.add_edge(a, b, [(r, c), (rr, cc)])
+                if q in node_at:
+                    pair = frozenset(((r, c), q))
+                    if node_at[q] != a and pair not in seen_pairs:
+                        seen_pairs.add(pair)
+                        graph.add_edge(a, node_at[q], [(r, c), q])
                     continue
-                if visited[rr, cc]:
+                if q in visited:
                     continue
-                path = [(r, c), (rr, cc)]
-                visited[rr, cc] = True
-                prev, cur = (r, c), (rr, cc)
+                path = [(r, c), q]
+                visited.add(q)
+                prev, cur = (r, c), q
                 while True:
                     nxt = None
                     for sr, sc in _STEPS:
                         cand = (cur[0] + sr, cur[1] + sc)
-                        if cand != prev and skel[cand]:
+                        if cand != prev and cand in on_skeleton:
                             nxt = cand
                             break
                     if nxt is None:
                         break
                     path.append(nxt)
-                    if is_node[nxt]:
-                        graph.add_edge(a, int(node_of[nxt]), path)
+                    if nxt in node_at:
+                        graph.add_edge(a, node_at[nxt], path)
                         break
-                    visited[nxt] = True
+                    visited.add(nxt)
                     prev, cur = cur, nxt
-        loose = int(np.sum(skel & ~is_node & ~visited))
+        loose = len(on_skeleton) - len(node_at) - len(visited)
         if loose:
             logger.debug("%d skeleton pixels on closed loops without nodes are left out", loose)
         # Back to unpadded coordinates.
@@ -291,7 +295,8 @@ class _Graph:
                 done |= self.dissolve(node)
         return done
 
-    def freeze(self) -> SkeletonGraph:
+    def freeze(self, offset_uv: tuple[float, float] = (0.0, 0.0)) -> SkeletonGraph:
+        shift = np.array(offset_uv, np.float64)
         order = sorted(self.node_rc)
         index = {n: i for i, n in enumerate(order)}
         nodes = np.array([self.node_rc[n][::-1] for n in order], np.float64).reshape(-1, 2)
@@ -299,6 +304,8 @@ class _Graph:
         edges = np.array(
             [[index[self.edge_ends[e][0]], index[self.edge_ends[e][1]]] for e in keys], np.int64
         ).reshape(-1, 2)
-        paths = tuple(np.array(self.edge_path[e], np.float64)[:, ::-1].copy() for e in keys)
+        paths = tuple(np.array(self.edge_path[e], np.float64)[:, ::-1] + shift for e in keys)
         lengths = np.array([self.edge_len[e] for e in keys], np.float64)
-        return SkeletonGraph(nodes_px=nodes, edges=edges, paths_px=paths, lengths_px=lengths)
+        return SkeletonGraph(
+            nodes_px=nodes + shift, edges=edges, paths_px=paths, lengths_px=lengths
+        )
