@@ -44,8 +44,8 @@ class PreprocessConfig:
     """Threshold implementation: one flooding pass, or one labelling per level (reference)."""
     hole_area_um2: float = 2500.0
     """Largest hole in the mask to fill (µm²); W² = 2500: smaller gaps cannot part two fibres."""
-    smooth_radius_um: float = 5.0
-    """Radius of the closing/opening disc that smooths the mask before thinning (µm)."""
+    smooth_sigma_um: float = 5.0
+    """Gaussian sigma of the majority smoothing of the mask before thinning (µm)."""
     thinning: Thinning = "zhang"
     """Thinning method standing for the paper's [17]: "zhang" (Zhang-Suen) or "lee"."""
     spur_um: float = 40.0
@@ -123,7 +123,7 @@ def analyse_image(
     binary = clean_mask(
         result.binary,
         hole_area_px=round(config.hole_area_um2 / pixel_size_um**2),
-        smooth_radius_px=round(config.smooth_radius_um / pixel_size_um),
+        smooth_sigma_px=config.smooth_sigma_um / pixel_size_um,
     )
     t2 = time.perf_counter()
     times["clean"] = t2 - t1

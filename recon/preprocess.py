@@ -170,19 +170,21 @@ def threshold_fast(
     )
 
 
-def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_radius_px: int) -> np.ndarray:
+def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_sigma_px: float) -> np.ndarray:
     """Fill small holes and smooth the ragged one-object mask before thinning.
 
     Holes (4-connected background regions enclosed by the object) of at most ``hole_area_px``
-    pixels are filled; then a closing and an opening with a disc of ``smooth_radius_px`` smooth
-    the outline. The opening is dropped when it would split the object (at the highest
+    pixels are filled. The outline is then smoothed by blurring the mask with a Gaussian of
+    ``smooth_sigma_px`` and keeping where it is at least one half (a local majority vote: it
+    removes the one-pixel bumps and notches a noisy threshold leaves, which thinning would turn
+    into spurs). The smoothing is dropped when it would split the object (at the highest
     one-object level the bond has a thin neck by construction).
 
     Parameters
     ----------
     binary : (H, W) bool, one 8-connected object.
     hole_area_px : largest hole to fill (px).
-    smooth_radius_px : radius of the smoothing disc (px); 0 skips smoothing.
+    smooth_sigma_px : Gaussian sigma of the smoothing (px); 0 skips smoothing.
 
     Returns
     -------
@@ -190,7 +192,7 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_radius_px: int) 
     """
     if not binary.any():
         return binary.copy()
-    pad = smooth_radius_px + 2
+    pad = int(np.ceil(3 * smooth_sigma_px)) + 2
     rows = np.flatnonzero(binary.any(axis=1))
     cols = np.flatnonzero(binary.any(axis=0))
     r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, binary.shape[0])
@@ -203,13 +205,11 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_radius_px: int) 
     small = small[small != outside]
     if small.size:
         crop[np.isin(labels, small)] = 1
-    if smooth_radius_px > 0:
-        k = 2 * smooth_radius_px + 1
-        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-        closed = cv2.morphologyEx(crop, cv2.MORPH_CLOSE, disc)
-        opened = cv2.morphologyEx(closed, cv2.MORPH_OPEN, disc)
-        n_open = cv2.connectedComponents(opened, connectivity=8)[0] - 1
-        crop = opened if n_open == 1 else closed
+    if smooth_sigma_px > 0:
+        blurred = cv2.GaussianBlur(crop.astype(np.float32), (0, 0), smooth_sigma_px)
+        smooth = (blurred >= 0.5).view(np.uint8)
+        if cv2.connectedComponents(smooth, connectivity=8)[0] == 2:
+            crop = smooth
     out = np.zeros_like(binary)
     out[r0:r1, c0:c1] = crop[1:-1, 1:-1].astype(bool)
     return out
