@@ -60,13 +60,13 @@ def test_arm_guard_stops_before_a_short_arm_breaks_off():
     plain = threshold_fast(image, low_dn=30, diameter_px=30, variant="ignore-small", arm_px=30)
     guarded = threshold_fast(image, low_dn=30, diameter_px=30, variant="ignore-small", arm_px=8)
     paper = threshold_fast(image, low_dn=30, diameter_px=30, variant="paper")
-    # Without the guard the walk runs past 60 and the arm and its tip are lost.
+    # Without the guard the walk runs past 60 and the arm is lost.
     assert plain.threshold_dn == 150 and not plain.binary[40, 31]
     # With it (and in the paper's rule) the walk stops where the arm would break off.
     assert guarded.threshold_dn == 60 and guarded.binary[40, 31]
     assert paper.threshold_dn == 60
-    for got, variant, arm in ((plain, "ignore-small", 30), (guarded, "ignore-small", 8)):
-        lit = threshold_literal(image, low_dn=30, diameter_px=30, variant=variant, arm_px=arm)
+    for got, arm in ((plain, 30), (guarded, 8)):
+        lit = threshold_literal(image, diameter_px=30, variant="ignore-small", arm_px=arm)
         assert lit.threshold_dn == got.threshold_dn
 
 
