@@ -46,9 +46,9 @@ class SkeletonGraph:
     """A skeleton as a graph: nodes are end points and branch-point clusters, edges pixel paths.
 
     Pixels are ``[u, v]`` (column, row) pixel centres as float64. Path ``i`` runs from the
-    pixel of node ``edges[i, 0]`` where it leaves to the pixel of node ``edges[i, 1]`` where it
-    arrives, both included (a branch-point cluster may hold a few pixels; ``nodes_px`` names
-    one of them).
+    pixel of node ``edges[i, 0]`` to the pixel of node ``edges[i, 1]``, both included; a
+    branch-point cluster of several pixels is represented by the one nearest its centroid, and
+    paths reach it across the cluster.
     """
 
     nodes_px: np.ndarray  # (N, 2) float64 [u, v], one pixel per node (nearest its centroid)
@@ -140,6 +140,63 @@ def path_length_px(path_px: np.ndarray, *, sigma_px: float = LENGTH_SIGMA_PX) ->
     return float(np.sum(np.linalg.norm(np.diff(smooth, axis=0), axis=1)))
 
 
+_RING = ((-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1))
+
+
+def _simple_table() -> np.ndarray:
+    """(256,) bool: is the centre of this 8-neighbour pattern a simple, non-end point?
+
+    Simple: its neighbours form one 8-connected component and the background among them one
+    4-connected component touching it (removing it changes no connectivity and opens or closes
+    no hole).
+    """
+    table = np.zeros(256, bool)
+    for code in range(256):
+        on = [k for k in range(8) if code >> k & 1]
+        off = [k for k in range(8) if not code >> k & 1]
+        fg = _components(on, lambda a, b: max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1)
+        four = [k for k in off if 0 in _RING[k]]
+        bg = _components(off, lambda a, b: abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1)
+        touching = {bg[k] for k in four}
+        table[code] = len(on) >= 2 and len(set(fg.values())) == 1 and len(touching) == 1
+    return table
+
+
+def _components(members, adjacent) -> dict[int, int]:
+    label = {k: k for k in members}
+    for a in members:
+        for b in members:
+            if a < b and adjacent(_RING[a], _RING[b]):
+                old, new = label[b], label[a]
+                label = {k: (new if v == old else v) for k, v in label.items()}
+    return label
+
+
+_SIMPLE = _simple_table()
+
+
+def _drop_redundant(skel: np.ndarray) -> None:
+    """Delete, in place, simple pixels among those with three or more skeleton neighbours.
+
+    They are the 4-connected corners (staircase steps) thinning leaves and the extra pixels of
+    a thick branch point; each would read as a spurious branch point. Ends are never touched.
+    """
+    candidates = [(int(r), int(c)) for r, c in np.argwhere(neighbour_counts(skel) >= 3)]
+    changed = True
+    while changed:
+        changed = False
+        for r, c in candidates:
+            if not skel[r, c]:
+                continue
+            code = 0
+            for k, (dr, dc) in enumerate(_RING):
+                if skel[r + dr, c + dc]:
+                    code |= 1 << k
+            if _SIMPLE[code]:
+                skel[r, c] = False
+                changed = True
+
+
 def _bridge(a: tuple[int, int], b: tuple[int, int]) -> list[tuple[int, int]]:
     """Pixels strictly between two pixels of one branch-point cluster, 8-connected."""
     n = max(abs(b[0] - a[0]), abs(b[1] - a[1]))
@@ -164,6 +221,7 @@ class _Graph:
     def from_skeleton(cls, skeleton: np.ndarray) -> _Graph:
         graph = cls()
         skel = np.pad(skeleton.astype(bool), 1)
+        _drop_redundant(skel)
         nb = neighbour_counts(skel)
         coords = np.argwhere(skel)
         counts = nb[coords[:, 0], coords[:, 1]]
@@ -226,6 +284,12 @@ class _Graph:
         return graph
 
     def add_edge(self, a: int, b: int, path: list[tuple[int, int]]) -> int:
+        # Paths run from node pixel to node pixel, through the cluster where they leave one.
+        first, last = self.node_rc[a], self.node_rc[b]
+        if path[0] != first:
+            path = [first, *_bridge(first, path[0]), *path]
+        if path[-1] != last:
+            path = [*path, *_bridge(path[-1], last), last]
         e = self._next_edge
         self._next_edge += 1
         self.edge_ends[e] = (a, b)

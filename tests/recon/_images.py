@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from skimage.morphology import skeletonize
 
 FULL_SHAPE = (2056, 2452)  # (rows, cols)
 FULL_PIXEL_UM = 6000.0 / 2452
@@ -150,9 +151,13 @@ def make_case(case: str, rng: np.random.Generator, *, scale: float = 0.5) -> Bon
 
 
 def skeleton_from_polylines(polylines: list[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
-    """Rasterise polylines of [u, v] vertices one pixel wide (8-connected), (H, W) bool."""
+    """Rasterise polylines of [u, v] vertices one pixel wide (8-connected), (H, W) bool.
+
+    Joined short segments can leave doubled pixels on curves; a Zhang-Suen pass removes them
+    and leaves one-pixel lines as they are.
+    """
     canvas = np.zeros(shape, np.uint8)
     for line in polylines:
         pts = np.round(np.asarray(line, float)).astype(np.int32)
         cv2.polylines(canvas, [pts], False, 1, 1, cv2.LINE_8)
-    return canvas.astype(bool)
+    return skeletonize(canvas.astype(bool))

@@ -1,0 +1,122 @@
+"""Thinning, neighbour counts, the skeleton graph, spur pruning and path lengths."""
+
+import cv2
+import numpy as np
+import pytest
+
+from recon.skeleton import neighbour_counts, path_length_px, skeleton_graph, thin
+from tests.recon._images import curve, skeleton_from_polylines
+
+
+def _line_pixels(start, end) -> np.ndarray:
+    canvas = skeleton_from_polylines([np.array([start, end], float)], (300, 300))
+    # Order the pixels of the line from start to end (a digital straight line is monotone).
+    vv, uu = np.nonzero(canvas)
+    d = np.array(end, float) - np.array(start, float)
+    pts = np.c_[uu, vv].astype(float)
+    return pts[np.argsort(pts @ d)]
+
+
+@pytest.mark.parametrize("angle_deg", [0, 10, 22.5, 30, 45, 60, 67.5, 80])
+def test_path_length_has_no_staircase_inflation(angle_deg):
+    a = np.deg2rad(angle_deg)
+    start = np.array([20.0, 20.0])
+    end = np.round(start + 200 * np.array([np.cos(a), np.sin(a)]))
+    path = _line_pixels(start, end)
+    true = float(np.linalg.norm(end - start))
+    naive = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    assert path_length_px(path) == pytest.approx(true, rel=0.005)
+    if angle_deg in (22.5, 67.5):
+        assert naive > 1.07 * true  # what the pixel-step sum would report
+
+
+def test_path_length_of_a_circular_arc():
+    r, sweep = 80.0, np.pi / 2
+    t = np.linspace(0, sweep, 400)
+    arc = np.c_[100 + r * np.cos(t), 100 + r * np.sin(t)]
+    path = _trace(skeleton_from_polylines([arc], (200, 200)), np.round(arc[0]))
+    assert path_length_px(path) == pytest.approx(r * sweep, rel=0.01)
+
+
+def _trace(skeleton: np.ndarray, start) -> np.ndarray:
+    graph = skeleton_graph(skeleton, spur_px=3)
+    (path,) = graph.paths_px
+    return path if np.allclose(path[0], start) else path[::-1]
+
+
+def test_neighbour_counts_find_ends_and_branch_points():
+    skel = np.zeros((7, 7), bool)
+    skel[3, 1:6] = True
+    skel[1:3, 3] = True
+    nb = neighbour_counts(skel)
+    assert nb[3, 1] == 1 and nb[3, 5] == 1 and nb[1, 3] == 1
+    assert nb[3, 3] == 3  # the T's branch point
+    assert nb[3, 2] == 3 and nb[3, 4] == 3  # 8-neighbours of the stem pixel too: one cluster
+    assert nb[0, 0] == 0
+
+
+def test_plus_sign_graph():
+    c = np.array([50.0, 50.0])
+    tips = [c + [30, 0], c + [0, 20], c - [25, 0], c - [0, 35]]
+    skel = skeleton_from_polylines([np.array([c, t]) for t in tips], (101, 101))
+    graph = skeleton_graph(skel, spur_px=5)
+    assert len(graph.end_nodes) == 4 and len(graph.branch_nodes) == 1
+    (j,) = graph.branch_nodes
+    np.testing.assert_array_equal(graph.nodes_px[j], c)
+    assert graph.degrees[j] == 4
+    np.testing.assert_allclose(np.sort(graph.lengths_px), [20, 25, 30, 35], atol=0.2)
+    np.testing.assert_array_equal(graph.to_mask(skel.shape), skel)
+
+
+def test_spurs_are_pruned_and_long_branches_kept():
+    line = np.array([[10.0, 50.0], [150.0, 50.0]])
+    spur = np.array([[60.0, 50.0], [60.0, 46.0]])  # 4 px
+    branch = np.array([[100.0, 50.0], [100.0, 80.0]])  # 30 px
+    skel = skeleton_from_polylines([line, spur, branch], (120, 160))
+    graph = skeleton_graph(skel, spur_px=8)
+    assert len(graph.end_nodes) == 3 and len(graph.branch_nodes) == 1
+    # The branch point may move a pixel along the stem when its pixel is redundant.
+    np.testing.assert_allclose(graph.nodes_px[graph.branch_nodes[0]], [100, 50], atol=1)
+    assert not graph.to_mask(skel.shape)[46:49, 60].any()
+    np.testing.assert_allclose(np.sort(graph.lengths_px), [30, 50, 90], atol=1.2)
+
+
+def test_fork_at_a_blunt_end_keeps_the_longer_prong():
+    line = np.array([[10.0, 50.0], [100.0, 50.0]])
+    short = np.array([[100.0, 50.0], [103.0, 47.0]])
+    long = np.array([[100.0, 50.0], [105.0, 55.0]])
+    graph = skeleton_graph(skeleton_from_polylines([line, short, long], (100, 120)), spur_px=10)
+    assert len(graph.edges) == 1 and len(graph.branch_nodes) == 0
+    ends = {tuple(p) for p in graph.nodes_px[graph.end_nodes]}
+    assert ends == {(10.0, 50.0), (105.0, 55.0)}
+
+
+def test_staircase_corner_is_not_a_branch_point():
+    # A 4-connected step (an L corner) in a line gives pixels with three neighbours.
+    skel = np.zeros((20, 40), bool)
+    skel[10, 2:20] = True
+    skel[9, 19:38] = True  # 10,19 and 9,19 make a corner: (10,18),(9,19),(10,19) a triangle
+    nb = neighbour_counts(skel)
+    assert nb.max() >= 3
+    graph = skeleton_graph(skel, spur_px=3)
+    assert len(graph.edges) == 1 and len(graph.branch_nodes) == 0
+    assert len(graph.end_nodes) == 2
+
+
+def test_thin_gives_a_one_pixel_centreline_of_a_thick_stroke():
+    stroke = curve(np.array([20.0, 30.0]), np.array([280.0, 170.0]), 40.0)
+    mask = np.zeros((200, 300), np.uint8)
+    cv2.polylines(mask, [np.round(stroke).astype(np.int32)], False, 1, 11)
+    for method in ("zhang", "lee"):
+        skel = thin(mask.astype(bool), method=method)
+        # One pixel wide: no 2x2 block is fully on.
+        blocks = skel[:-1, :-1] & skel[1:, :-1] & skel[:-1, 1:] & skel[1:, 1:]
+        assert not blocks.any()
+        graph = skeleton_graph(skel, spur_px=8)
+        assert len(graph.edges) == 1 and len(graph.end_nodes) == 2
+        vv, uu = np.nonzero(skel)
+        dist = np.min(np.linalg.norm(stroke[None] - np.c_[uu, vv][:, None], axis=2), axis=1)
+        assert np.percentile(dist, 95) < 1.0
+        # Thinning shortens each end by about half the stroke width.
+        true_length = float(np.sum(np.linalg.norm(np.diff(stroke, axis=0), axis=1)))
+        assert true_length - 12 < graph.lengths_px[0] < true_length + 1
