@@ -57,7 +57,7 @@ def test_neighbour_counts_find_ends_and_branch_points():
 
 def test_plus_sign_graph():
     c = np.array([50.0, 50.0])
-    tips = [c + [30, 0], c + [0, 20], c - [25, 0], c - [0, 35]]
+    tips = c + np.array([[30, 0], [0, 20], [-25, 0], [0, -35]])
     skel = skeleton_from_polylines([np.array([c, t]) for t in tips], (101, 101))
     graph = skeleton_graph(skel, spur_px=5)
     assert len(graph.end_nodes) == 4 and len(graph.branch_nodes) == 1
