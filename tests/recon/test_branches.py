@@ -1,0 +1,156 @@
+"""Legality and clockwise branch sorting (III.B, Eq. 5) on hand-made skeletons."""
+
+import numpy as np
+
+from recon.branches import sort_branches
+from recon.skeleton import skeleton_graph
+from tests.recon._images import skeleton_from_polylines
+
+SHAPE = (200, 200)
+
+
+def _graph(lines):
+    return skeleton_graph(skeleton_from_polylines(lines, SHAPE), spur_px=4)
+
+
+def _ray(centre, angle_deg, length):
+    a = np.deg2rad(angle_deg)
+    return np.round(np.asarray(centre, float) + length * np.array([np.cos(a), np.sin(a)]))
+
+
+def _near(points, target, tol=1.5):
+    return np.linalg.norm(np.asarray(points, float) - np.asarray(target, float)) <= tol
+
+
+def test_plus_sign_sorts_clockwise_on_screen_from_the_right():
+    # Screen angles (v grows down): 10 deg points right and slightly down; 100 deg down;
+    # 190 deg left; 280 deg up. Clockwise on screen from the right: 10, 100, 190, 280.
+    c = np.array([100.0, 100.0])
+    angles = [190, 10, 280, 100]  # drawn in a scrambled order
+    tips = {a: _ray(c, a, 60 + a / 10) for a in angles}
+    reason, bond = sort_branches(
+        _graph([np.array([c, tips[a]]) for a in angles]), max_width_px=20, direction_px=20
+    )
+    assert reason is None and bond is not None
+    assert len(bond.branches_px) == 4 and bond.branch_points_px.shape == (1, 2)
+    np.testing.assert_array_equal(bond.crossing_px, c)
+    for k, a in enumerate([10, 100, 190, 280]):
+        branch = bond.branches_px[k]
+        assert _near(branch[0], c) and _near(branch[-1], tips[a])  # crossing outwards
+        assert _near(bond.end_points_px[k], tips[a])
+    f, g = bond.fibers_px
+    # F = B1 u B3 from B1's free end through the crossing to B3's; F' = B2 u B4.
+    assert _near(f[0], tips[10]) and _near(f[-1], tips[190])
+    assert _near(g[0], tips[100]) and _near(g[-1], tips[280])
+    assert min(np.linalg.norm(f - c, axis=1)) < 1 and min(np.linalg.norm(g - c, axis=1)) < 1
+    for fibre in (f, g):
+        assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
+
+
+def _two_branch_point_x(gap: float):
+    """A shallow X: two Y branch points ``gap`` px apart joined by a horizontal B5."""
+    j1, j2 = np.array([90.0, 100.0]), np.array([90.0 + gap, 100.0])
+    tips = {
+        "upper_left": j1 + np.array([-60, -40]),
+        "lower_left": j1 + np.array([-60, 40]),
+        "upper_right": j2 + np.array([60, -40]),
+        "lower_right": j2 + np.array([60, 40]),
+    }
+    lines = [
+        np.array([j1, j2]),
+        np.array([j1, tips["upper_left"]]),
+        np.array([j1, tips["lower_left"]]),
+        np.array([j2, tips["upper_right"]]),
+        np.array([j2, tips["lower_right"]]),
+    ]
+    return _graph(lines), j1, j2, tips
+
+
+def test_x_with_two_branch_points_has_b5_in_both_fibres():
+    graph, j1, j2, tips = _two_branch_point_x(gap=16)
+    reason, bond = sort_branches(graph, max_width_px=20, direction_px=15)
+    assert reason is None and bond is not None
+    # Clockwise on screen about the mean: lower right (~34 deg), lower left (~146 deg),
+    # upper left (~214 deg), upper right (~326 deg).
+    order = ["lower_right", "lower_left", "upper_left", "upper_right"]
+    for k, name in enumerate(order):
+        assert _near(bond.end_points_px[k], tips[name])
+    assert len(bond.branches_px) == 5 and bond.branch_points_px.shape == (2, 2)
+    np.testing.assert_allclose(bond.crossing_px, (j1 + j2) / 2, atol=1)
+    # B1 (lower right) leaves j2, so B5 runs from j2 to j1.
+    assert _near(bond.branch_points_px[0], j2) and _near(bond.branch_points_px[1], j1)
+    b5 = bond.branches_px[4]
+    assert _near(b5[0], j2) and _near(b5[-1], j1)
+    f, g = bond.fibers_px
+    # F = B1 u B5 u B3: lower right -> j2 -> j1 -> upper left; F' = lower left -> upper right.
+    assert _near(f[0], tips["lower_right"]) and _near(f[-1], tips["upper_left"])
+    assert _near(g[0], tips["lower_left"]) and _near(g[-1], tips["upper_right"])
+    for fibre in (f, g):
+        assert any(_near(p, j1) for p in fibre) and any(_near(p, j2) for p in fibre)
+        assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
+    length = sum(np.linalg.norm(np.diff(f, axis=0), axis=1))
+    assert length > 2 * np.hypot(60, 40) + 16 - 2
+
+
+def test_branch_points_further_apart_than_w_are_illegal():
+    graph, *_ = _two_branch_point_x(gap=30)
+    assert sort_branches(graph, max_width_px=20, direction_px=15) == ("branch-points", None)
+    assert sort_branches(graph, max_width_px=31, direction_px=15)[0] is None
+
+
+def test_t_junction_has_three_end_points():
+    c = np.array([100.0, 100.0])
+    lines = [
+        np.array([c - np.array([70, 0]), c + np.array([70, 0])]),
+        np.array([c, c + np.array([0, 60])]),
+    ]
+    assert sort_branches(_graph(lines), max_width_px=20, direction_px=15) == ("end-points", None)
+
+
+def test_h_shape_has_four_ends_but_distant_branch_points():
+    lines = [
+        np.array([[40.0, 40.0], [40.0, 160.0]]),
+        np.array([[160.0, 40.0], [160.0, 160.0]]),
+        np.array([[40.0, 100.0], [160.0, 100.0]]),
+    ]
+    graph = _graph(lines)
+    assert len(graph.end_nodes) == 4 and len(graph.branch_nodes) == 2
+    assert sort_branches(graph, max_width_px=20, direction_px=15) == ("branch-points", None)
+
+
+def test_a_line_has_no_branch_point():
+    graph = _graph([np.array([[20.0, 20.0], [180.0, 150.0]])])
+    assert sort_branches(graph, max_width_px=20, direction_px=15) == ("end-points", None)
+
+
+def test_three_close_branch_points_merge_into_one_crossing():
+    # Two fibres crossing at a small cycle (a hole the clean-up did not fill): four branch
+    # points within W become one crossing at their mean, F and F' still run end to end.
+    c = np.array([100.0, 100.0])
+    square = np.array(
+        [
+            c + np.array([-4, -4]),
+            c + np.array([4, -4]),
+            c + np.array([4, 4]),
+            c + np.array([-4, 4]),
+            c + np.array([-4, -4]),
+        ]
+    )
+    lines = [
+        square,
+        np.array([c + np.array([-4, -4]), c + np.array([-60, -60])]),
+        np.array([c + np.array([4, -4]), c + np.array([60, -60])]),
+        np.array([c + np.array([4, 4]), c + np.array([60, 60])]),
+        np.array([c + np.array([-4, 4]), c + np.array([-60, 60])]),
+    ]
+    graph = _graph(lines)
+    assert len(graph.branch_nodes) == 4
+    reason, bond = sort_branches(graph, max_width_px=20, direction_px=15)
+    assert reason is None and bond is not None
+    assert bond.branch_points_px.shape == (1, 2) and len(bond.branches_px) == 4
+    np.testing.assert_allclose(bond.crossing_px, c, atol=1)
+    f, g = bond.fibers_px
+    assert _near(f[0], c + np.array([60, 60])) and _near(f[-1], c + np.array([-60, -60]))
+    assert _near(g[0], c + np.array([-60, 60])) and _near(g[-1], c + np.array([60, -60]))
+    for fibre in (f, g):
+        assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
