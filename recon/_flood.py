@@ -131,3 +131,82 @@ def flood_counts(
         counts_a[level] = n_a
         counts_b[level] = n_b
     return counts_all, counts_a, counts_b
+
+
+@numba.njit(cache=True, nogil=True)
+def low_object(
+    image: np.ndarray, low_dn: int, diameter_px: int
+) -> tuple[int, int, int, int, int, np.ndarray]:  # pragma: no cover - compiled
+    """Label ``image >= low_dn`` (8-connected) in one raster pass with a union-find.
+
+    Parameters
+    ----------
+    image : (H, W) uint8.
+    low_dn : the low threshold T.
+    diameter_px : the trash diameter D (larger bounding-box side, px).
+
+    Returns
+    -------
+    n_big, r0, r1, c0, c1, mask : the number of components of diameter ``>= D``; when it is
+    one, that component's bounding box (inclusive rows and columns) and its (r1-r0+1, c1-c0+1)
+    bool mask, else zeros and a (0, 0) mask.
+    """
+    h, w = image.shape
+    n = 0
+    for r in range(h):
+        for c in range(w):
+            if image[r, c] >= low_dn:
+                n += 1
+    # Only foreground entries are ever read, so the index needs no initial fill.
+    index = np.empty(h * w, np.int32)
+    parent = np.empty(n, np.int64)
+    size = np.empty(n, np.int64)
+    rmin = np.empty(n, np.int64)
+    rmax = np.empty(n, np.int64)
+    cmin = np.empty(n, np.int64)
+    cmax = np.empty(n, np.int64)
+    k = 0
+    for r in range(h):
+        for c in range(w):
+            if image[r, c] < low_dn:
+                continue
+            index[r * w + c] = k
+            parent[k] = k
+            size[k] = 1
+            rmin[k] = r
+            rmax[k] = r
+            cmin[k] = c
+            cmax[k] = c
+            for dr, dc in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+                rr = r + dr
+                cc = c + dc
+                if rr < 0 or cc < 0 or cc >= w or image[rr, cc] < low_dn:
+                    continue
+                ra = _find(parent, k)
+                rb = _find(parent, int(index[rr * w + cc]))
+                if ra == rb:
+                    continue
+                if size[ra] < size[rb]:
+                    ra, rb = rb, ra
+                parent[rb] = ra
+                size[ra] += size[rb]
+                rmin[ra] = min(rmin[ra], rmin[rb])
+                rmax[ra] = max(rmax[ra], rmax[rb])
+                cmin[ra] = min(cmin[ra], cmin[rb])
+                cmax[ra] = max(cmax[ra], cmax[rb])
+            k += 1
+    n_big = 0
+    big = -1
+    for i in range(n):
+        if parent[i] == i and max(rmax[i] - rmin[i], cmax[i] - cmin[i]) + 1 >= diameter_px:
+            n_big += 1
+            big = i
+    if n_big != 1:
+        return n_big, 0, 0, 0, 0, np.zeros((0, 0), np.bool_)
+    r0, r1, c0, c1 = rmin[big], rmax[big], cmin[big], cmax[big]
+    mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), np.bool_)
+    for r in range(r0, r1 + 1):
+        for c in range(c0, c1 + 1):
+            if image[r, c] >= low_dn and _find(parent, int(index[r * w + c])) == big:
+                mask[r - r0, c - c0] = True
+    return n_big, r0, r1, c0, c1, mask

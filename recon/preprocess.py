@@ -36,7 +36,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from recon._flood import flood_counts
+from recon._flood import flood_counts, low_object
 from recon.errors import ImageError, InputError
 from recon.reasons import Reason
 
@@ -133,21 +133,23 @@ def threshold_fast(
 ) -> ThresholdResult:
     """Give `threshold_literal`'s result from one flooding pass over the object at T.
 
-    The counts of every level come from `recon._flood.flood_counts` on the bounding box of
-    ``O_T``; one labelling at the chosen level then gives the binary image. Parameters and
+    ``O_T`` comes from one compiled union-find labelling at T (`recon._flood.low_object`), the
+    counts of every level from `recon._flood.flood_counts` on its bounding box; one labelling
+    at the chosen level then gives the binary image. Parameters and
     result as `threshold_literal` (``counts`` is filled for every level from T up).
     """
     image = _check(image_u8, variant)
-    early, obj = _object_at_low(image, low_dn, diameter_px)
-    if early is not None:
-        return early
+    n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px)
+    h, w = image.shape
+    if n_big != 1 or r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
+        # No single object inside the frame: the labelling at T tells which reason.
+        early, _ = _object_at_low(image, low_dn, diameter_px)
+        if early is not None:
+            return early
     arm = min(arm_px, diameter_px)
-    rows = np.flatnonzero(obj.any(axis=1))
-    cols = np.flatnonzero(obj.any(axis=0))
-    box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
-    n_all, n_d, n_arm = flood_counts(
-        np.ascontiguousarray(image[box]), np.ascontiguousarray(obj[box]), low_dn, diameter_px, arm
-    )
+    box = np.s_[r0 : r1 + 1, c0 : c1 + 1]
+    image_box = np.ascontiguousarray(image[box])
+    n_all, n_d, n_arm = flood_counts(image_box, obj_box, low_dn, diameter_px, arm)
     if variant == "paper":
         counts = n_all
     else:
@@ -157,8 +159,8 @@ def threshold_fast(
     stop = low_dn + 1 + int(above[0]) if above.size else 256
     single_max = stop - 1
     use = max(low_dn, single_max - margin_dn)
-    binary = np.zeros_like(obj)
-    binary[box] = _object_at(image[box], obj[box], use, variant, diameter_px)
+    binary = np.zeros(image.shape, bool)
+    binary[box] = _object_at(image_box, obj_box, use, variant, diameter_px)
     return ThresholdResult(
         reason=None,
         threshold_dn=use,

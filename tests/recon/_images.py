@@ -102,7 +102,9 @@ def render(
     return np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 
-def make_case(case: str, rng: np.random.Generator, *, scale: float = 0.5) -> BondImage:
+def make_case(
+    case: str, rng: np.random.Generator, *, scale: float = 0.5, noise_dn: float = 2.5
+) -> BondImage:
     """Draw one test image of ``case`` (one of `CASES`) at ``scale`` of full resolution."""
     h, w = round(FULL_SHAPE[0] * scale), round(FULL_SHAPE[1] * scale)
     centre = np.array([w, h]) / 2 + rng.normal(0, 0.05, 2) * [w, h]
@@ -139,7 +141,7 @@ def make_case(case: str, rng: np.random.Generator, *, scale: float = 0.5) -> Bon
         strokes[0] = curve(arm(a0, 2.0 * size), arm(a0 + np.pi, la[1]), 0.0)
     elif case != "cross":
         raise ValueError(f"unknown case {case!r}")
-    image = render(strokes, widths[: len(strokes)], rng, shape=(h, w))
+    image = render(strokes, widths[: len(strokes)], rng, shape=(h, w), noise_dn=noise_dn)
     return BondImage(
         image=image,
         strokes_px=tuple(strokes),
