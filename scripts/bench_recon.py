@@ -10,6 +10,13 @@ it reads every C1 and C2 image of a ``dataset.json`` (FORMATS.md) and takes the 
 its calibration. Each stage in `IMAGE_STAGES` is timed on every image and adds its columns to
 the image's row; stages that work on a stereo pair can be added to `PAIR_STAGES` (they get
 both views' analyses) and their columns join the pair's row.
+
+Where the truth is known (drawn strokes, or a dataset's ``truth.json`` projected through its
+calibration), `stage_accuracy` scores the analysis: legal/illegal agreement, the symmetric
+mean distance between F, F' and the true fibres (px), and how far the true fibre ends are from
+the skeleton's end points (px). ``--variants paper,ignore-small`` repeats everything per
+threshold variant and prints one summary line each; ``--skip-literal`` leaves out the slow
+literal loop when only accuracy is wanted.
 """
 
 from __future__ import annotations
@@ -25,13 +32,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
+from scipy.spatial import KDTree
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
 from recon.calib import read_calib
-from recon.jsonio import load_json, write_json
+from recon.camera import project
+from recon.dataset import read_dataset
+from recon.images import read_image
+from recon.jsonio import write_json
 from recon.preprocess import threshold_fast, threshold_literal
+from recon.truth import read_truth
 
 
 @dataclass
@@ -41,6 +52,8 @@ class Frame:
     name: str
     image: np.ndarray  # (H, W) uint8
     pixel_size_um: float
+    truth_px: tuple[np.ndarray, ...] | None = None  # true fibres, each (K, 2) [u, v]
+    legal: bool | None = None
     analysis: ImageAnalysis | None = None
     row: dict[str, Any] = field(default_factory=dict)
 
@@ -96,7 +109,29 @@ def stage_analyse(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     }
 
 
-IMAGE_STAGES: list[ImageStage] = [stage_threshold, stage_analyse]
+def stage_accuracy(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
+    """Score the analysis against the truth: agreement, centreline and end-point errors (px)."""
+    if frame.truth_px is None or frame.analysis is None:
+        return {}
+    legal = frame.analysis.reason is None
+    row: dict[str, Any] = {"agree": legal == frame.legal}
+    bond = frame.analysis.bond
+    if bond is None or not frame.legal:
+        return row
+    trees = [KDTree(_dense(t)) for t in frame.truth_px[:2]]
+    errors = []
+    for fibre in bond.fibers_px:
+        there = [float(np.mean(tree.query(fibre)[0])) for tree in trees]
+        k = int(np.argmin(there))
+        back = float(np.mean(KDTree(fibre).query(_dense(frame.truth_px[k]))[0]))
+        errors.append((there[k] + back) / 2)
+    ends = np.array([t[[0, -1]] for t in frame.truth_px[:2]]).reshape(-1, 2)
+    miss = np.min(np.linalg.norm(ends[:, None] - bond.end_points_px[None], axis=2), axis=1)
+    row.update(err_px=float(np.mean(errors)), end_px=float(np.max(miss)))
+    return row
+
+
+IMAGE_STAGES: list[ImageStage] = [stage_threshold, stage_analyse, stage_accuracy]
 PAIR_STAGES: list[PairStage] = []
 
 
@@ -112,23 +147,38 @@ def drawn_frames(n: int, seed: int, scale: float) -> list[Frame]:
     for k, child in enumerate(np.random.SeedSequence(seed).spawn(n)):
         rng = np.random.default_rng(child)
         drawn = make_case("cross", rng, scale=scale, noise_dn=float(noise[k]))
-        frames.append(Frame(f"drawn{k:02d}", drawn.image, drawn.pixel_size_um))
+        frames.append(
+            Frame(f"drawn{k:02d}", drawn.image, drawn.pixel_size_um, drawn.strokes_px, True)
+        )
     return frames
 
 
 def dataset_frames(folder: Path) -> list[Frame]:
     """Every C1 and C2 image of a dataset, in pairs (C1 then C2)."""
-    doc = load_json(folder / "dataset.json")
-    pixel_um = read_calib(folder / doc["calib"]).pixel_size_um()
+    dataset = read_dataset(folder / "dataset.json")
+    calib = read_calib(dataset.calib)
+    pixel_um = calib.pixel_size_um()
     frames = []
-    for bond in doc["bonds"]:
+    for bond in dataset.bonds:
+        truth = read_truth(bond.truth) if bond.truth is not None else None
         for camera in ("C1", "C2"):
-            path = folder / bond["images"][camera]
-            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if image is None or image.ndim != 2 or image.dtype != np.uint8:
-                raise SystemExit(f"bench_recon: {path}: not an 8-bit greyscale image")
-            frames.append(Frame(f"{bond['id']}/{camera}", image, pixel_um))
+            image = read_image(bond.images[camera], size=calib.image_size)
+            fibres = None
+            if truth is not None and truth.frame in calib.P[camera]:
+                P = calib.P[camera][truth.frame]
+                fibres = tuple(project(P, f.centerline_um) for f in truth.fibers.values())
+            legal = None if truth is None else truth.legal
+            frames.append(Frame(f"{bond.id}/{camera}", image, pixel_um, fibres, legal))
     return frames
+
+
+PRESETS: dict[str, PreprocessConfig] = {
+    "paper": PreprocessConfig(),
+    "ignore-small": PreprocessConfig(variant="ignore-small"),
+    "ignore-small-pure": PreprocessConfig(variant="ignore-small", arm_um=1e9),
+    "paper-margin5": PreprocessConfig(margin_dn=5),
+    "paper-W70": PreprocessConfig(W_um=70.0),
+}
 
 
 def main() -> int:
@@ -140,10 +190,13 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=6, help="drawn frames without --dataset")
     parser.add_argument("--seed", type=int, default=2024, help="seed of the drawn frames")
     parser.add_argument("--scale", type=float, default=1.0, help="scale of the drawn frames")
-    parser.add_argument("--variant", default="paper", help="threshold counting rule")
+    parser.add_argument(
+        "--variants", default="paper", help=f"comma-separated presets of: {', '.join(PRESETS)}"
+    )
+    parser.add_argument("--skip-literal", action="store_true", help="leave out the literal loop")
+    parser.add_argument("--quiet", action="store_true", help="print the summaries only")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args()
-    config = PreprocessConfig(variant=args.variant)
     frames = (
         dataset_frames(args.dataset)
         if args.dataset
@@ -153,38 +206,67 @@ def main() -> int:
     t0 = time.perf_counter()
     threshold_fast(frames[0].image)
     cold_s = time.perf_counter() - t0
-    for frame in frames:
-        frame.row = {"image": frame.name}
-        for stage in IMAGE_STAGES:
-            frame.row.update(stage(frame, config))
-    pairs = []
-    if PAIR_STAGES and args.dataset:
-        for c1, c2 in zip(frames[::2], frames[1::2], strict=True):
-            row: dict[str, Any] = {"pair": c1.name.split("/")[0]}
-            for stage in PAIR_STAGES:
-                row.update(stage(c1, c2, config))
-            pairs.append(row)
-    _print_table([f.row for f in frames])
-    if pairs:
-        _print_table(pairs)
-    summary = {
-        "first_flood_in_process_s": cold_s,
-        "max_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "image_size": list(frames[0].image.shape[::-1]),
-    }
-    for key in ("literal_s", "fast_s", "speedup", "skel+graph_s", "analyse_s", "peak_MB"):
-        values = [f.row[key] for f in frames if key in f.row]
-        summary[f"median_{key}"] = statistics.median(values)
-        summary[f"max_{key}"] = max(values)
-    walked = [f.row for f in frames if f.row["levels"] >= 50]
-    if walked:
-        summary["min_speedup_levels_ge_50"] = min(r["speedup"] for r in walked)
-    summary["min_speedup"] = min(f.row["speedup"] for f in frames)
-    summary["all_same"] = all(f.row["same"] for f in frames)
-    print(json.dumps(summary, indent=1))
+    stages = [s for s in IMAGE_STAGES if not (args.skip_literal and s is stage_threshold)]
+    report: dict[str, Any] = {"first_flood_in_process_s": cold_s}
+    for name in args.variants.split(","):
+        config = PRESETS[name]
+        for frame in frames:
+            frame.row = {"image": frame.name}
+            for stage in stages:
+                frame.row.update(stage(frame, config))
+        pairs = []
+        if PAIR_STAGES and args.dataset:
+            for c1, c2 in zip(frames[::2], frames[1::2], strict=True):
+                row: dict[str, Any] = {"pair": c1.name.split("/")[0]}
+                for stage in PAIR_STAGES:
+                    row.update(stage(c1, c2, config))
+                pairs.append(row)
+        if not args.quiet:
+            _print_table([f.row for f in frames])
+            if pairs:
+                _print_table(pairs)
+        summary = _summary([f.row for f in frames])
+        print(name, json.dumps(summary))
+        report[name] = {"summary": summary, "images": [f.row for f in frames], "pairs": pairs}
+    report["max_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    report["image_size"] = list(frames[0].image.shape[::-1])
+    print(json.dumps({k: report[k] for k in ("first_flood_in_process_s", "max_rss_MB")}))
     if args.json:
-        write_json(args.json, {"images": [f.row for f in frames], "pairs": pairs, **summary})
+        write_json(args.json, report)
     return 0
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {"images": len(rows)}
+    for key in ("literal_s", "fast_s", "speedup", "skel+graph_s", "analyse_s", "peak_MB"):
+        values = [r[key] for r in rows if key in r]
+        if values:
+            out[f"median_{key}"] = round(statistics.median(values), 4)
+            out[f"max_{key}"] = round(max(values), 4)
+    if any("speedup" in r for r in rows):
+        out["min_speedup"] = round(min(r["speedup"] for r in rows), 1)
+        walked = [r["speedup"] for r in rows if r["levels"] >= 50]
+        out["min_speedup_levels_ge_50"] = round(min(walked), 1) if walked else None
+        out["all_same"] = all(r["same"] for r in rows)
+    agree = [r["agree"] for r in rows if "agree" in r]
+    if agree:
+        out["agreement"] = round(float(np.mean(agree)), 3)
+    errors = [r["err_px"] for r in rows if "err_px" in r]
+    if errors:
+        out["median_err_px"] = round(float(np.median(errors)), 3)
+        out["p90_err_px"] = round(float(np.percentile(errors, 90)), 3)
+        ends = [r["end_px"] for r in rows if "end_px" in r]
+        out["median_end_px"] = round(float(np.median(ends)), 2)
+        out["p90_end_px"] = round(float(np.percentile(ends, 90)), 2)
+    return out
+
+
+def _dense(polyline: np.ndarray, step_px: float = 0.5) -> np.ndarray:
+    """Resample a polyline (K, 2) at ``step_px`` so nearest-vertex distances are to the line."""
+    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, arc[-1] + step_px, step_px).clip(max=arc[-1])
+    return np.c_[np.interp(s, arc, polyline[:, 0]), np.interp(s, arc, polyline[:, 1])]
 
 
 def _print_table(rows: list[dict[str, Any]]) -> None:
