@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from recon.branches import sort_branches
+from recon.branches import GapRule, sort_branches
 from recon.errors import InputError
 from recon.preprocess import Variant, clean_mask, threshold_fast, threshold_literal
 from recon.reasons import Reason
@@ -52,6 +52,8 @@ class PreprocessConfig:
     """Tips shorter than this (µm, about a fibre width) are spurs and are pruned."""
     direction_um: float = 50.0
     """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
+    gap_rule: GapRule = "paper"
+    """Branch points of one crossing at most W apart ("paper") or W/sin(angle) ("angle")."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,7 @@ def analyse_image(
         graph,
         max_width_px=config.W_um / pixel_size_um,
         direction_px=config.direction_um / pixel_size_um,
+        gap_rule=config.gap_rule,
     )
     t5 = time.perf_counter()
     times["sort"] = t5 - t4

@@ -5,6 +5,12 @@ maximum fibre width ``W``. Branch points (after pruning) closer than ``W`` form 
 three or more of them in one crossing (a small cycle at a messy overlap) are merged into a
 single branch point at their mean.
 
+The paper's limit W suits crossings near 90 degrees. Two fibres of width w crossing at an
+angle theta leave their skeleton's two branch points about w / sin(theta) apart (measured on
+synthetic bonds: 64 µm at 40 degrees for 35 µm fibres), so shallow crossings of wide fibres
+fail it. ``gap_rule="angle"`` allows W / sin(theta), at most 2 W (theta >= 30 degrees), with
+theta the angle between F and F' from the branch directions; the default is the paper's.
+
 "Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
 ``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from
 the horizontal pointing right (+u) and growing towards +v (down the screen), i.e. clockwise on
@@ -17,6 +23,7 @@ from __future__ import annotations
 
 import heapq
 import logging
+from typing import Literal
 
 import numpy as np
 
@@ -26,9 +33,15 @@ from recon.types import BondSkeleton2D
 
 logger = logging.getLogger("fiberbond.branches")
 
+GapRule = Literal["paper", "angle"]
+
 
 def sort_branches(
-    graph: SkeletonGraph, *, max_width_px: float, direction_px: float
+    graph: SkeletonGraph,
+    *,
+    max_width_px: float,
+    direction_px: float,
+    gap_rule: GapRule = "paper",
 ) -> tuple[Reason | None, BondSkeleton2D | None]:
     """Check a skeleton graph is a legal bond and split it into B1..B4 (B5) and F, F' (Eq. 5).
 
@@ -37,22 +50,21 @@ def sort_branches(
     graph : the pruned skeleton graph of one object.
     max_width_px : the maximum fibre width W in pixels (Table I: 50 µm).
     direction_px : arc length along each branch at which its direction is measured (px).
+    gap_rule : how far apart the branch points of one crossing may be: ``"paper"``, W;
+        ``"angle"``, W / sin(crossing angle), at most 2 W (module docstring).
 
     Returns
     -------
     reason, bond : ``("end-points", None)`` unless there are four end points,
-        ``("branch-points", None)`` unless one or two branch points no further apart than W
-        (after merging as in the module docstring) hold the four branches; else
-        ``(None, BondSkeleton2D)``.
+        ``("branch-points", None)`` unless one or two branch points no further apart than the
+        gap rule allows (after merging as in the module docstring) hold the four branches;
+        else ``(None, BondSkeleton2D)``.
     """
     ends = graph.end_nodes
     if len(ends) != 4:
         return "end-points", None
     junctions = graph.branch_nodes
     if len(junctions) == 0:
-        return "branch-points", None
-    groups = _groups(graph.nodes_px[junctions], max_width_px)
-    if len(groups) != 1:
         return "branch-points", None
     crossing_nodes = {int(j) for j in junctions}
     arms: list[tuple[int, np.ndarray]] = []  # (branch node, path from it to the free end)
@@ -64,6 +76,16 @@ def sort_branches(
         if start not in crossing_nodes:
             return "branch-points", None
         arms.append((start, path[::-1] if a == end else path))
+    centre = graph.nodes_px[junctions].mean(axis=0)
+    angles = np.array([_angle(path, centre, direction_px) for _, path in arms])
+    order = np.argsort(angles, kind="stable")
+    arms = [arms[i] for i in order]
+    limit = max_width_px
+    if gap_rule == "angle":
+        sin = abs(np.sin(_crossing_angle(arms, direction_px)))
+        limit = max_width_px / max(sin, 0.5)
+    if len(_groups(graph.nodes_px[junctions], limit)) != 1:
+        return "branch-points", None
     internal = [
         i for i, (a, b) in enumerate(graph.edges) if a in crossing_nodes and b in crossing_nodes
     ]
@@ -72,16 +94,8 @@ def sort_branches(
     if len(crossing_nodes) == 2 and not is_tree:
         logger.info("two branch points joined by %d paths: merged into one", len(internal))
     merged = len(crossing_nodes) > 2 or not is_tree
-    if merged:
-        mean = graph.nodes_px[junctions].mean(axis=0)
-        branch_points = mean[None, :]
-        crossing = mean
-    else:
-        branch_points = graph.nodes_px[junctions]
-        crossing = branch_points.mean(axis=0)
-    angles = np.array([_angle(path, crossing, direction_px) for _, path in arms])
-    order = np.argsort(angles, kind="stable")
-    arms = [arms[i] for i in order]
+    crossing = centre
+    branch_points = centre[None, :] if merged else graph.nodes_px[junctions]
     links = _Links(graph, internal)
     fiber_f = _join(arms[0], arms[2], links)
     fiber_g = _join(arms[1], arms[3], links)
@@ -116,16 +130,29 @@ def _groups(points: np.ndarray, max_dist: float) -> list[list[int]]:
     return list(out.values())
 
 
-def _angle(path: np.ndarray, centre: np.ndarray, direction_px: float) -> float:
-    """Clockwise-on-screen polar angle in [0, 2*pi) of the branch's direction point."""
+def _direction_point(path: np.ndarray, direction_px: float) -> np.ndarray:
+    """The pixel ``direction_px`` along ``path`` (smoothed arc length), or its last pixel."""
     steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(steps)])
-    total = path_length_px(path)
-    scale = total / arc[-1] if arc[-1] > 0 else 1.0
+    scale = path_length_px(path) / arc[-1] if arc[-1] > 0 else 1.0
     k = int(np.searchsorted(arc * scale, direction_px))
-    point = path[min(k, len(path) - 1)]
-    du, dv = point - centre
+    return path[min(k, len(path) - 1)]
+
+
+def _angle(path: np.ndarray, centre: np.ndarray, direction_px: float) -> float:
+    """Clockwise-on-screen polar angle in [0, 2*pi) of the branch's direction point."""
+    du, dv = _direction_point(path, direction_px) - centre
     return float(np.arctan2(dv, du) % (2 * np.pi))
+
+
+def _crossing_angle(arms: list[tuple[int, np.ndarray]], direction_px: float) -> float:
+    """Angle between F (B1, B3) and F' (B2, B4) from each branch's own direction."""
+    unit = []
+    for _, path in arms:
+        d = _direction_point(path, direction_px) - path[0]
+        unit.append(d / max(float(np.linalg.norm(d)), 1e-9))
+    f, g = unit[0] - unit[2], unit[1] - unit[3]
+    return float(np.arctan2(abs(f[0] * g[1] - f[1] * g[0]), f @ g))
 
 
 class _Links:

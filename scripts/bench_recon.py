@@ -178,6 +178,7 @@ PRESETS: dict[str, PreprocessConfig] = {
     "ignore-small-pure": PreprocessConfig(variant="ignore-small", arm_um=1e9),
     "paper-margin5": PreprocessConfig(margin_dn=5),
     "paper-W70": PreprocessConfig(W_um=70.0),
+    "paper-angle": PreprocessConfig(gap_rule="angle"),
 }
 
 

@@ -47,14 +47,14 @@ def test_plus_sign_sorts_clockwise_on_screen_from_the_right():
         assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
 
 
-def _two_branch_point_x(gap: float):
+def _two_branch_point_x(gap: float, rise: float = 40.0):
     """A shallow X: two Y branch points ``gap`` px apart joined by a horizontal B5."""
     j1, j2 = np.array([90.0, 100.0]), np.array([90.0 + gap, 100.0])
     tips = {
-        "upper_left": j1 + np.array([-60, -40]),
-        "lower_left": j1 + np.array([-60, 40]),
-        "upper_right": j2 + np.array([60, -40]),
-        "lower_right": j2 + np.array([60, 40]),
+        "upper_left": j1 + np.array([-60, -rise]),
+        "lower_left": j1 + np.array([-60, rise]),
+        "upper_right": j2 + np.array([60, -rise]),
+        "lower_right": j2 + np.array([60, rise]),
     }
     lines = [
         np.array([j1, j2]),
@@ -96,6 +96,17 @@ def test_branch_points_further_apart_than_w_are_illegal():
     graph, *_ = _two_branch_point_x(gap=30)
     assert sort_branches(graph, max_width_px=20, direction_px=15) == ("branch-points", None)
     assert sort_branches(graph, max_width_px=31, direction_px=15)[0] is None
+
+
+def test_angle_rule_allows_branch_points_w_over_sin_theta_apart():
+    # Arms at +-atan(20/60) = 18.4 deg from the horizontal: F and F' cross at 36.9 deg, so
+    # the angle rule allows W / sin(36.9 deg) = 20 / 0.6 = 33.3 px between branch points.
+    for gap, legal in ((30, True), (36, False)):
+        graph, *_ = _two_branch_point_x(gap=gap, rise=20)
+        paper = sort_branches(graph, max_width_px=20, direction_px=15)
+        angle = sort_branches(graph, max_width_px=20, direction_px=15, gap_rule="angle")
+        assert paper == ("branch-points", None)
+        assert (angle[0] is None) == legal
 
 
 def test_t_junction_has_three_end_points():
