@@ -146,10 +146,14 @@ def _angle(path: np.ndarray, centre: np.ndarray, direction_px: float) -> float:
 
 
 def _crossing_angle(arms: list[tuple[int, np.ndarray]], direction_px: float) -> float:
-    """Angle between F (B1, B3) and F' (B2, B4) from each branch's own direction."""
+    """Angle between F (B1, B3) and F' (B2, B4) from each branch's own direction.
+
+    A branch's direction is taken between the points ``direction_px`` and ``3 direction_px``
+    along it, clear of the bend the thinning leaves next to a branch point.
+    """
     unit = []
     for _, path in arms:
-        d = _direction_point(path, direction_px) - path[0]
+        d = _direction_point(path, 3 * direction_px) - _direction_point(path, direction_px)
         unit.append(d / max(float(np.linalg.norm(d)), 1e-9))
     f, g = unit[0] - unit[2], unit[1] - unit[3]
     return float(np.arctan2(abs(f[0] * g[1] - f[1] * g[0]), f @ g))

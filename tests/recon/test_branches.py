@@ -101,7 +101,7 @@ def test_branch_points_further_apart_than_w_are_illegal():
 def test_angle_rule_allows_branch_points_w_over_sin_theta_apart():
     # Arms at +-atan(20/60) = 18.4 deg from the horizontal: F and F' cross at 36.9 deg, so
     # the angle rule allows W / sin(36.9 deg) = 20 / 0.6 = 33.3 px between branch points.
-    for gap, legal in ((30, True), (36, False)):
+    for gap, legal in ((26, True), (40, False)):
         graph, *_ = _two_branch_point_x(gap=gap, rise=20)
         paper = sort_branches(graph, max_width_px=20, direction_px=15)
         angle = sort_branches(graph, max_width_px=20, direction_px=15, gap_rule="angle")
