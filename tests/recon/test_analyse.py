@@ -101,3 +101,38 @@ def test_config_refuses_misspelt_keys_and_bad_variants():
         config_from_mapping(PreprocessConfig, {"variant": "paperish"}, source=None)
     config = config_from_mapping(PreprocessConfig, {"T": 25, "W_um": 40}, source=None)
     assert config.T == 25 and config.W_um == 40.0
+
+
+@pytest.fixture(scope="module")
+def synthetic_bonds():
+    """Bonds from the workbench's renderer at half scale, with their truth in pixels of C1."""
+    from recon.camera import project
+    from workbench.synth.bond import bond_truth, make_bond
+    from workbench.synth.render import render_pair
+    from workbench.synth.rig import random_rig
+
+    rig = random_rig(np.random.default_rng(31), scale=0.5)
+    pixel_um = rig.calibration().pixel_size_um()
+    out = []
+    for k, case in enumerate(["legal", "legal", "legal", "t-junction", "separate", "triple"]):
+        rng = np.random.default_rng(1000 + k)
+        bond = make_bond(rng, rig, case)
+        image, _ = render_pair(bond, rig, rng)
+        truth = bond_truth(bond, rig)
+        P = rig.P("C1", truth.frame)
+        fibres = [project(P, f.centerline_um) for f in truth.fibers.values()]
+        out.append((case, image, pixel_um, truth.legal, fibres))
+    return out
+
+
+def test_rendered_bonds_get_the_truth_legality_and_fibres(synthetic_bonds):
+    config = PreprocessConfig(gap_rule="angle")
+    for case, image, pixel_um, legal, fibres in synthetic_bonds:
+        analysis = analyse_image(image, config, pixel_size_um=pixel_um)
+        assert (analysis.reason is None) == legal, case
+        if analysis.bond is None:
+            continue
+        trees = [KDTree(f) for f in fibres[:2]]
+        for fibre in analysis.bond.fibers_px:
+            dist = min((t.query(fibre)[0] for t in trees), key=np.median)
+            assert np.median(dist) < 1.0 and np.percentile(dist, 95) < 2.5, case
