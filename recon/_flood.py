@@ -135,7 +135,7 @@ def flood_counts(
 
 @numba.njit(cache=True, nogil=True)
 def low_object(
-    image: np.ndarray, low_dn: int, diameter_px: int
+    image: np.ndarray, low_dn: int, diameter_px: int, max_pixels: int
 ) -> tuple[int, int, int, int, int, np.ndarray]:  # pragma: no cover - compiled
     """Label ``image >= low_dn`` (8-connected) in one raster pass with a union-find.
 
@@ -144,6 +144,8 @@ def low_object(
     image : (H, W) uint8.
     low_dn : the low threshold T.
     diameter_px : the trash diameter D (larger bounding-box side, px).
+    max_pixels : give up (``n_big = -1``) when more pixels than this are foreground: a bond
+        covers a few per cent of a frame, and OpenCV labels dense images faster.
 
     Returns
     -------
@@ -157,6 +159,8 @@ def low_object(
         for c in range(w):
             if image[r, c] >= low_dn:
                 n += 1
+    if n > max_pixels:
+        return -1, 0, 0, 0, 0, np.zeros((0, 0), np.bool_)
     # Only foreground entries are ever read, so the index needs no initial fill.
     index = np.empty(h * w, np.int32)
     parent = np.empty(n, np.int64)

@@ -139,13 +139,17 @@ def threshold_fast(
     result as `threshold_literal` (``counts`` is filled for every level from T up).
     """
     image = _check(image_u8, variant)
-    n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px)
     h, w = image.shape
+    n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px, h * w // 4)
     if n_big != 1 or r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
-        # No single object inside the frame: the labelling at T tells which reason.
-        early, _ = _object_at_low(image, low_dn, diameter_px)
+        # No single object inside the frame, or a dense image: OpenCV labels it at T.
+        early, obj = _object_at_low(image, low_dn, diameter_px)
         if early is not None:
             return early
+        rows = np.flatnonzero(obj.any(axis=1))
+        cols = np.flatnonzero(obj.any(axis=0))
+        r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+        obj_box = np.ascontiguousarray(obj[r0 : r1 + 1, c0 : c1 + 1])
     arm = min(arm_px, diameter_px)
     box = np.s_[r0 : r1 + 1, c0 : c1 + 1]
     image_box = np.ascontiguousarray(image[box])

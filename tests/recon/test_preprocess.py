@@ -186,3 +186,15 @@ def test_clean_mask_fills_small_holes_keeps_big_ones_and_never_splits():
     ragged[29, 24:64:8] = False
     out = clean_mask(ragged, hole_area_px=0, smooth_sigma_px=2)
     assert not out[9].any() and out[10:30, 16:64].all()
+
+
+def test_dense_image_takes_the_opencv_labelling_and_still_matches():
+    # An object covering most of the frame (not a bond, but legal input) and textured inside,
+    # so the walk above T has splits to find.
+    rng = np.random.default_rng(5)
+    image = np.zeros((100, 100), np.uint8)
+    inner = cv2.GaussianBlur(rng.uniform(40, 220, (90, 90)), (0, 0), 2.0)
+    image[5:95, 5:95] = np.clip(inner, 31, 255).astype(np.uint8)
+    for variant in ("paper", "ignore-small"):
+        lit = _assert_same(image, diameter_px=10, variant=variant)
+        assert lit.reason is None and lit.levels_walked >= 3
