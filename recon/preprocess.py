@@ -20,6 +20,15 @@ object; the last one-object image is kept. Two counting rules (``variant``):
     piece, not noise: a fibre width's worth) also counts. ``arm_px >= D`` gives the pure
     variant.
 
+The default is the paper's rule, chosen by accuracy on synthetic bonds from the workbench
+renderer (40 bonds, seed 777, full resolution, both views; ``scripts/bench_recon.py``): the
+centrelines come out equally good (median 0.41 px from the truth either way), but walking on
+past the first split only erodes the dim stretches of the fibres (under crossed polarizers a
+fibre along the polarizer axis is 2-5x dimmer), so the fibre ends recede: the 90th percentile
+of the distance from a true end to the nearest skeleton end is 3.3 px with "paper", 19.8 px
+with "ignore-small" and 62 px with its unguarded form (whole arms lost), and the grasp
+conditions need those ends (d_e).
+
 Because each level masks by the previous object, the walk goes down the component tree of the
 image inside ``O_T``: one flooding pass (`recon._flood.flood_counts`) gives the count at every
 level at once. `threshold_literal` is the loop as written (one labelling per level), the
