@@ -58,7 +58,8 @@ def sort_branches(
     reason, bond : ``("end-points", None)`` unless there are four end points,
         ``("branch-points", None)`` unless one or two branch points no further apart than the
         gap rule allows (after merging as in the module docstring) hold the four branches;
-        else ``(None, BondSkeleton2D)``.
+        else ``(None, BondSkeleton2D)`` with F running from B1's free end to B3's and F' from
+        B2's to B4's, and B5 from the branch point of B1 to the other.
     """
     ends = graph.end_nodes
     if len(ends) != 4:

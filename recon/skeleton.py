@@ -15,10 +15,13 @@ for them with what is standard and checked here:
   longer prong of the fork a thinning leaves at a blunt fibre end, so true fibre ends survive.
 
 End and branch points come from one 3x3 neighbour count (what the hit-and-miss kernels of the
-paper find): end points have one skeleton neighbour, branch points three or more. Adjacent
-branch pixels form one cluster (one node). Edge lengths are measured on the path smoothed with
-a Gaussian of ``sigma = 2 px`` (ends held by point reflection), which removes the staircase
-inflation of 8-connected paths (a digital line at 22.5 degrees counts 8 % long pixel by pixel).
+paper find): end points have one skeleton neighbour, branch points three or more. Before the
+count, simple pixels among those with three or more neighbours (the 4-connected staircase
+corners thinning leaves, extra pixels of a thick branch point) are deleted, so three or more
+neighbours means paths really meet there. Adjacent branch pixels form one cluster (one node).
+Edge lengths are measured on the path smoothed with a Gaussian of ``sigma = 2 px`` (ends held
+by point reflection), which removes the staircase inflation of 8-connected paths (a digital
+line at 22.5 degrees counts 8 % long pixel by pixel).
 """
 
 from __future__ import annotations
