@@ -151,7 +151,8 @@ def low_object(
     -------
     n_big, r0, r1, c0, c1, mask : the number of components of diameter ``>= D``; when it is
     one, that component's bounding box (inclusive rows and columns) and its (r1-r0+1, c1-c0+1)
-    bool mask, else zeros and a (0, 0) mask.
+    bool mask; when it is more, zeros and the (H, W) mask of all of them; else zeros and a
+    (0, 0) mask.
     """
     h, w = image.shape
     n = 0
@@ -205,8 +206,17 @@ def low_object(
         if parent[i] == i and max(rmax[i] - rmin[i], cmax[i] - cmin[i]) + 1 >= diameter_px:
             n_big += 1
             big = i
-    if n_big != 1:
+    if n_big == 0:
         return n_big, 0, 0, 0, 0, np.zeros((0, 0), np.bool_)
+    if n_big > 1:
+        every = np.zeros((h, w), np.bool_)
+        for r in range(h):
+            for c in range(w):
+                if image[r, c] >= low_dn:
+                    root = _find(parent, int(index[r * w + c]))
+                    d = max(rmax[root] - rmin[root], cmax[root] - cmin[root]) + 1
+                    every[r, c] = d >= diameter_px
+        return n_big, 0, 0, 0, 0, every
     r0, r1, c0, c1 = rmin[big], rmax[big], cmin[big], cmax[big]
     mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), np.bool_)
     for r in range(r0, r1 + 1):

@@ -150,8 +150,8 @@ def threshold_fast(
     image = _check(image_u8, variant)
     h, w = image.shape
     n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px, h * w // 4)
-    if n_big != 1 or r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
-        # No single object inside the frame, or a dense image: OpenCV labels it at T.
+    if n_big == -1:
+        # A dense image (noise, glare): OpenCV labels it faster.
         early, obj = _object_at_low(image, low_dn, diameter_px)
         if early is not None:
             return early
@@ -159,6 +159,13 @@ def threshold_fast(
         cols = np.flatnonzero(obj.any(axis=0))
         r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
         obj_box = np.ascontiguousarray(obj[r0 : r1 + 1, c0 : c1 + 1])
+    elif n_big != 1:
+        every = obj_box if n_big > 1 else np.zeros(image.shape, bool)
+        return _early("no-object" if n_big == 0 else "several-objects", low_dn, n_big, every)
+    elif r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
+        whole = np.zeros(image.shape, bool)
+        whole[r0 : r1 + 1, c0 : c1 + 1] = obj_box
+        return _early("out-of-view", low_dn, 1, whole)
     arm = min(arm_px, diameter_px)
     box = np.s_[r0 : r1 + 1, c0 : c1 + 1]
     image_box = np.ascontiguousarray(image[box])
@@ -261,11 +268,15 @@ def _object_at_low(
             reason = "out-of-view"
     if reason is None:
         return None, keep
+    return _early(reason, low_dn, big.size, keep), keep
+
+
+def _early(reason: Reason, low_dn: int, n_big: int, binary: np.ndarray) -> ThresholdResult:
+    """The result of an image without a single bond inside the frame at T."""
     logger.info("iterative threshold stops at T=%d: %s", low_dn, reason)
     counts = np.full(256, -1, np.int64)
-    counts[low_dn] = big.size
-    early = ThresholdResult(reason, low_dn, low_dn, 0, 0, counts, keep)
-    return early, keep
+    counts[low_dn] = n_big
+    return ThresholdResult(reason, low_dn, low_dn, 0, 0, counts, binary)
 
 
 def _count(variant: Variant, n_all: int, n_d: int, n_arm: int) -> int:

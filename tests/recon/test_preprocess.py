@@ -73,17 +73,18 @@ def test_arm_guard_stops_before_a_short_arm_breaks_off():
 def test_reasons_at_the_low_threshold():
     image = np.zeros((50, 80), np.uint8)
     image[20:23, 20:23] = 200  # a speck: diameter 3 < D
-    assert threshold_fast(image, diameter_px=10).reason == "no-object"
+    assert _assert_same(image, diameter_px=10).reason == "no-object"
     image[10:12, 5:40] = 100
-    got = threshold_fast(image, diameter_px=10)
+    got = _assert_same(image, diameter_px=10)
     assert got.reason is None and not got.binary[21, 21]  # trash removed at T
     image[30:32, 40:75] = 100
-    several = threshold_fast(image, diameter_px=10)
+    several = _assert_same(image, diameter_px=10)
     assert several.reason == "several-objects" and several.stable_levels == 0
+    assert several.binary[11, 20] and several.binary[31, 60] and not several.binary[21, 21]
     image[30:32, 40:80] = 100
     image[10:12, 5:40] = 0
-    assert threshold_fast(image, diameter_px=10).reason == "out-of-view"
-    assert threshold_literal(image, diameter_px=10).reason == "out-of-view"
+    border = _assert_same(image, diameter_px=10)
+    assert border.reason == "out-of-view" and border.binary[31, 79]
 
 
 def test_margin_keeps_inside_the_stable_range():
