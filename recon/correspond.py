@@ -1,0 +1,472 @@
+"""Point correspondences along a paired fibre (paper III.C): curvature and epipolar matchers.
+
+Both matchers work on the skeletons smoothed and resampled at one pixel of arc length, and
+return pixel pairs ordered along C1's fibre. The paper's matcher pairs peaks and troughs of the
+smoothed k-curvature and divides the segments between them into equal sections; the epipolar
+matcher puts each C1 point where its epipolar line crosses the same fibre in C2, and falls back
+to the curvature pairing where the fibre runs along the epipolar lines.
+"""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import logging
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.signal import correlate
+from scipy.spatial import KDTree
+
+from recon.camera import project, triangulate
+
+logger = logging.getLogger("fiberbond.correspond")
+
+Matcher = Literal["epipolar", "curvature"]
+Fallback = Literal["depth", "curvature"]
+
+
+@dataclass(frozen=True)
+class CorrespondConfig:
+    """Parameters of the correspondence matchers (not in Table I; see the module docstrings)."""
+
+    matcher: Matcher = "epipolar"
+    """Which matcher pairs the points: "epipolar" (default, more accurate) or "curvature"."""
+    smooth_2d_px: float = 1.5
+    """Gaussian sigma (px) smoothing each skeleton along its length before matching."""
+    k_um: float = 30.0
+    """Arm length k (µm) of the k-curvature, about one fibre width."""
+    window_um: float = 80.0
+    """Length (µm) of the Hanning window smoothing the k-curvature."""
+    theta_deg: float = 4.0
+    """An extreme of the curvature is kept if it differs by >= theta (deg) from the last kept."""
+    epipolar_min_angle_deg: float = 10.0
+    """An epipolar crossing counts only where fibre and epipolar line meet at >= this (deg)."""
+    depth_sigma_um: float = 20.0
+    """Gaussian sigma (µm along the fibre) of the weighted height fit of the "depth" fallback."""
+    depth_min_support: float = 3.0
+    """Least support of the height fit, in crossings at right angles, before interpolating."""
+    fallback: Fallback = "depth"
+    """Where epipolar crossings are unreliable: "depth" (interpolate height) or "curvature"."""
+    min_pairs: int = 20
+    """Fewest pixel pairs a fibre needs; fewer gives reason "correspondence"."""
+
+
+@dataclass(frozen=True)
+class FiberCorrespondence:
+    """Pixel pairs along one fibre, ordered along C1's fibre."""
+
+    m1_px: np.ndarray  # (K, 2) C1 pixels
+    m2_px: np.ndarray  # (K, 2) C2 pixels
+    s1_px: np.ndarray  # (K,) arc length along the smoothed C1 fibre, px
+    anchors: np.ndarray  # (A, 2) matched (C1, C2) sample indices the pairs were built on
+    epipolar_share: float  # share of pairs placed by an epipolar crossing (0 for "curvature")
+
+
+def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0) -> np.ndarray:
+    """Smooth an ordered polyline along its length and resample it every ``step_px`` of arc.
+
+    A Gaussian-weighted local linear fit (not a plain average) so the ends do not shrink.
+
+    Returns
+    -------
+    (K, D) points, the first and last at the polyline's ends.
+    """
+    s = arc_length(points_px)
+    n = max(int(np.ceil(s[-1] / step_px)), 1) + 1
+    s_out = np.linspace(0.0, s[-1], n)
+    if sigma_px <= 0:
+        return np.stack([np.interp(s_out, s, c) for c in points_px.T], axis=1)
+    return local_linear(s, points_px, s_out, sigma_px)
+
+
+def arc_length(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length of an ordered polyline, (N,), starting at 0."""
+    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+
+
+def local_linear(
+    s_in: np.ndarray,
+    values: np.ndarray,
+    s_out: np.ndarray,
+    sigma: float,
+    *,
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Gaussian-weighted local linear regression of ``values`` (N, D) over sorted ``s_in``.
+
+    Only inputs within 4 sigma of each output count, so the cost is linear in the length.
+    ``weights`` (N,) multiply the Gaussian (inverse variances of the values).
+    """
+    fit, _ = _local_linear(s_in, values, s_out, sigma, weights)
+    return fit
+
+
+def _local_linear(
+    s_in: np.ndarray,
+    values: np.ndarray,
+    s_out: np.ndarray,
+    sigma: float,
+    weights: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fit of `local_linear` and the summed weight behind each output, (n_out,)."""
+    lo = np.searchsorted(s_in, s_out - 4 * sigma)
+    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
+    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
+    idx = lo[:, None] + np.arange(width)[None, :]
+    valid = idx < hi[:, None]
+    idx = np.minimum(idx, s_in.size - 1)
+    ds = s_in[idx] - s_out[:, None]
+    w = np.exp(-0.5 * (ds / sigma) ** 2) * valid
+    if weights is not None:
+        w = w * weights[idx]
+    s0 = w.sum(1)
+    s1 = (w * ds).sum(1)
+    s2 = (w * ds * ds).sum(1)
+    v = values[idx]  # (n_out, width, D)
+    t0 = np.einsum("ow,owd->od", w, v)
+    t1 = np.einsum("ow,owd->od", w * ds, v)
+    det = s0 * s2 - s1 * s1
+    # Where the window holds points on one side only the slope is ill-posed: use the mean.
+    ok = det > 1e-6 * np.maximum(s0 * s2, 1e-300)
+    safe = np.where(ok, det, 1.0)
+    fit = (s2[:, None] * t0 - s1[:, None] * t1) / safe[:, None]
+    mean = t0 / np.maximum(s0, 1e-300)[:, None]
+    return np.where(ok[:, None], fit, mean), s0
+
+
+def k_curvature(points: np.ndarray, k: int) -> np.ndarray:
+    """Signed k-curvature: the turning angle (rad) between p[i] - p[i-k] and p[i+k] - p[i].
+
+    Indices are clamped at the ends, so arms shorten there. Positive turns are clockwise as
+    displayed (image rows grow downwards).
+    """
+    n = len(points)
+    i = np.arange(n)
+    back = points[i] - points[np.maximum(i - k, 0)]
+    ahead = points[np.minimum(i + k, n - 1)] - points[i]
+    cross = back[:, 0] * ahead[:, 1] - back[:, 1] * ahead[:, 0]
+    dot = np.einsum("ij,ij->i", back, ahead)
+    return np.arctan2(cross, dot)
+
+
+def hanning_smooth(signal: np.ndarray, length: int) -> np.ndarray:
+    """Smooth with a normalised Hanning window of ``length`` samples (ends mirrored)."""
+    length = max(int(length), 3)
+    if signal.size < 2:
+        return signal.copy()
+    window = np.hanning(length + 2)[1:-1]
+    window /= window.sum()
+    pad = min(length // 2, signal.size - 1)
+    padded = np.pad(signal, pad, mode="reflect")
+    out = np.convolve(padded, window, mode="same")
+    return out[pad : pad + signal.size]
+
+
+def extrema(signal: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Peaks and troughs of ``signal``, dropping those within ``theta`` of the last kept one.
+
+    Returns
+    -------
+    indices : (E,) sample indices in increasing order.
+    kind : (E,) +1 for a peak, -1 for a trough.
+    """
+    d = np.diff(signal)
+    sign = np.sign(d)
+    # Plateaus take the sign of the next non-flat step so a flat top counts once.
+    for i in range(sign.size - 2, -1, -1):
+        if sign[i] == 0:
+            sign[i] = sign[i + 1]
+    change = np.nonzero(sign[:-1] != sign[1:])[0] + 1
+    kind = np.where(sign[change - 1] > 0, 1, -1)
+    keep_idx: list[int] = []
+    keep_kind: list[int] = []
+    for i, k in zip(change, kind, strict=True):
+        if sign[i - 1] == 0:
+            continue
+        if keep_idx and abs(signal[i] - signal[keep_idx[-1]]) < theta:
+            continue
+        keep_idx.append(int(i))
+        keep_kind.append(int(k))
+    return np.array(keep_idx, dtype=np.int64), np.array(keep_kind, dtype=np.int64)
+
+
+def curvature_anchors(
+    c1: np.ndarray, c2: np.ndarray, config: CorrespondConfig, *, pixel_size_um: float
+) -> np.ndarray:
+    """Match the curvature extremes of two resampled fibres (III.C); ends included.
+
+    The lag of the best cross-correlation of the smoothed k-curvature signals predicts where a
+    C1 extreme lies in C2; it is matched to the nearest C2 extreme of the same kind within half
+    a window, one to one (the closest wins), and the matches are kept monotone.
+
+    Returns
+    -------
+    (A, 2) matched sample indices (C1, C2), increasing in both columns.
+    """
+    k = max(round(config.k_um / pixel_size_um), 1)
+    window = max(round(config.window_um / pixel_size_um), 3)
+    theta = np.deg2rad(config.theta_deg)
+    kap1 = hanning_smooth(k_curvature(c1, k), window)
+    kap2 = hanning_smooth(k_curvature(c2, k), window)
+    lag = _best_lag(kap1, kap2, max_lag=max(window, int(0.1 * min(c1.shape[0], c2.shape[0]))))
+    e1, kind1 = extrema(kap1, theta)
+    e2, kind2 = extrema(kap2, theta)
+    tol = window / 2
+    best: dict[int, tuple[float, int]] = {}
+    for i, kind in zip(e1, kind1, strict=True):
+        same = e2[kind2 == kind]
+        if same.size == 0:
+            continue
+        gap = np.abs(same - (i - lag))
+        j = int(np.argmin(gap))
+        if gap[j] <= tol and (int(same[j]) not in best or gap[j] < best[int(same[j])][0]):
+            best[int(same[j])] = (float(gap[j]), int(i))
+    inner = sorted((i, j) for j, (_, i) in best.items())
+    anchors = [(0, 0), *inner, (c1.shape[0] - 1, c2.shape[0] - 1)]
+    return monotone(np.array(anchors, dtype=np.float64))
+
+
+def pairs_from_anchors(anchors: np.ndarray) -> np.ndarray:
+    """Divide each segment between anchors into equal sections and pair the borders (III.C).
+
+    Each segment gets as many sections as the longer side has samples, so every sample of
+    either fibre is near a border.
+
+    Returns
+    -------
+    (K, 2) fractional sample indices (C1, C2), anchors included.
+    """
+    out = [anchors[:1]]
+    for (i0, j0), (i1, j1) in itertools.pairwise(anchors):
+        n = max(int(np.ceil(max(i1 - i0, j1 - j0))), 1)
+        t = np.arange(1, n + 1) / n
+        out.append(np.c_[i0 + t * (i1 - i0), j0 + t * (j1 - j0)])
+    return np.concatenate(out)
+
+
+def fundamental_matrix(P1: np.ndarray, P2: np.ndarray) -> np.ndarray:
+    """Fundamental matrix F with m2^T F m1 = 0, from two camera matrices (F = [e2]x P2 P1^+)."""
+    _, _, vt = np.linalg.svd(P1)
+    centre1 = vt[-1]
+    e2 = P2 @ centre1
+    ex = np.array([[0, -e2[2], e2[1]], [e2[2], 0, -e2[0]], [-e2[1], e2[0], 0]])
+    F = ex @ P2 @ np.linalg.pinv(P1)
+    return F / np.linalg.norm(F)
+
+
+def epipolar_crossings(
+    c1: np.ndarray,
+    c2: np.ndarray,
+    F: np.ndarray,
+    guess_j: np.ndarray,
+    *,
+    max_jump: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each C1 sample, where its epipolar line crosses the C2 polyline (sub-pixel).
+
+    Of several crossings the one nearest ``guess_j`` (a fractional C2 index) wins, if within
+    ``max_jump`` samples.
+
+    Returns
+    -------
+    j : (n1,) fractional C2 sample index, NaN where no crossing.
+    sin_angle : (n1,) sine of the angle between fibre and line there (0 where no crossing).
+    """
+    lines = np.c_[c1, np.ones(len(c1))] @ F.T  # (n1, 3): a u + b v + c = 0 in C2
+    norm = np.hypot(lines[:, 0], lines[:, 1])
+    lines = lines / norm[:, None]
+    d = lines[:, :2] @ c2.T + lines[:, 2:3]  # (n1, n2) signed distances, px
+    cross = (d[:, :-1] * d[:, 1:] <= 0) & (d[:, :-1] != d[:, 1:])
+    rows, cols = np.nonzero(cross)
+    t = d[rows, cols] / (d[rows, cols] - d[rows, cols + 1])
+    jf = cols + t
+    gap = np.abs(jf - guess_j[rows])
+    j = np.full(len(c1), np.nan)
+    if rows.size:
+        order = np.lexsort((gap, rows))
+        first = np.r_[True, rows[order][1:] != rows[order][:-1]]
+        pick = order[first]
+        ok = gap[pick] <= max_jump
+        j[rows[pick][ok]] = jf[pick][ok]
+    sin_angle = np.zeros(len(c1))
+    has = ~np.isnan(j)
+    seg = np.minimum(np.floor(j[has]).astype(np.int64), len(c2) - 2)
+    tangent = c2[seg + 1] - c2[seg]
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    sin_angle[has] = np.abs(np.einsum("ij,ij->i", tangent, lines[has, :2]))
+    return j, sin_angle
+
+
+def match_fiber(
+    fiber1_px: np.ndarray,
+    fiber2_px: np.ndarray,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    *,
+    pixel_size_um: float,
+    t_c_px: np.ndarray,
+) -> FiberCorrespondence | None:
+    """Pair the points of one fibre seen in C1 and C2 (both ordered the same way).
+
+    Parameters
+    ----------
+    fiber1_px, fiber2_px : (K1, 2), (K2, 2) skeleton pixels of the fibre in C1 and C2.
+    P1, P2 : (3, 4) camera matrices of C1 and C2 in one frame (for the epipolar geometry).
+    config : matcher choice and parameters.
+    pixel_size_um : µm per pixel, converting the µm parameters to samples.
+    t_c_px : (2,) the C1 -> C2 translation, for the first guess of the epipolar matcher.
+
+    Returns
+    -------
+    The pairs, or None when fewer than ``config.min_pairs`` could be made.
+    """
+    c1 = smooth_resample(np.asarray(fiber1_px, float), config.smooth_2d_px)
+    c2 = smooth_resample(np.asarray(fiber2_px, float), config.smooth_2d_px)
+    if min(len(c1), len(c2)) < 3:
+        return None
+    curv = curvature_anchors(c1, c2, config, pixel_size_um=pixel_size_um)
+    s1 = arc_length(c1)
+    if config.matcher == "epipolar":
+        _, guess = KDTree(c2).query(c1 - np.asarray(t_c_px, float).reshape(2))
+        window = max(round(config.window_um / pixel_size_um), 3)
+        j, sin_angle = epipolar_crossings(
+            c1, c2, fundamental_matrix(P1, P2), np.asarray(guess, float), max_jump=2.0 * window
+        )
+        good = np.nonzero(sin_angle >= np.sin(np.deg2rad(config.epipolar_min_angle_deg)))[0]
+        keep = monotone_index(np.c_[good, j[good]])
+        epi = np.c_[good[keep], j[good[keep]]]
+        if config.fallback == "depth" and len(epi) >= 2:
+            if len(c1) < config.min_pairs:
+                return None
+            sigma_px = config.depth_sigma_um / pixel_size_um
+            m2 = _depth_fill(
+                c1,
+                c2,
+                epi,
+                sin_angle[good[keep]],
+                P1,
+                P2,
+                sigma_px=sigma_px,
+                min_support=config.depth_min_support,
+            )
+            return FiberCorrespondence(c1, m2, s1, epi, len(epi) / len(c1))
+        # The curvature anchors fill the stretches the epipolar lines cannot resolve.
+        near = np.zeros(len(curv), dtype=bool)
+        if len(epi):
+            near = np.min(np.abs(curv[:, :1] - epi[None, :, 0]), axis=1) <= 3
+        merged = np.concatenate([epi, curv[~near]])
+        keep = monotone_index(merged)
+        anchors = merged[keep]
+        n_epi = int(np.sum(keep < len(epi)))
+    else:
+        anchors = curv
+        n_epi = 0
+    pairs = pairs_from_anchors(anchors)
+    if len(pairs) < config.min_pairs:
+        logger.info("only %d pairs (need %d)", len(pairs), config.min_pairs)
+        return None
+    return FiberCorrespondence(
+        m1_px=_at(c1, pairs[:, 0]),
+        m2_px=_at(c2, pairs[:, 1]),
+        s1_px=np.interp(pairs[:, 0], np.arange(len(c1), dtype=np.float64), s1),
+        anchors=anchors,
+        epipolar_share=n_epi / len(pairs),
+    )
+
+
+def _depth_fill(
+    c1: np.ndarray,
+    c2: np.ndarray,
+    epi: np.ndarray,
+    sin_angle: np.ndarray,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    *,
+    sigma_px: float,
+    min_support: float,
+) -> np.ndarray:
+    """C2 partners of every C1 sample from a height profile fitted to the epipolar crossings.
+
+    Each crossing triangulates to a height z whose error grows as 1 / sin(angle between fibre
+    and epipolar line), so z along the fibre is a local linear fit weighted by sin^2; where the
+    fit has less support than ``min_support`` crossings at right angles (the fibre runs along
+    the epipolar lines), z is interpolated between supported samples (held beyond the
+    outermost), or is the weighted mean height if none is supported. Each C1 ray is cut at its
+    height and projected into C2, so every pair lies on its epipolar line.
+    """
+    i_rel = epi[:, 0].astype(np.int64)
+    z_rel = triangulate(P1, P2, c1[i_rel], _at(c2, epi[:, 1]))[:, 2]
+    s_all = np.arange(len(c1), dtype=np.float64)
+    z_fit, support = _local_linear(
+        i_rel.astype(np.float64), z_rel[:, None], s_all, sigma_px, sin_angle**2
+    )
+    ok = support >= min_support
+    z = z_fit[:, 0]
+    if np.any(ok) and not np.all(ok):
+        z = np.interp(s_all, s_all[ok], z[ok])
+    elif not np.any(ok):
+        w = sin_angle**2
+        z = np.full(len(c1), float(np.sum(w * z_rel) / np.sum(w)))
+    return project(P2, _ray_at_height(P1, c1, z))
+
+
+def _ray_at_height(P: np.ndarray, m_px: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Points (N, 3) where the rays of pixels ``m_px`` through P reach height ``z_um``."""
+    r1 = m_px[:, :1] * P[2] - P[0]  # (N, 4): r . [X, Y, Z, 1] = 0
+    r2 = m_px[:, 1:2] * P[2] - P[1]
+    A = np.stack([r1[:, :2], r2[:, :2]], axis=1)  # (N, 2, 2) in X, Y
+    b = -np.stack([r1[:, 2] * z_um + r1[:, 3], r2[:, 2] * z_um + r2[:, 3]], axis=1)
+    xy = np.linalg.solve(A, b[:, :, None])[:, :, 0]
+    return np.c_[xy, z_um]
+
+
+def monotone(pairs: np.ndarray) -> np.ndarray:
+    """Keep the longest chain of pairs strictly increasing in both of the first two columns."""
+    return pairs[monotone_index(pairs)]
+
+
+def monotone_index(pairs: np.ndarray) -> np.ndarray:
+    """Row indices of the longest chain strictly increasing in columns 0 and 1, in order."""
+    n = len(pairs)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    # Sorting ties in column 0 by decreasing column 1 makes a strictly increasing run of
+    # column 1 also strictly increasing in column 0 (the classic 2D longest-chain trick).
+    order = np.lexsort((-pairs[:, 1], pairs[:, 0]))
+    tails: list[int] = []
+    tail_vals: list[float] = []
+    prev = np.full(n, -1)
+    for i in order:
+        pos = bisect.bisect_left(tail_vals, pairs[i, 1])
+        if pos > 0:
+            prev[i] = tails[pos - 1]
+        if pos == len(tails):
+            tails.append(int(i))
+            tail_vals.append(float(pairs[i, 1]))
+        else:
+            tails[pos] = int(i)
+            tail_vals[pos] = float(pairs[i, 1])
+    chain = []
+    i = tails[-1]
+    while i >= 0:
+        chain.append(i)
+        i = prev[i]
+    return np.array(chain[::-1], dtype=np.int64)
+
+
+def _best_lag(a: np.ndarray, b: np.ndarray, *, max_lag: int) -> int:
+    """Lag L (samples) maximising sum a[i] b[i - L] over |L| <= max_lag."""
+    xc = correlate(a - a.mean(), b - b.mean(), mode="full")
+    lags = np.arange(-(len(b) - 1), len(a))
+    ok = np.abs(lags) <= max_lag
+    return int(lags[ok][np.argmax(xc[ok])])
+
+
+def _at(points: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Points at fractional sample indices of a polyline, by linear interpolation."""
+    i = np.clip(np.floor(index).astype(np.int64), 0, len(points) - 2)
+    t = (index - i)[:, None]
+    return points[i] * (1 - t) + points[i + 1] * t
