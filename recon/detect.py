@@ -1,0 +1,207 @@
+"""The detection pipeline: an image pair and a calibration in, the bond's 3D fibres out.
+
+Steps 1-3a run per view (`recon.analyse`), then pairing (3b, `recon.pairing`),
+correspondences (4, `recon.correspond`) and triangulation (5, `recon.reconstruct`). The grasp
+search (III.D-E) is a later step that takes `Detection.fibers`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.calib import FRAMES, Calibration
+from recon.config import config_from_mapping, config_to_dict
+from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fiber
+from recon.errors import FormatError, InputError
+from recon.pairing import Pairing, PairingConfig, pair_fibers
+from recon.reasons import Reason
+from recon.reconstruct import ReconstructConfig, reconstruct_fibers
+from recon.types import Fibers3D
+
+logger = logging.getLogger("fiberbond.detect")
+
+
+@dataclass(frozen=True)
+class DetectConfig:
+    """The stereo stages' parameters; in TOML one flat ``[detect]`` table of all their keys."""
+
+    frame: str = "N"
+    """Manipulator frame whose camera matrices triangulate the fibres (N, S or W)."""
+    pairing: PairingConfig = field(default_factory=PairingConfig)
+    """Fibre pairing limits (`recon.pairing`)."""
+    correspond: CorrespondConfig = field(default_factory=CorrespondConfig)
+    """Correspondence matcher and its parameters (`recon.correspond`)."""
+    reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)
+    """Smoothing and sampling of the 3D fibres (`recon.reconstruct`)."""
+
+
+_PARTS = {
+    "pairing": PairingConfig,
+    "correspond": CorrespondConfig,
+    "reconstruct": ReconstructConfig,
+}
+
+
+def detect_config_from_mapping(
+    values: Mapping[str, Any], *, source: Path | None, base: DetectConfig | None = None
+) -> DetectConfig:
+    """Build a `DetectConfig` from a flat mapping (a ``[detect]`` table or flags) over ``base``.
+
+    Each key goes to the stage config that owns it; an unknown key is a `FormatError`.
+    """
+    base = base or DetectConfig()
+    owners = {f.name: part for part, cls in _PARTS.items() for f in dataclasses.fields(cls)}
+    split: dict[str, dict[str, Any]] = {part: {} for part in _PARTS}
+    frame = base.frame
+    for key, value in values.items():
+        if key == "frame":
+            if value not in FRAMES:
+                raise FormatError(source, f"expected one of {FRAMES}, got {value!r}", key=key)
+            frame = value
+        elif key in owners:
+            split[owners[key]][key] = value
+        else:
+            known = ", ".join(sorted(["frame", *owners]))
+            raise FormatError(source, f"unknown key; [detect] knows: {known}", key=key)
+    parts = {
+        part: config_from_mapping(
+            cls, {**config_to_dict(getattr(base, part)), **split[part]}, source=source
+        )
+        for part, cls in _PARTS.items()
+    }
+    return DetectConfig(frame=frame, **parts)
+
+
+def load_detect_config(path: str | Path | None) -> DetectConfig:
+    """Load the ``[detect]`` table of a TOML file (defaults when ``path`` is None or lacks it)."""
+    if path is None:
+        return DetectConfig()
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FormatError(path, "file does not exist") from None
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(path, f"not valid TOML: {exc}") from None
+    table = doc.get("detect", {})
+    if not isinstance(table, dict):
+        raise FormatError(path, "expected a table", key="detect")
+    return detect_config_from_mapping(table, source=path)
+
+
+def detect_params(config: DetectConfig, preprocess: PreprocessConfig) -> dict[str, Any]:
+    """The flat ``params`` of a result: preprocessing's (T, D_px, W_um, ...) and the stereo's."""
+    params = config_to_dict(preprocess)
+    for part in _PARTS:
+        params.update(config_to_dict(getattr(config, part)))
+    return params
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What the pipeline found; ``fibers`` is set exactly when the bond is legal."""
+
+    legal: bool
+    reason: Reason | None
+    frame: str
+    fibers: Fibers3D | None
+    views: tuple[ImageAnalysis, ...]  # the analyses made, C1 first (stops at a failing view)
+    pairing: Pairing | None
+    correspondences: tuple[FiberCorrespondence, FiberCorrespondence] | None
+    timing_s: dict[str, float]  # preprocess, pair, reconstruct, total (seconds)
+
+
+def detect_bond(
+    image_c1: np.ndarray,
+    image_c2: np.ndarray,
+    calib: Calibration,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+) -> Detection:
+    """Find the bond in both views and reconstruct its two fibres in ``config.frame``.
+
+    Parameters
+    ----------
+    image_c1, image_c2 : (H, W) uint8 images of C1 and C2, of the calibration's image size.
+    calib : the calibration (camera matrices of ``config.frame``, t_c).
+    config : stereo parameters.
+    preprocess : per-view preprocessing parameters (Table I's T, D, W).
+
+    Returns
+    -------
+    Detection
+        ``legal`` False with a reason code of the first step that failed, else the fibres.
+
+    Raises
+    ------
+    InputError
+        The images differ in size from each other or from the calibration, or the calibration
+        lacks ``config.frame``.
+    """
+    start = time.perf_counter()
+    width, height = calib.image_size
+    for name, image in (("C1", image_c1), ("C2", image_c2)):
+        if image.shape != (height, width):
+            raise InputError(
+                None,
+                f"{name} image is {image.shape[1]}x{image.shape[0]} px, the calibration's "
+                f"image_size is {width}x{height}",
+            )
+    P1, P2 = calib.camera_pair(config.frame)
+    pixel_um = calib.pixel_size_um(config.frame)
+    timing = {"preprocess": 0.0, "pair": 0.0, "reconstruct": 0.0}
+    views: list[ImageAnalysis] = []
+
+    def fail(reason: Reason, pairing: Pairing | None = None) -> Detection:
+        timing["total"] = time.perf_counter() - start
+        return Detection(False, reason, config.frame, None, tuple(views), pairing, None, timing)
+
+    for image in (image_c1, image_c2):
+        t0 = time.perf_counter()
+        view = analyse_image(image, preprocess, pixel_size_um=pixel_um)
+        timing["preprocess"] += time.perf_counter() - t0
+        views.append(view)
+        if view.reason is not None:
+            return fail(view.reason)
+    bond1, bond2 = views[0].bond, views[1].bond
+    if bond1 is None or bond2 is None:
+        raise RuntimeError("analyse_image returned no bond and no reason")
+    t0 = time.perf_counter()
+    pairing = pair_fibers(bond1, bond2, calib.t_c_px, config.pairing, pixel_size_um=pixel_um)
+    timing["pair"] = time.perf_counter() - t0
+    if pairing.reason is not None or pairing.fibers_c2_px is None:
+        return fail("pairing", pairing)
+    t0 = time.perf_counter()
+    corr = [
+        match_fiber(
+            bond1.fibers_px[i],
+            pairing.fibers_c2_px[i],
+            P1,
+            P2,
+            config.correspond,
+            pixel_size_um=pixel_um,
+            t_c_px=calib.t_c_px,
+        )
+        for i in (0, 1)
+    ]
+    if corr[0] is None or corr[1] is None:
+        timing["reconstruct"] = time.perf_counter() - t0
+        return fail("correspondence", pairing)
+    fibers = reconstruct_fibers(
+        corr[0], corr[1], P1, P2, config.reconstruct, frame=config.frame, pixel_size_um=pixel_um
+    )
+    timing["reconstruct"] = time.perf_counter() - t0
+    timing["total"] = time.perf_counter() - start
+    return Detection(
+        True, None, config.frame, fibers, tuple(views), pairing, (corr[0], corr[1]), timing
+    )

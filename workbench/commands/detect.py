@@ -1,0 +1,96 @@
+"""``fiberbond detect``: find a bond in a stereo pair and reconstruct its fibres in 3D."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from recon.analyse import PreprocessConfig
+from recon.calib import FRAMES, read_calib
+from recon.config import config_from_toml, with_overrides
+from recon.detect import detect_config_from_mapping, load_detect_config
+from recon.errors import InputError
+from workbench.commands import HelpFormatter
+from workbench.result import detect_dataset, detect_pair
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``detect`` subcommand."""
+    parser = subparsers.add_parser(
+        "detect",
+        help="detect a bond in an image pair and reconstruct its two fibres",
+        description=(
+            "Write a fiberbond-detect/1 result: legal, reason, the fibres A and B and the bond "
+            "point in --frame. Either C1_IMAGE C2_IMAGE --calib CALIB --out RESULT.json, or "
+            "--dataset DIR --out FOLDER (every bond into FOLDER/<id>.json)."
+        ),
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("images", nargs="*", metavar="IMAGE", help="C1 and C2 image files")
+    parser.add_argument("--calib", default=None, help="calib.json (pair mode)")
+    parser.add_argument(
+        "--dataset", default=None, help="dataset folder or its dataset.json (dataset mode)"
+    )
+    parser.add_argument("--out", required=True, help="result.json (pair) or folder (dataset)")
+    parser.add_argument("--lineset", default=None, help="also write the fibres as a PLY line set")
+    parser.add_argument(
+        "--frame", choices=FRAMES, default=None, help="reconstruction frame (default: N)"
+    )
+    parser.add_argument(
+        "--config", default=None, help="TOML file with [preprocess] and [detect] tables"
+    )
+    parser.add_argument(
+        "--matcher",
+        choices=("epipolar", "curvature"),
+        default=None,
+        help="correspondence matcher (default: epipolar; curvature is the paper's)",
+    )
+    parser.add_argument("--T", type=int, default=None, help="low threshold T in DN (default 30)")
+    parser.add_argument(
+        "--D-px", type=int, default=None, help="max trash diameter D in px (default 100)"
+    )
+    parser.add_argument(
+        "--W-um", type=float, default=None, help="max fibre width W in µm (default 50)"
+    )
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    preprocess = with_overrides(
+        config_from_toml(PreprocessConfig, args.config, section="preprocess"),
+        {"T": args.T, "D_px": args.D_px, "W_um": args.W_um},
+    )
+    flags = {"frame": args.frame, "matcher": args.matcher}
+    config = detect_config_from_mapping(
+        {k: v for k, v in flags.items() if v is not None},
+        source=None,
+        base=load_detect_config(args.config),
+    )
+    if args.dataset is not None:
+        if args.images or args.calib or args.lineset:
+            raise InputError(None, "--dataset takes no images, --calib or --lineset")
+        dataset = Path(args.dataset)
+        if dataset.is_dir():
+            dataset = dataset / "dataset.json"
+        s = detect_dataset(dataset, args.out, config=config, preprocess=preprocess)
+        total = s.legal + s.illegal + s.errors
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items())) or "none"
+        print(
+            f"{total} bonds in {s.seconds:.1f} s: {s.legal} legal, {s.illegal} illegal "
+            f"(reasons: {reasons}), {s.errors} errors; results in {args.out}"
+        )
+        return 1 if s.errors else 0
+    if len(args.images) != 2 or args.calib is None:
+        raise InputError(None, "expected two images (C1 then C2) and --calib, or --dataset")
+    calib = read_calib(args.calib)
+    path = detect_pair(
+        args.images[0],
+        args.images[1],
+        calib,
+        args.out,
+        config=config,
+        preprocess=preprocess,
+        lineset_path=args.lineset,
+    )
+    print(f"wrote {path}" + (f" and {args.lineset}" if args.lineset else ""))
+    return 0

@@ -1,0 +1,308 @@
+"""The detection result ``result.json`` (``fiberbond-detect/1``): reader, writer and stages.
+
+A result that could not be computed because an input was bad (an unreadable image, say) is
+still written in dataset runs, so no bond is skipped silently: it has ``legal: false``,
+``reason: null`` and an extra key ``error`` with the message.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args
+
+import numpy as np
+
+from recon.analyse import PreprocessConfig
+from recon.calib import FRAMES, Calibration, read_calib
+from recon.dataset import read_dataset
+from recon.detect import DetectConfig, Detection, detect_bond, detect_params
+from recon.errors import FormatError, InputError
+from recon.images import read_image
+from recon.jsonio import (
+    as_array,
+    as_bool_or_none,
+    as_number,
+    as_str,
+    check_format,
+    load_json,
+    require,
+    write_json,
+)
+from recon.reasons import ILLEGAL_REASONS, Reason
+from recon.reconstruct import write_lineset_ply
+
+logger = logging.getLogger("fiberbond.result")
+
+FORMAT = "fiberbond-detect"
+MAJOR = 1
+TIMING_KEYS = ("preprocess", "pair", "reconstruct", "grasp", "total")
+_REASONS: tuple[str, ...] = get_args(Reason)
+_KNOWN = {
+    "format", "frame", "legal", "graspable", "reason", "fibers", "bond_point", "grasp",
+    "alpha_rad", "params", "timing_s", "error",
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DetectResult:
+    """One bond's detection result, as ``result.json`` holds it."""
+
+    frame: str
+    legal: bool
+    graspable: bool
+    reason: Reason | None
+    fibers_um: dict[str, np.ndarray] | None  # "A", "B" -> (N, 3) µm in frame
+    bond_point_um: np.ndarray | None  # (3,) µm in frame
+    grasp: dict[str, Any] | None  # the grasp block of FORMATS.md, validated on read
+    alpha_rad: float | None
+    params: dict[str, Any]
+    timing_s: dict[str, float]  # TIMING_KEYS -> seconds
+    error: str | None = None  # the input error that stopped the run, if one did
+    extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
+    source: Path | None = None
+
+
+def result_from_detection(detection: Detection, params: Mapping[str, Any]) -> DetectResult:
+    """The result of a detection; grasp fields stay empty until the grasp step is added."""
+    timing = {k: float(detection.timing_s.get(k, 0.0)) for k in TIMING_KEYS}
+    fibers = detection.fibers
+    return DetectResult(
+        frame=detection.frame,
+        legal=detection.legal,
+        graspable=False,
+        reason=detection.reason,
+        fibers_um=None if fibers is None else {"A": fibers.fiber_a_um, "B": fibers.fiber_b_um},
+        bond_point_um=None if fibers is None else fibers.bond_point_um,
+        grasp=None,
+        alpha_rad=None,
+        params=dict(params),
+        timing_s=timing,
+    )
+
+
+def error_result(message: str, *, frame: str, params: Mapping[str, Any]) -> DetectResult:
+    """The result written for a bond whose inputs could not be used."""
+    return DetectResult(
+        frame=frame,
+        legal=False,
+        graspable=False,
+        reason=None,
+        fibers_um=None,
+        bond_point_um=None,
+        grasp=None,
+        alpha_rad=None,
+        params=dict(params),
+        timing_s=dict.fromkeys(TIMING_KEYS, 0.0),
+        error=message,
+    )
+
+
+def write_result(path: str | Path, result: DetectResult) -> Path:
+    """Write ``result`` as ``result.json`` atomically."""
+    doc: dict[str, Any] = {
+        **result.extra,
+        "format": f"{FORMAT}/{MAJOR}",
+        "frame": result.frame,
+        "legal": result.legal,
+        "graspable": result.graspable,
+        "reason": result.reason,
+        "fibers": result.fibers_um,
+        "bond_point": result.bond_point_um,
+        "grasp": result.grasp,
+        "alpha_rad": result.alpha_rad,
+        "params": result.params,
+        "timing_s": result.timing_s,
+    }
+    if result.fibers_um is None:
+        del doc["fibers"]
+    if result.error is not None:
+        doc["error"] = result.error
+    return write_json(path, doc)
+
+
+def read_result(path: str | Path) -> DetectResult:
+    """Read and validate ``result.json``; raise `FormatError` naming the key on any fault."""
+    path = Path(path)
+    doc = load_json(path)
+    check_format(doc, FORMAT, MAJOR, path)
+    frame = as_str(require(doc, "frame", path), path, "frame")
+    if frame not in FRAMES:
+        raise FormatError(path, f"expected one of {FRAMES}, got {frame!r}", key="frame")
+    legal = as_bool_or_none(require(doc, "legal", path), path, "legal")
+    graspable = as_bool_or_none(require(doc, "graspable", path), path, "graspable")
+    if legal is None or graspable is None:
+        raise FormatError(path, "expected true or false", key="legal" if legal is None else
+                          "graspable")  # fmt: skip
+    reason = require(doc, "reason", path)
+    if reason is not None and reason not in _REASONS:
+        raise FormatError(path, f"unknown reason {reason!r}; expected one of {_REASONS}",
+                          key="reason")  # fmt: skip
+    error = doc.get("error")
+    if error is not None:
+        error = as_str(error, path, "error")
+    if not legal and reason not in ILLEGAL_REASONS and error is None:
+        raise FormatError(path, f"an illegal bond needs one of {ILLEGAL_REASONS}", key="reason")
+    if graspable and not legal:
+        raise FormatError(path, "an illegal bond cannot be graspable", key="graspable")
+    fibers = None
+    if doc.get("fibers") is not None:
+        raw = doc["fibers"]
+        if not isinstance(raw, dict):
+            raise FormatError(path, "expected an object of fibres", key="fibers")
+        fibers = {}
+        for name in ("A", "B"):
+            value = as_array(require(raw, name, path, prefix="fibers."), (None, 3), path,
+                             f"fibers.{name}")  # fmt: skip
+            if len(value) < 2:
+                raise FormatError(path, "expected at least two points", key=f"fibers.{name}")
+            fibers[name] = value
+    if legal and fibers is None:
+        raise FormatError(path, "a legal bond needs its fibres", key="fibers")
+    bond_point = doc.get("bond_point")
+    if bond_point is not None:
+        bond_point = as_array(bond_point, (3,), path, "bond_point")
+    grasp = doc.get("grasp")
+    if grasp is not None:
+        grasp = _check_grasp(grasp, path)
+    if graspable and grasp is None:
+        raise FormatError(path, "a graspable bond needs its grasp", key="grasp")
+    alpha = doc.get("alpha_rad")
+    alpha = None if alpha is None else as_number(alpha, path, "alpha_rad")
+    params = require(doc, "params", path)
+    if not isinstance(params, dict):
+        raise FormatError(path, "expected an object", key="params")
+    raw_timing = require(doc, "timing_s", path)
+    timing = {
+        k: as_number(require(raw_timing, k, path, prefix="timing_s."), path, f"timing_s.{k}")
+        for k in TIMING_KEYS
+    }
+    return DetectResult(
+        frame=frame,
+        legal=legal,
+        graspable=graspable,
+        reason=reason,
+        fibers_um=fibers,
+        bond_point_um=bond_point,
+        grasp=grasp,
+        alpha_rad=alpha,
+        params=params,
+        timing_s=timing,
+        error=error,
+        extra={k: v for k, v in doc.items() if k not in _KNOWN},
+        source=path,
+    )
+
+
+def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
+    """Validate the grasp block's keys and shapes; return it with arrays for the points."""
+    if not isinstance(grasp, dict):
+        raise FormatError(path, "expected an object or null", key="grasp")
+    fiber = require(grasp, "primary_fiber", path, prefix="grasp.")
+    if fiber not in ("A", "B"):
+        raise FormatError(path, f"expected 'A' or 'B', got {fiber!r}", key="grasp.primary_fiber")
+    out = dict(grasp)
+    out["primary"] = as_array(require(grasp, "primary", path, prefix="grasp."), (2, 3), path,
+                              "grasp.primary")  # fmt: skip
+    out["secondary"] = as_array(require(grasp, "secondary", path, prefix="grasp."), (3,), path,
+                                "grasp.secondary")  # fmt: skip
+    out["beta_deg"] = as_array(require(grasp, "beta_deg", path, prefix="grasp."), (3,), path,
+                               "grasp.beta_deg")  # fmt: skip
+    out["summed_distance_um"] = as_number(
+        require(grasp, "summed_distance_um", path, prefix="grasp."), path,
+        "grasp.summed_distance_um",
+    )  # fmt: skip
+    targets = grasp.get("targets") or {}
+    if not isinstance(targets, dict):
+        raise FormatError(path, "expected an object of frames", key="grasp.targets")
+    for frame in targets:
+        if frame not in FRAMES:
+            raise FormatError(path, f"unknown frame; expected one of {FRAMES}",
+                              key=f"grasp.targets.{frame}")  # fmt: skip
+    out["targets"] = {f: as_array(v, (3,), path, f"grasp.targets.{f}") for f, v in targets.items()}
+    return out
+
+
+def detect_pair(
+    c1_path: str | Path,
+    c2_path: str | Path,
+    calib: Calibration,
+    out_path: str | Path,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+    lineset_path: str | Path | None = None,
+) -> Path:
+    """Detect one bond from its two image files and write ``out_path`` (and the PLY if asked).
+
+    Raises
+    ------
+    InputError
+        An image is missing, unreadable, truncated or not of the calibration's size, or the
+        calibration lacks the frame; nothing is written then.
+    """
+    image1 = read_image(c1_path, size=calib.image_size)
+    image2 = read_image(c2_path, size=calib.image_size)
+    try:
+        detection = detect_bond(image1, image2, calib, config, preprocess)
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(c1_path, exc.detail, key=exc.key) from None
+        raise
+    result = result_from_detection(detection, detect_params(config, preprocess))
+    if lineset_path is not None and detection.fibers is not None:
+        write_lineset_ply(lineset_path, detection.fibers)
+    return write_result(out_path, result)
+
+
+@dataclass(frozen=True)
+class DatasetSummary:
+    """Counts of a dataset run."""
+
+    legal: int
+    illegal: int
+    errors: int
+    reasons: dict[str, int]  # reason code -> bonds
+    seconds: float
+
+
+def detect_dataset(
+    dataset_path: str | Path,
+    out_dir: str | Path,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+) -> DatasetSummary:
+    """Detect every bond of a dataset into ``out_dir/<id>.json``, one process, none skipped.
+
+    A bond whose inputs are bad gets an error result (see the module docstring) and the run
+    goes on. A bad dataset or calibration file stops the run before anything is written.
+    """
+    start = time.perf_counter()
+    dataset = read_dataset(dataset_path)
+    calib = read_calib(dataset.calib)
+    calib.camera_pair(config.frame)
+    params = detect_params(config, preprocess)
+    out = Path(out_dir)
+    counts = {"legal": 0, "illegal": 0, "errors": 0}
+    reasons: dict[str, int] = {}
+    for entry in dataset.bonds:
+        target = out / f"{entry.id}.json"
+        try:
+            detect_pair(entry.images["C1"], entry.images["C2"], calib, target, config=config,
+                        preprocess=preprocess)  # fmt: skip
+        except InputError as exc:
+            logger.warning("bond %s: %s", entry.id, exc)
+            write_result(target, error_result(str(exc), frame=config.frame, params=params))
+            counts["errors"] += 1
+            continue
+        result = read_result(target)
+        counts["legal" if result.legal else "illegal"] += 1
+        if result.reason is not None:
+            reasons[result.reason] = reasons.get(result.reason, 0) + 1
+    return DatasetSummary(
+        counts["legal"], counts["illegal"], counts["errors"], reasons, time.perf_counter() - start
+    )
