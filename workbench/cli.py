@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from recon.errors import InputError
 
-COMMANDS: tuple[str, ...] = ("synth",)
+COMMANDS: tuple[str, ...] = ("synth", "detect")
 
 
 def build_parser() -> argparse.ArgumentParser:
