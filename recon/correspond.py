@@ -47,6 +47,8 @@ class CorrespondConfig:
     """Gaussian sigma (µm along the fibre) of the weighted height fit of the "depth" fallback."""
     depth_min_support: float = 3.0
     """Least support of the height fit, in crossings at right angles, before interpolating."""
+    depth_max_dev_um: float = 30.0
+    """Crossings further than this (µm) from the fibre's sample-plane fit are outliers."""
     fallback: Fallback = "depth"
     """Where epipolar crossings are unreliable: "depth" (interpolate height) or "curvature"."""
     min_pairs: int = 20
@@ -299,6 +301,73 @@ def epipolar_crossings(
     return j, sin_angle
 
 
+@dataclass(frozen=True)
+class _Crossings:
+    """One fibre's resampled skeletons and its reliable epipolar crossings."""
+
+    c1: np.ndarray  # (n1, 2) smoothed C1 fibre, 1 px apart
+    c2: np.ndarray  # (n2, 2) smoothed C2 fibre
+    curv: np.ndarray  # (A, 2) curvature anchors (C1, C2 sample indices)
+    epi: np.ndarray  # (E, 2) monotone reliable crossings (C1 index, fractional C2 index)
+    sin_angle: np.ndarray  # (E,) sine of the crossing angle of each
+    points_um: np.ndarray  # (E, 3) the crossings triangulated
+
+
+def match_fibers(
+    fibers1_px: tuple[np.ndarray, ...],
+    fibers2_px: tuple[np.ndarray, ...],
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    *,
+    pixel_size_um: float,
+    t_c_px: np.ndarray,
+) -> tuple[FiberCorrespondence | None, ...]:
+    """Pair the points of each fibre seen in C1 and C2 (partners ordered the same way).
+
+    The fibres of one bond share the sample plane, so the "depth" fallback fits that plane
+    to the reliable crossings of all of them: a fibre running along the epipolar lines then
+    still gets the plane's tilt.
+
+    Parameters
+    ----------
+    fibers1_px, fibers2_px : (K1, 2), (K2, 2) skeleton pixels of each fibre in C1 and C2.
+    P1, P2 : (3, 4) camera matrices of C1 and C2 in one frame (for the epipolar geometry).
+    config : matcher choice and parameters.
+    pixel_size_um : µm per pixel, converting the µm parameters to samples.
+    t_c_px : (2,) the C1 -> C2 translation, for the first guess of the epipolar matcher.
+
+    Returns
+    -------
+    Per fibre the pairs, or None when fewer than ``config.min_pairs`` could be made.
+    """
+    prepared = [
+        _prepare(
+            np.asarray(f1, float),
+            np.asarray(f2, float),
+            P1,
+            P2,
+            config,
+            pixel_size_um=pixel_size_um,
+            t_c_px=t_c_px,
+        )
+        for f1, f2 in zip(fibers1_px, fibers2_px, strict=True)
+    ]
+    plane = None
+    if config.matcher == "epipolar" and config.fallback == "depth":
+        usable = [p for p in prepared if p is not None and len(p.epi)]
+        if usable:
+            plane = _fit_plane(
+                np.concatenate([p.points_um for p in usable]),
+                np.concatenate([p.sin_angle**2 for p in usable]),
+                config.depth_max_dev_um,
+            )
+    return tuple(
+        None if p is None else _pairs(p, P1, P2, config, plane, pixel_size_um=pixel_size_um)
+        for p in prepared
+    )
+
+
 def match_fiber(
     fiber1_px: np.ndarray,
     fiber2_px: np.ndarray,
@@ -309,107 +378,152 @@ def match_fiber(
     pixel_size_um: float,
     t_c_px: np.ndarray,
 ) -> FiberCorrespondence | None:
-    """Pair the points of one fibre seen in C1 and C2 (both ordered the same way).
+    """Pair the points of one fibre alone (its own crossings give its plane); see `match_fibers`."""
+    return match_fibers((fiber1_px,), (fiber2_px,), P1, P2, config, pixel_size_um=pixel_size_um,
+                        t_c_px=t_c_px)[0]  # fmt: skip
 
-    Parameters
-    ----------
-    fiber1_px, fiber2_px : (K1, 2), (K2, 2) skeleton pixels of the fibre in C1 and C2.
-    P1, P2 : (3, 4) camera matrices of C1 and C2 in one frame (for the epipolar geometry).
-    config : matcher choice and parameters.
-    pixel_size_um : µm per pixel, converting the µm parameters to samples.
-    t_c_px : (2,) the C1 -> C2 translation, for the first guess of the epipolar matcher.
 
-    Returns
-    -------
-    The pairs, or None when fewer than ``config.min_pairs`` could be made.
-    """
-    c1 = smooth_resample(np.asarray(fiber1_px, float), config.smooth_2d_px)
-    c2 = smooth_resample(np.asarray(fiber2_px, float), config.smooth_2d_px)
+def _prepare(
+    fiber1_px: np.ndarray,
+    fiber2_px: np.ndarray,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    *,
+    pixel_size_um: float,
+    t_c_px: np.ndarray,
+) -> _Crossings | None:
+    c1 = smooth_resample(fiber1_px, config.smooth_2d_px)
+    c2 = smooth_resample(fiber2_px, config.smooth_2d_px)
     if min(len(c1), len(c2)) < 3:
         return None
     curv = curvature_anchors(c1, c2, config, pixel_size_um=pixel_size_um)
-    s1 = arc_length(c1)
+    empty = np.zeros((0, 2))
+    if config.matcher != "epipolar":
+        return _Crossings(c1, c2, curv, empty, np.zeros(0), np.zeros((0, 3)))
+    _, guess = KDTree(c2).query(c1 - np.asarray(t_c_px, float).reshape(2))
+    window = max(round(config.window_um / pixel_size_um), 3)
+    j, sin_angle = epipolar_crossings(
+        c1, c2, fundamental_matrix(P1, P2), np.asarray(guess, float), max_jump=2.0 * window
+    )
+    good = np.nonzero(sin_angle >= np.sin(np.deg2rad(config.epipolar_min_angle_deg)))[0]
+    good = good[monotone_index(np.c_[good, j[good]])]
+    epi = np.c_[good, j[good]]
+    points = triangulate(P1, P2, c1[good], _at(c2, j[good])) if len(good) else np.zeros((0, 3))
+    return _Crossings(c1, c2, curv, epi, sin_angle[good], points)
+
+
+def _pairs(
+    p: _Crossings,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    plane: np.ndarray | None,
+    *,
+    pixel_size_um: float,
+) -> FiberCorrespondence | None:
+    s1 = arc_length(p.c1)
+    if config.matcher == "epipolar" and config.fallback == "depth" and plane is not None:
+        if len(p.c1) < config.min_pairs:
+            return None
+        m2 = _depth_fill(p, P1, P2, plane, sigma_px=config.depth_sigma_um / pixel_size_um,
+                         min_support=config.depth_min_support,
+                         max_dev_um=config.depth_max_dev_um)  # fmt: skip
+        return FiberCorrespondence(p.c1, m2, s1, p.epi, len(p.epi) / len(p.c1))
     if config.matcher == "epipolar":
-        _, guess = KDTree(c2).query(c1 - np.asarray(t_c_px, float).reshape(2))
-        window = max(round(config.window_um / pixel_size_um), 3)
-        j, sin_angle = epipolar_crossings(
-            c1, c2, fundamental_matrix(P1, P2), np.asarray(guess, float), max_jump=2.0 * window
-        )
-        good = np.nonzero(sin_angle >= np.sin(np.deg2rad(config.epipolar_min_angle_deg)))[0]
-        keep = monotone_index(np.c_[good, j[good]])
-        epi = np.c_[good[keep], j[good[keep]]]
-        if config.fallback == "depth" and len(epi) >= 2:
-            if len(c1) < config.min_pairs:
-                return None
-            sigma_px = config.depth_sigma_um / pixel_size_um
-            m2 = _depth_fill(
-                c1,
-                c2,
-                epi,
-                sin_angle[good[keep]],
-                P1,
-                P2,
-                sigma_px=sigma_px,
-                min_support=config.depth_min_support,
-            )
-            return FiberCorrespondence(c1, m2, s1, epi, len(epi) / len(c1))
         # The curvature anchors fill the stretches the epipolar lines cannot resolve.
-        near = np.zeros(len(curv), dtype=bool)
-        if len(epi):
-            near = np.min(np.abs(curv[:, :1] - epi[None, :, 0]), axis=1) <= 3
-        merged = np.concatenate([epi, curv[~near]])
+        near = np.zeros(len(p.curv), dtype=bool)
+        if len(p.epi):
+            near = np.min(np.abs(p.curv[:, :1] - p.epi[None, :, 0]), axis=1) <= 3
+        merged = np.concatenate([p.epi, p.curv[~near]])
         keep = monotone_index(merged)
         anchors = merged[keep]
-        n_epi = int(np.sum(keep < len(epi)))
+        n_epi = int(np.sum(keep < len(p.epi)))
     else:
-        anchors = curv
+        anchors = p.curv
         n_epi = 0
     pairs = pairs_from_anchors(anchors)
     if len(pairs) < config.min_pairs:
         logger.info("only %d pairs (need %d)", len(pairs), config.min_pairs)
         return None
     return FiberCorrespondence(
-        m1_px=_at(c1, pairs[:, 0]),
-        m2_px=_at(c2, pairs[:, 1]),
-        s1_px=np.interp(pairs[:, 0], np.arange(len(c1), dtype=np.float64), s1),
+        m1_px=_at(p.c1, pairs[:, 0]),
+        m2_px=_at(p.c2, pairs[:, 1]),
+        s1_px=np.interp(pairs[:, 0], np.arange(len(p.c1), dtype=np.float64), s1),
         anchors=anchors,
         epipolar_share=n_epi / len(pairs),
     )
 
 
+def _fit_plane(points_um: np.ndarray, weights: np.ndarray, max_dev_um: float) -> np.ndarray:
+    """Trimmed weighted fit of z = c0 + c1 x + c2 y; returns (c0, c1, c2).
+
+    The bond lies on the sample plane but for its drape, so points further than
+    ``max_dev_um`` from the plane of the others are wrong crossings (e.g. where the two
+    views' skeletons differ at the junction); a few rounds drop them.
+    """
+    design = np.c_[np.ones(len(points_um)), points_um[:, :2]]
+    inlier = np.ones(len(points_um), dtype=bool)
+    coef = np.zeros(3)
+    for _ in range(4):
+        sw = np.sqrt(weights * inlier)
+        # A straight fibre alone leaves the tilt across it undetermined: lstsq's least-norm
+        # answer then keeps that tilt at zero.
+        coef = np.linalg.lstsq(design * sw[:, None], points_um[:, 2] * sw, rcond=1e-9)[0]
+        new = np.abs(points_um[:, 2] - design @ coef) <= max_dev_um
+        if not np.any(new) or np.array_equal(new, inlier):
+            break
+        inlier = new
+    return coef
+
+
 def _depth_fill(
-    c1: np.ndarray,
-    c2: np.ndarray,
-    epi: np.ndarray,
-    sin_angle: np.ndarray,
+    p: _Crossings,
     P1: np.ndarray,
     P2: np.ndarray,
+    plane: np.ndarray,
     *,
     sigma_px: float,
     min_support: float,
+    max_dev_um: float,
 ) -> np.ndarray:
     """C2 partners of every C1 sample from a height profile fitted to the epipolar crossings.
 
     Each crossing triangulates to a height z whose error grows as 1 / sin(angle between fibre
-    and epipolar line), so z along the fibre is a local linear fit weighted by sin^2; where the
-    fit has less support than ``min_support`` crossings at right angles (the fibre runs along
-    the epipolar lines), z is interpolated between supported samples (held beyond the
-    outermost), or is the weighted mean height if none is supported. Each C1 ray is cut at its
-    height and projected into C2, so every pair lies on its epipolar line.
+    and epipolar line). The height above the sample ``plane`` along the fibre is a local
+    linear fit weighted by sin^2, at the narrowest of the scales sigma, 4 sigma and 16 sigma
+    with a support of ``min_support`` crossings at right angles (where the fibre runs along
+    the epipolar lines the scale widens); it is interpolated where no scale has the support
+    (held beyond the outermost), and zero where none has. Crossings further than
+    ``max_dev_um`` from the plane are ignored. Each C1 ray is cut at its height and projected
+    into C2, so every pair lies on its epipolar line.
     """
-    i_rel = epi[:, 0].astype(np.int64)
-    z_rel = triangulate(P1, P2, c1[i_rel], _at(c2, epi[:, 1]))[:, 2]
+    c1 = p.c1
+    i_rel = p.epi[:, 0].astype(np.int64)
+    X = p.points_um
+    above = X[:, 2] - (plane[0] + X[:, :2] @ plane[1:])
+    w = p.sin_angle**2 * (np.abs(above) <= max_dev_um)
     s_all = np.arange(len(c1), dtype=np.float64)
-    z_fit, support = _local_linear(
-        i_rel.astype(np.float64), z_rel[:, None], s_all, sigma_px, sin_angle**2
-    )
-    ok = support >= min_support
-    z = z_fit[:, 0]
+    s_rel = i_rel.astype(np.float64)
+    h = np.full(len(c1), np.nan)
+    # Adaptive bandwidth: each sample takes the narrowest scale with enough support.
+    for scale in (1.0, 4.0, 16.0):
+        todo = np.isnan(h)
+        if not np.any(todo) or not len(s_rel):
+            break
+        fit, support = _local_linear(s_rel, above[:, None], s_all[todo], sigma_px * scale, w)
+        h[np.nonzero(todo)[0][support >= min_support]] = fit[support >= min_support, 0]
+    ok = ~np.isnan(h)
     if np.any(ok) and not np.all(ok):
-        z = np.interp(s_all, s_all[ok], z[ok])
+        h = np.interp(s_all, s_all[ok], h[ok])
     elif not np.any(ok):
-        w = sin_angle**2
-        z = np.full(len(c1), float(np.sum(w * z_rel) / np.sum(w)))
+        h = np.zeros(len(c1))
+    # The plane height depends on x, y, which depend on the height: two rounds converge for
+    # planes tilted by a few degrees.
+    z = plane[0] + h
+    for _ in range(3):
+        xy = _ray_at_height(P1, c1, z)[:, :2]
+        z = plane[0] + xy @ plane[1:] + h
     return project(P2, _ray_at_height(P1, c1, z))
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
 from recon.calib import FRAMES, Calibration
 from recon.config import config_from_mapping, config_to_dict
-from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fiber
+from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
 from recon.pairing import Pairing, PairingConfig, pair_fibers
 from recon.reasons import Reason
@@ -182,18 +182,15 @@ def detect_bond(
     if pairing.reason is not None or pairing.fibers_c2_px is None:
         return fail("pairing", pairing)
     t0 = time.perf_counter()
-    corr = [
-        match_fiber(
-            bond1.fibers_px[i],
-            pairing.fibers_c2_px[i],
-            P1,
-            P2,
-            config.correspond,
-            pixel_size_um=pixel_um,
-            t_c_px=calib.t_c_px,
-        )
-        for i in (0, 1)
-    ]
+    corr = match_fibers(
+        bond1.fibers_px,
+        pairing.fibers_c2_px,
+        P1,
+        P2,
+        config.correspond,
+        pixel_size_um=pixel_um,
+        t_c_px=calib.t_c_px,
+    )
     if corr[0] is None or corr[1] is None:
         timing["reconstruct"] = time.perf_counter() - t0
         return fail("correspondence", pairing)
