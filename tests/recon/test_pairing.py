@@ -46,7 +46,7 @@ def test_a_pair_far_from_t_c_is_implausible(scene):
     pixel_um = scene.calib.pixel_size_um()
     shift = 150.0 / pixel_um  # 150 µm off, beyond the 100 µm limit
     bond2 = BondSkeleton2D(
-        tuple(f + [shift, 0.0] for f in scene.bond2.fibers_px),  # type: ignore[arg-type]
+        tuple(f + np.array([shift, 0.0]) for f in scene.bond2.fibers_px),  # type: ignore[arg-type]
         scene.bond2.branches_px, scene.bond2.branch_points_px, scene.bond2.end_points_px,
         scene.bond2.crossing_px,
     )  # fmt: skip
