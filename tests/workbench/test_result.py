@@ -1,0 +1,110 @@
+"""The fiberbond-detect/1 result file: round trip and one clear error per malformed file."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("recon.analyse")  # the detect stages need the skel branch's analyse
+
+from recon.errors import FormatError
+from workbench.result import (
+    TIMING_KEYS,
+    DetectResult,
+    error_result,
+    read_result,
+    write_result,
+)
+
+
+def _legal() -> DetectResult:
+    a = np.c_[np.arange(4.0), np.zeros(4), np.full(4, 3.0)]
+    b = np.c_[np.full(3, 1.0), np.arange(3.0) - 1, np.full(3, 9.0)]
+    return DetectResult(
+        frame="N", legal=True, graspable=False, reason=None, fibers_um={"A": a, "B": b},
+        bond_point_um=np.array([1.0, 0.0, 6.0]), grasp=None, alpha_rad=None,
+        params={"T": 30, "D_px": 100, "W_um": 50.0, "matcher": "epipolar"},
+        timing_s=dict.fromkeys(TIMING_KEYS, 0.25),
+    )  # fmt: skip
+
+
+def _doc(tmp_path, **changes):
+    path = write_result(tmp_path / "r.json", _legal())
+    doc = json.loads(path.read_text())
+    for key, value in changes.items():
+        if value is ...:
+            del doc[key]
+        else:
+            doc[key] = value
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_round_trip_keeps_values_and_extra_keys(tmp_path):
+    path = _doc(tmp_path, note="kept")
+    got = read_result(path)
+    assert got.legal and not got.graspable and got.reason is None and got.frame == "N"
+    assert got.fibers_um is not None
+    np.testing.assert_array_equal(got.fibers_um["B"], _legal().fibers_um["B"])  # type: ignore[index]
+    np.testing.assert_array_equal(got.bond_point_um, [1, 0, 6])
+    assert got.params["matcher"] == "epipolar" and got.timing_s["grasp"] == 0.25
+    assert got.extra == {"note": "kept"}
+    again = read_result(write_result(tmp_path / "again.json", got))
+    assert again.extra == {"note": "kept"}
+
+
+def test_illegal_and_error_results_read_back(tmp_path):
+    illegal = DetectResult("N", False, False, "branch-points", None, None, None, None, {},
+                           dict.fromkeys(TIMING_KEYS, 0.0))  # fmt: skip
+    got = read_result(write_result(tmp_path / "i.json", illegal))
+    assert got.reason == "branch-points" and got.fibers_um is None
+    assert "fibers" not in json.loads((tmp_path / "i.json").read_text())
+    error = error_result("c1.png: unreadable", frame="S", params={"T": 30})
+    got = read_result(write_result(tmp_path / "e.json", error))
+    assert got.error == "c1.png: unreadable" and not got.legal and got.frame == "S"
+
+
+@pytest.mark.parametrize(
+    ("changes", "key"),
+    [
+        ({"format": "fiberbond-detect/2"}, "format"),
+        ({"format": "fiberbond-calib/1"}, "format"),
+        ({"frame": "X"}, "frame"),
+        ({"legal": ...}, "legal"),
+        ({"legal": "yes"}, "legal"),
+        ({"reason": "tangled"}, "reason"),
+        ({"legal": False}, "reason"),  # illegal without a reason code
+        ({"graspable": True}, "grasp"),  # graspable without a grasp
+        ({"fibers": {"A": [[0, 0, 0], [1, 1, 1]], "B": [[0, 0], [1, 1]]}}, "fibers.B"),
+        ({"fibers": {"A": [[0, 0, 0], [1, 1, 1]]}}, "fibers.B"),
+        ({"fibers": None}, "fibers"),  # a legal bond without fibres
+        ({"bond_point": [1, 2]}, "bond_point"),
+        ({"timing_s": {"total": 1.0}}, "timing_s.preprocess"),
+        ({"params": [1, 2]}, "params"),
+        ({"grasp": {"primary_fiber": "C"}}, "grasp.primary_fiber"),
+        ({"grasp": {"primary_fiber": "A", "primary": [[0, 0, 0]]}}, "grasp.primary"),
+        ({"alpha_rad": "0.3"}, "alpha_rad"),
+    ],
+)
+def test_malformed_results_name_the_key(tmp_path, changes, key):
+    path = _doc(tmp_path, **changes)
+    with pytest.raises(FormatError) as info:
+        read_result(path)
+    assert info.value.key == key
+    assert "r.json" in str(info.value)
+
+
+def test_a_full_grasp_block_is_validated_and_kept(tmp_path):
+    grasp = {"primary_fiber": "A", "primary": [[0, 0, 0], [1, 0, 0]], "secondary": [0, 1, 0],
+             "beta_deg": [1, 2, 3], "summed_distance_um": 700.0,
+             "targets": {"N": [1, 2, 3], "W": [4, 5, 6]}}  # fmt: skip
+    got = read_result(_doc(tmp_path, graspable=True, grasp=grasp, alpha_rad=0.3))
+    assert got.grasp is not None and got.alpha_rad == 0.3
+    np.testing.assert_array_equal(got.grasp["targets"]["W"], [4, 5, 6])
+
+
+def test_not_json_is_one_clear_error(tmp_path):
+    path = tmp_path / "r.json"
+    path.write_text("{ not json")
+    with pytest.raises(FormatError, match="not valid JSON"):
+        read_result(path)
