@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from recon.errors import InputError
 
-COMMANDS: tuple[str, ...] = ("synth", "detect")
+COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
 
 
 def build_parser() -> argparse.ArgumentParser:
