@@ -279,7 +279,8 @@ def detect_dataset(
     """Detect every bond of a dataset into ``out_dir/<id>.json``, one process, none skipped.
 
     A bond whose inputs are bad gets an error result (see the module docstring) and the run
-    goes on. A bad dataset or calibration file stops the run before anything is written.
+    goes on; so does a bond that meets an unexpected error (logged with its traceback). A bad
+    dataset or calibration file stops the run before anything is written.
     """
     start = time.perf_counter()
     dataset = read_dataset(dataset_path)
@@ -297,6 +298,12 @@ def detect_dataset(
         except InputError as exc:
             logger.warning("bond %s: %s", entry.id, exc)
             write_result(target, error_result(str(exc), frame=config.frame, params=params))
+            counts["errors"] += 1
+            continue
+        except Exception as exc:  # a bug on one bond must not lose the others' results
+            logger.exception("bond %s: internal error", entry.id)
+            message = f"internal error: {type(exc).__name__}: {exc}"
+            write_result(target, error_result(message, frame=config.frame, params=params))
             counts["errors"] += 1
             continue
         result = read_result(target)

@@ -71,10 +71,12 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
                                                ("b0004", {"out-of-view"})])  # fmt: skip
 def test_three_fibres_and_a_border_bond_are_illegal(dataset, tmp_path, capsys, bond, reasons):
     c1, c2 = _pair(dataset, bond)
-    code, _, _, _ = _detect(capsys, c1, c2, "--calib", dataset / "calib.json", "--out",
-                            tmp_path / "r.json")  # fmt: skip
+    ply = tmp_path / "f.ply"
+    code, stdout, _, _ = _detect(capsys, c1, c2, "--calib", dataset / "calib.json", "--out",
+                                 tmp_path / "r.json", "--lineset", ply)  # fmt: skip
     result = read_result(tmp_path / "r.json")
     assert code == 0 and not result.legal and result.reason in reasons
+    assert "illegal" in stdout and "no line set" in stdout and not ply.exists()
 
 
 def _images(tmp_path, image):

@@ -11,7 +11,7 @@ from recon.config import config_from_toml, with_overrides
 from recon.detect import detect_config_from_mapping, load_detect_config
 from recon.errors import InputError
 from workbench.commands import HelpFormatter
-from workbench.result import detect_dataset, detect_pair
+from workbench.result import detect_dataset, detect_pair, read_result
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -92,5 +92,9 @@ def _run(args: argparse.Namespace) -> int:
         preprocess=preprocess,
         lineset_path=args.lineset,
     )
-    print(f"wrote {path}" + (f" and {args.lineset}" if args.lineset else ""))
+    result = read_result(path)
+    state = "legal" if result.legal else f"illegal ({result.reason or result.error})"
+    print(f"wrote {path}: {state}")
+    if args.lineset:
+        print(f"wrote {args.lineset}" if result.legal else "no line set: the bond is illegal")
     return 0
