@@ -5,13 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from recon.analyse import PreprocessConfig
 from recon.calib import FRAMES, read_calib
 from recon.config import config_from_toml, with_overrides
-from recon.detect import detect_config_from_mapping, load_detect_config
 from recon.errors import InputError
 from workbench.commands import HelpFormatter
-from workbench.result import detect_dataset, detect_pair, read_result
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,6 +53,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    # Imported here so the CLI (and --help) does not load the vision pipeline up front.
+    from recon.analyse import PreprocessConfig
+    from recon.detect import detect_config_from_mapping, load_detect_config
+    from workbench.result import detect_dataset, detect_pair, read_result
+
     preprocess = with_overrides(
         config_from_toml(PreprocessConfig, args.config, section="preprocess"),
         {"T": args.T, "D_px": args.D_px, "W_um": args.W_um},
