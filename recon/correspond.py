@@ -4,7 +4,16 @@ Both matchers work on the skeletons smoothed and resampled at one pixel of arc l
 return pixel pairs ordered along C1's fibre. The paper's matcher pairs peaks and troughs of the
 smoothed k-curvature and divides the segments between them into equal sections; the epipolar
 matcher puts each C1 point where its epipolar line crosses the same fibre in C2, and falls back
-to the curvature pairing where the fibre runs along the epipolar lines.
+(``fallback``) where the fibre runs along the epipolar lines: to the curvature pairing, or
+(default, more accurate) to a height profile fitted to the crossings it has.
+
+Parameters not in Table I, from the physics: k = 30 µm, about one fibre width (20-40 µm),
+since the skeleton's bends shorter than a width are thinning noise; the Hanning window of
+80 µm (2-3 widths) brings the k-curvature noise of a skeleton wobbling by ~0.3 px down to
+about a degree; theta = 4 degrees, a few times that noise, so only real bends make extremes.
+On synthetic bonds the curl gives few extremes above that noise, and the equal sections between
+them err by pixels along the fibre: where that is along the epipolar lines, every pixel is
+about 10-14 µm of height, which is why the epipolar matcher is the default.
 """
 
 from __future__ import annotations
