@@ -31,7 +31,9 @@ def test_sample_is_a_valid_full_resolution_dataset():
         assert image.max() > 100 and np.median(image) < 15
     assert set(DEFAULT_MIX) <= set(cases)
     assert tuple(cases) == CASES
-    assert sum(p.stat().st_size for p in SAMPLE.rglob("*") if p.is_file()) < 40e6
+    # The committed part only: the pipeline renders calibration/ beside it, git-ignored.
+    committed = [p for p in SAMPLE.rglob("*") if p.is_file() and "calibration" not in p.parts]
+    assert sum(p.stat().st_size for p in committed) < 40e6
 
 
 def test_sample_truth_regenerates_from_its_seed(tmp_path):
