@@ -52,8 +52,8 @@ class PreprocessConfig:
     """Tips shorter than this (µm, about a fibre width) are spurs and are pruned."""
     direction_um: float = 50.0
     """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
-    gap_rule: GapRule = "paper"
-    """Branch points of one crossing at most W apart ("paper") or W/sin(angle) ("angle")."""
+    gap_rule: GapRule = "angle"
+    """Branch points of one crossing at most W/sin(angle) apart ("angle") or W ("paper")."""
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,10 @@ The paper's limit W suits crossings near 90 degrees. Two fibres of width w cross
 angle theta leave their skeleton's two branch points about w / sin(theta) apart (measured on
 synthetic bonds: 64 µm at 40 degrees for 35 µm fibres), so shallow crossings of wide fibres
 fail it. ``gap_rule="angle"`` allows W / sin(theta), at most 2 W (theta >= 30 degrees), with
-theta the angle between F and F' from the branch directions; the default is the paper's.
+theta the angle between F and F' from the branch directions. The workbench's default is the
+angle rule (`recon.analyse.PreprocessConfig.gap_rule`): it is the paper's W read as a width
+for crossings that are not perpendicular; the paper's literal limit rejected 12-15 % of legal
+synthetic bonds (all shallow crossings) and stays available as ``gap_rule="paper"``.
 
 "Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
 ``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from

@@ -126,7 +126,7 @@ def synthetic_bonds():
 
 
 def test_rendered_bonds_get_the_truth_legality_and_fibres(synthetic_bonds):
-    config = PreprocessConfig(gap_rule="angle")
+    config = PreprocessConfig()
     for case, image, pixel_um, legal, fibres in synthetic_bonds:
         analysis = analyse_image(image, config, pixel_size_um=pixel_um)
         assert (analysis.reason is None) == legal, case
