@@ -16,8 +16,11 @@ from typing import Any, get_args
 
 import numpy as np
 
+from grasp.params import GraspParams
+from grasp.plan import GraspResult, grasp_to_json, plan_grasp
 from recon.analyse import PreprocessConfig
 from recon.calib import FRAMES, Calibration, read_calib
+from recon.config import config_to_dict
 from recon.dataset import read_dataset
 from recon.detect import DetectConfig, Detection, detect_bond, detect_params
 from recon.errors import FormatError, InputError
@@ -66,19 +69,26 @@ class DetectResult:
     source: Path | None = None
 
 
-def result_from_detection(detection: Detection, params: Mapping[str, Any]) -> DetectResult:
-    """The result of a detection; grasp fields stay empty until the grasp step is added."""
+def result_from_detection(
+    detection: Detection,
+    params: Mapping[str, Any],
+    plan: GraspResult | None = None,
+    grasp_s: float = 0.0,
+) -> DetectResult:
+    """The result of a detection and, if given, of the grasp plan made on its fibres."""
     timing = {k: float(detection.timing_s.get(k, 0.0)) for k in TIMING_KEYS}
+    timing["grasp"] = grasp_s
+    timing["total"] += grasp_s
     fibers = detection.fibers
     return DetectResult(
         frame=detection.frame,
         legal=detection.legal,
-        graspable=False,
-        reason=detection.reason,
+        graspable=plan is not None and plan.graspable,
+        reason=detection.reason if plan is None else plan.reason,
         fibers_um=None if fibers is None else {"A": fibers.fiber_a_um, "B": fibers.fiber_b_um},
         bond_point_um=None if fibers is None else fibers.bond_point_um,
-        grasp=None,
-        alpha_rad=None,
+        grasp=None if plan is None else grasp_to_json(plan),
+        alpha_rad=None if plan is None else plan.alpha_rad,
         params=dict(params),
         timing_s=timing,
     )
@@ -235,8 +245,11 @@ def detect_pair(
     config: DetectConfig,
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
+    grasp: GraspParams | None = None,
 ) -> Path:
     """Detect one bond from its two image files and write ``out_path`` (and the PLY if asked).
+
+    With ``grasp`` parameters, a legal bond's grasp is also planned (`grasp.plan.plan_grasp`).
 
     Raises
     ------
@@ -252,7 +265,14 @@ def detect_pair(
         if exc.path is None:
             raise InputError(c1_path, exc.detail, key=exc.key) from None
         raise
-    result = result_from_detection(detection, detect_params(config, preprocess))
+    params = detect_params(config, preprocess)
+    plan, grasp_s = None, 0.0
+    if grasp is not None and detection.fibers is not None:
+        params.update(config_to_dict(grasp))
+        start = time.perf_counter()
+        plan = plan_grasp(detection.fibers, grasp, calib)
+        grasp_s = time.perf_counter() - start
+    result = result_from_detection(detection, params, plan, grasp_s)
     if lineset_path is not None and detection.fibers is not None:
         write_lineset_ply(lineset_path, detection.fibers)
     return write_result(out_path, result)
@@ -275,8 +295,11 @@ def detect_dataset(
     *,
     config: DetectConfig,
     preprocess: PreprocessConfig,
+    grasp: GraspParams | None = None,
 ) -> DatasetSummary:
     """Detect every bond of a dataset into ``out_dir/<id>.json``, one process, none skipped.
+
+    With ``grasp`` parameters, each legal bond's grasp is also planned.
 
     A bond whose inputs are bad gets an error result (see the module docstring) and the run
     goes on; so does a bond that meets an unexpected error (logged with its traceback). A bad
@@ -294,7 +317,7 @@ def detect_dataset(
         target = out / f"{entry.id}.json"
         try:
             detect_pair(entry.images["C1"], entry.images["C2"], calib, target, config=config,
-                        preprocess=preprocess)  # fmt: skip
+                        preprocess=preprocess, grasp=grasp)  # fmt: skip
         except InputError as exc:
             logger.warning("bond %s: %s", entry.id, exc)
             write_result(target, error_result(str(exc), frame=config.frame, params=params))
