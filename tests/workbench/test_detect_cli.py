@@ -52,7 +52,8 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
                                  out, "--lineset", ply)  # fmt: skip
     assert code == 0 and str(out) in stdout and ply.is_file()
     result = read_result(out)
-    assert result.legal and result.reason is None and not result.graspable
+    # Legal, but too short for Table I's grasp: graspable false comes with its reason.
+    assert result.legal and not result.graspable and result.reason == "no-primary-points"
     assert result.grasp is None and result.alpha_rad is None
     assert result.params["T"] == 30 and result.params["matcher"] == "epipolar"
     assert set(result.timing_s) == {"preprocess", "pair", "reconstruct", "grasp", "total"}

@@ -1,0 +1,85 @@
+"""``fiberbond detect`` with its grasp step: plans in result.json, checked on the truth."""
+
+import numpy as np
+import pytest
+
+from grasp.params import GraspParams
+from grasp.validate import check_on_truth, match_fibers
+from recon.truth import read_truth
+from workbench.cli import main
+from workbench.result import read_result
+from workbench.synth.dataset import synth_dataset
+
+
+@pytest.fixture(scope="module")
+def bond(tmp_path_factory):
+    """One half-size legal bond (seed 0) that Table I can grasp."""
+    out = tmp_path_factory.mktemp("ds") / "ds"
+    synth_dataset(out, n=1, seed=0, scale=0.5, cases=("legal",))
+    return out
+
+
+def _detect(bond, out, *extra):
+    images = [bond / "b0001" / "c1.png", bond / "b0001" / "c2.png"]
+    return main(
+        [
+            "detect",
+            *map(str, images),
+            "--calib",
+            str(bond / "calib.json"),
+            "--out",
+            str(out),
+            *map(str, extra),
+        ]
+    )
+
+
+def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, capsys):
+    out = tmp_path / "result.json"
+    assert _detect(bond, out) == 0
+    assert "graspable" in capsys.readouterr().out
+    result = read_result(out)
+    assert result.legal and result.graspable and result.reason is None
+    assert result.grasp is not None and result.alpha_rad is not None
+    assert set(result.grasp["targets"]) == {"N", "S", "W"}
+    assert result.params["d_a_um"] == 500.0 and result.params["T"] == 30
+    assert result.timing_s["grasp"] > 0.0
+    assert result.timing_s["total"] >= result.timing_s["grasp"]
+    truth = read_truth(bond / "b0001" / "truth.json")
+    true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
+    assert result.fibers_um is not None
+    claimed = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    check = check_on_truth(
+        result.grasp["primary"],
+        result.grasp["secondary"],
+        claimed,
+        true,
+        truth.bond_point_um,
+        GraspParams(),
+    )
+    assert check.valid, check
+    assert np.all(check.on_fiber_um < 15.0)
+
+
+def test_grasp_table_of_the_config_and_no_grasp(bond, tmp_path, capsys):
+    config = tmp_path / "config.toml"
+    config.write_text("[grasp]\nd_a_um = 3000\n", encoding="utf-8")
+    out = tmp_path / "strict.json"
+    assert _detect(bond, out, "--config", config) == 0
+    assert "ungraspable (no-primary-points)" in capsys.readouterr().out
+    strict = read_result(out)
+    assert strict.legal and not strict.graspable and strict.reason == "no-primary-points"
+    assert strict.grasp is None and strict.params["d_a_um"] == 3000.0
+    skipped = tmp_path / "skipped.json"
+    assert _detect(bond, skipped, "--no-grasp") == 0
+    plain = read_result(skipped)
+    assert plain.legal and plain.grasp is None and "d_a_um" not in plain.params
+
+
+def test_a_misspelt_grasp_key_is_an_error_naming_it(bond, tmp_path, capsys):
+    config = tmp_path / "config.toml"
+    config.write_text("[grasp]\nd_a = 400\n", encoding="utf-8")
+    assert _detect(bond, tmp_path / "r.json", "--config", config) == 1
+    err = capsys.readouterr().err
+    assert "d_a" in err and "config.toml" in err
+    assert not (tmp_path / "r.json").exists()
