@@ -1,0 +1,210 @@
+"""Move lines or fixed-size frames over a pyserial port, one command at a time, logging all traffic.
+
+The transport owns bytes and time: a bounded timeout on every read, an overall deadline per
+command, a lock so that one command is in flight at a time, and a timestamped record of every
+exchange. Drivers own the command words.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+
+import serial
+
+from rig.errors import DeviceTimeout, ProtocolError, TransportError
+
+_log = logging.getLogger("fiberbond.rig.transport")
+
+MAX_LINE_BYTES = 256
+
+
+class TrafficLog:
+    """Timestamped record of every exchange, one line per direction, kept in memory and on disk.
+
+    Lines read ``<UTC time> <device> <dir> <text>`` with ``->`` host to device, ``<-`` device
+    to host and ``!!`` for what did not come (timeouts, discarded stale bytes).
+    """
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.lines: list[str] = []
+        self._lock = threading.Lock()
+        self._file = None if self.path is None else self.path.open("a", encoding="utf-8")
+
+    def record(self, device: str, direction: str, text: str) -> None:
+        """Append one line for ``device`` in ``direction`` (``->``, ``<-`` or ``!!``)."""
+        stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+        line = f"{stamp} {device:<8} {direction} {text}"
+        with self._lock:
+            self.lines.append(line)
+            if self._file is not None:
+                self._file.write(line + "\n")
+                self._file.flush()
+
+    def close(self) -> None:
+        """Close the file, if any; the in-memory lines stay."""
+        with self._lock:
+            if self._file is not None:
+                self._file.close()
+                self._file = None
+
+
+class Transport:
+    """A serial link carrying one command (and its reply) at a time.
+
+    Parameters
+    ----------
+    port
+        A port name (``/dev/ttyUSB0``), any pyserial URL (``socket://host:port``,
+        ``spy://...``, ``loop://``) or an already open ``serial.SerialBase``.
+    name
+        Device name used in the traffic log.
+    baudrate
+        Baud rate when the transport opens the port itself.
+    read_timeout_s
+        Bound of every single read, seconds.
+    deadline_s
+        Overall time allowed for one command and its complete reply, seconds.
+    traffic
+        Where to record the exchanges; a fresh in-memory log when None.
+    """
+
+    def __init__(
+        self,
+        port: str | serial.SerialBase,
+        *,
+        name: str = "device",
+        baudrate: int = 9600,
+        read_timeout_s: float = 0.1,
+        deadline_s: float = 1.0,
+        traffic: TrafficLog | None = None,
+    ) -> None:
+        if read_timeout_s <= 0 or deadline_s <= 0:
+            raise ValueError("read_timeout_s and deadline_s must be positive")
+        if isinstance(port, serial.SerialBase):
+            self._serial = port
+            self._owns = False
+        else:
+            try:
+                self._serial = serial.serial_for_url(
+                    port, baudrate=baudrate, timeout=read_timeout_s, write_timeout=deadline_s
+                )
+            except (serial.SerialException, ValueError) as exc:
+                raise TransportError(f"{name}: cannot open {port!r}: {exc}") from exc
+            self._owns = True
+        self._serial.timeout = read_timeout_s
+        self.name = name
+        self.read_timeout_s = read_timeout_s
+        self.deadline_s = deadline_s
+        self.traffic = TrafficLog() if traffic is None else traffic
+        self._lock = threading.Lock()
+
+    def exchange_line(self, line: str, *, eol: bytes = b"\n") -> str:
+        """Send ``line`` + ``eol`` and return the reply line without its ``eol``.
+
+        Raises
+        ------
+        DeviceTimeout
+            No complete reply within ``deadline_s``.
+        ProtocolError
+            A reply longer than ``MAX_LINE_BYTES`` or not ASCII.
+        """
+        with self._lock:
+            deadline = time.monotonic() + self.deadline_s
+            self._discard_stale()
+            self._write(line.encode("ascii") + eol, line)
+            raw = self._read(deadline, lambda buf: eol in buf, what=line)
+            reply, _, extra = raw.partition(eol)
+            if extra:
+                self.traffic.record(self.name, "!!", f"extra bytes after reply: {extra!r}")
+            try:
+                text = reply.decode("ascii")
+            except UnicodeDecodeError:
+                self.traffic.record(self.name, "<-", repr(reply))
+                raise ProtocolError(f"{self.name}: non-ASCII reply {reply!r} to {line!r}") from None
+            self.traffic.record(self.name, "<-", text)
+            return text
+
+    def exchange_frame(
+        self,
+        frame: bytes,
+        reply_size: int,
+        *,
+        note: str = "",
+        reply_note: Callable[[bytes], str] | None = None,
+    ) -> bytes:
+        """Send a binary ``frame`` and return the next ``reply_size`` bytes.
+
+        ``note`` describes the frame and ``reply_note(reply)`` the reply, in the traffic log
+        beside the hex bytes.
+        """
+        with self._lock:
+            deadline = time.monotonic() + self.deadline_s
+            self._discard_stale()
+            self._write(frame, frame.hex(" ") + (f"  ({note})" if note else ""))
+            raw = self._read(deadline, lambda buf: len(buf) >= reply_size, what=frame.hex(" "))
+            reply, extra = raw[:reply_size], raw[reply_size:]
+            if extra:
+                self.traffic.record(self.name, "!!", f"extra bytes after reply: {extra.hex(' ')}")
+            shown = reply.hex(" ") + (f"  ({reply_note(reply)})" if reply_note else "")
+            self.traffic.record(self.name, "<-", shown)
+            return reply
+
+    def close(self) -> None:
+        """Close the port if this transport opened it."""
+        if self._owns:
+            self._serial.close()
+
+    def __enter__(self) -> Transport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _discard_stale(self) -> None:
+        # A late reply to an earlier command must never be read as the answer to this one.
+        try:
+            waiting = self._serial.in_waiting  # type: ignore[attr-defined]
+            stale = self._serial.read(waiting) if waiting else b""
+        except serial.SerialException as exc:
+            raise TransportError(f"{self.name}: port failed: {exc}") from exc
+        if stale:
+            self.traffic.record(self.name, "!!", f"discarded stale bytes {stale!r}")
+
+    def _write(self, data: bytes, shown: str) -> None:
+        self.traffic.record(self.name, "->", shown)
+        try:
+            self._serial.write(data)
+            self._serial.flush()
+        except serial.SerialTimeoutException as exc:
+            raise DeviceTimeout(f"{self.name}: write of {shown!r} timed out") from exc
+        except serial.SerialException as exc:
+            raise TransportError(f"{self.name}: write of {shown!r} failed: {exc}") from exc
+
+    def _read(self, deadline: float, complete: Callable[[bytes], bool], *, what: str) -> bytes:
+        buf = bytearray()
+        while not complete(bytes(buf)):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self.traffic.record(self.name, "!!", f"timeout, got {bytes(buf)!r}")
+                raise DeviceTimeout(
+                    f"{self.name}: no complete reply to {what!r} within {self.deadline_s} s"
+                    f" (got {bytes(buf)!r})"
+                )
+            if len(buf) > MAX_LINE_BYTES:
+                self.traffic.record(self.name, "<-", repr(bytes(buf)))
+                raise ProtocolError(f"{self.name}: reply to {what!r} too long: {bytes(buf)!r}")
+            try:
+                self._serial.timeout = min(self.read_timeout_s, remaining)
+                waiting = self._serial.in_waiting  # type: ignore[attr-defined]
+                chunk = self._serial.read(max(1, min(waiting, 64)))
+            except serial.SerialException as exc:
+                raise TransportError(f"{self.name}: read failed: {exc}") from exc
+            buf += chunk
+        _log.debug("%s: %r -> %r", self.name, what, bytes(buf))
+        return bytes(buf)
