@@ -1,0 +1,219 @@
+"""Rig configuration from TOML: links, channels, directions, soft limits, speeds, grippers, zoom.
+
+Every table maps onto a frozen dataclass; an unknown (misspelt) key or a value of the wrong type
+is a ``RigConfigError`` naming the file and the key. Example: rig/configs/simulated.toml.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rig.errors import RigConfigError
+
+MANIPULATORS = ("N", "S", "W")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """A serial link to one controller."""
+
+    port: str
+    """Port name or pyserial URL (``/dev/ttyUSB0``, ``socket://host:port``, ``spy://...``)."""
+    baudrate: int = 9600
+    """Baud rate, bit/s (the Navitar controller uses 38400)."""
+    read_timeout_s: float = 0.1
+    """Bound on every single read, s."""
+    deadline_s: float = 1.0
+    """Overall time for one command and its reply, s."""
+
+
+@dataclass(frozen=True)
+class LinearAxisConfig:
+    """One linear positioner channel."""
+
+    channel: int
+    """MCS channel index."""
+    min_um: float
+    """Soft travel limit, low end, µm of the sensor reading."""
+    max_um: float
+    """Soft travel limit, high end, µm."""
+    speed_um_s: float = 1000.0
+    """Closed-loop speed, µm/s (never 0: that is unlimited on the MCS)."""
+    direction: int = 1
+    """+1, or -1 when the channel counts against the manipulator frame's axis."""
+    hold_ms: int = 0
+    """Time to hold the target after a move, ms (60000 holds forever)."""
+
+
+@dataclass(frozen=True)
+class RotaryAxisConfig:
+    """The rotary stage channel."""
+
+    channel: int
+    """MCS channel index."""
+    min_rad: float = -3.3
+    """Soft travel limit, low end, rad."""
+    max_rad: float = 3.3
+    """Soft travel limit, high end, rad."""
+    speed_rad_s: float = 0.5
+    """Closed-loop speed, rad/s."""
+    direction: int = 1
+    """+1 when the channel turns counter-clockwise seen from above, else -1."""
+    hold_ms: int = 0
+    """Time to hold the target after a move, ms."""
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """One gripper end-effector channel."""
+
+    channel: int
+    """MCS channel index."""
+    open_value: int = 0
+    """MGOA opening value of the open jaws, controller units."""
+    closed_value: int = 3000
+    """MGOA opening value that closes the jaws on a fibre, controller units."""
+    speed: int = 10000
+    """MGOA speed, controller units."""
+
+
+@dataclass(frozen=True)
+class ManipulatorConfig:
+    """A 3-DOF manipulator with its gripper."""
+
+    x: LinearAxisConfig
+    """Axis along the manipulator frame's x."""
+    y: LinearAxisConfig
+    """Axis along y."""
+    z: LinearAxisConfig
+    """Axis along z."""
+    gripper: GripperConfig
+    """Its gripper."""
+    keep_out_half_um: tuple[float, float, float] = (400.0, 400.0, 400.0)
+    """Half extents of the box kept clear around the jaws, µm, common frame."""
+    common_from_sensor: tuple[tuple[float, ...], ...] = (
+        (1.0, 0.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0, 0.0),
+    )
+    """3x4 rigid map (rows) from sensor readings (µm) to the common frame (µm)."""
+
+
+@dataclass(frozen=True)
+class ZoomConfig:
+    """The Navitar zoom and its calibration table."""
+
+    counts: tuple[int, ...] = (0, 45000)
+    """Motor counts of the table, increasing."""
+    magnification: tuple[float, ...] = (0.58, 7.0)
+    """Magnification at each count, increasing, 0.58-7.00."""
+    motor: int = 1
+    """Controller motor (1 or 2) that drives the zoom."""
+    calibrated_zoom: float | None = None
+    """Magnification the camera calibration holds for; a run refuses another."""
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The whole platform."""
+
+    mcs: LinkConfig
+    """Link to the SmarAct MCS control unit."""
+    manipulators: dict[str, ManipulatorConfig]
+    """North, south and west manipulators, keyed N, S, W."""
+    rotary: RotaryAxisConfig
+    """Rotary sample stage."""
+    xy_x: LinearAxisConfig
+    """xy sample stage, x channel."""
+    xy_y: LinearAxisConfig
+    """xy sample stage, y channel."""
+    navitar: LinkConfig | None = None
+    """Link to the Navitar motor controller (none: no motorised zoom)."""
+    zoom: ZoomConfig = field(default_factory=ZoomConfig)
+    """Zoom calibration."""
+    keep_alive_ms: int = 0
+    """MCS keep-alive armed at start, ms (0: off)."""
+    max_speed_um_s: float = 5000.0
+    """Cap on every linear speed, µm/s."""
+    poll_interval_s: float = 0.01
+    """Pause between status polls, s."""
+    move_timeout_s: float = 60.0
+    """Longest a single move may take, s."""
+
+
+def load_rig_config(path: str | Path) -> RigConfig:
+    """Read a rig TOML file into a ``RigConfig``."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RigConfigError(path, "file does not exist") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise RigConfigError(path, f"not valid TOML: {exc}") from None
+    config = _build(RigConfig, doc, path, "")
+    missing = set(MANIPULATORS) - set(config.manipulators)
+    extra = set(config.manipulators) - set(MANIPULATORS)
+    if missing or extra:
+        raise RigConfigError(path, "needs exactly the tables N, S and W", key="manipulators")
+    return config
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """The config as plain data (for writing beside a run's artifacts)."""
+    return dataclasses.asdict(config)
+
+
+def _build(cls: type, table: Any, path: Path, prefix: str) -> Any:
+    if not isinstance(table, dict):
+        raise RigConfigError(path, "expected a table", key=prefix or None)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    for key in table:
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise RigConfigError(
+                path, f"unknown key; {cls.__name__} knows: {known}", key=prefix + key
+            )
+    kwargs = {}
+    for name, f in fields.items():
+        if name in table:
+            kwargs[name] = _value(table[name], hints[name], path, prefix + name)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise RigConfigError(path, "missing required key", key=prefix + name)
+    return cls(**kwargs)
+
+
+def _value(value: Any, hint: Any, path: Path, key: str) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        inner = next(a for a in args if a is not type(None))
+        return _value(value, inner, path, key)
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, path, key + ".")  # type: ignore[arg-type]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise RigConfigError(path, "expected a table", key=key)
+        return {k: _value(v, args[1], path, f"{key}.{k}") for k, v in value.items()}
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise RigConfigError(path, "expected an array", key=key)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_value(v, args[0], path, key) for v in value)
+        if len(value) != len(args):
+            raise RigConfigError(path, f"expected {len(args)} values", key=key)
+        return tuple(_value(v, a, path, key) for v, a in zip(value, args, strict=True))
+    if hint is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if hint is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if hint in (str, bool) and isinstance(value, hint):
+        return value
+    raise RigConfigError(
+        path, f"expected {getattr(hint, '__name__', hint)}, got {value!r}", key=key
+    )
