@@ -1,0 +1,126 @@
+"""MCS emulator protocol as (command, reply) pairs over a real pty and over TCP."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+
+import pytest
+import serial
+
+from rig.emulate.clock import RealClock
+from rig.emulate.mcs import McsEmulator, platform_channels
+from rig.emulate.serve import EmulatorServer
+from tests.rig.conftest import check_pairs
+
+# Channel 0 powers up at physical 4000000 nm with sensor zero 1234567; channel 12 (rotary) at
+# 17000000 µ° with zero 5000000.
+PAIRS = [
+    (":GNC", ":N15"),
+    (":GSI", ":ID3118211345"),
+    (":SCM0", ":E-1,0"),
+    (":GPPK0", ":PPK0,0"),
+    (":GP0", f":P0,{4_000_000 - 1_234_567}"),
+    (":SPL0,0,1000", ":E0,148"),
+    (":GPL0", ":PL0,0,0"),
+    (":GST0", ":ST0,1"),
+    (":GST12", ":ST12,2"),
+    (":GA12", ":A12,12000000,0"),
+    (":GP12", ":E12,143"),
+    (":MGOA0,10,10", ":E0,145"),
+    (":MGOA9,4096,10", ":E9,7"),
+    ("hello", ":E-1,1"),
+    (":FOO1", ":E-1,2"),
+    (":GP", ":E-1,5"),
+    (":GP0,1", ":E0,6"),
+    (":GP99", ":E-1,7"),
+    (":MPA0,99999999999,0", ":E0,3"),
+    (":SCLS0,100000001", ":E0,7"),
+    (":SCLS0,250000", ":E0,0"),
+    (":GCLS0", ":CLS0,250000"),
+    (":GSE", ":SE1"),
+    (":SSE0", ":E-1,0"),
+    (":GP0", ":E0,140"),
+    (":SSE1", ":E-1,0"),
+    (":K0", ":E-1,0"),
+    (":GS0", ":S0,0"),
+    (":MPR0,1000,0", ":E0,0"),
+    (":S0", ":E0,0"),
+    (":GS0", ":S0,0"),
+    (":R", ":E-1,0"),
+    (":GCLS0", ":CLS0,0"),
+]
+
+
+def _pairs() -> list[tuple[bytes, bytes]]:
+    return [(c.encode() + b"\n", r.encode() + b"\n") for c, r in PAIRS]
+
+
+def test_pairs_over_a_pty():
+    with EmulatorServer.on_pty(McsEmulator(platform_channels(), RealClock())) as server:
+        port = serial.Serial(server.url)
+        check_pairs(port, _pairs())
+        port.close()
+
+
+def test_pairs_over_tcp():
+    with EmulatorServer.on_tcp(McsEmulator(platform_channels(), RealClock())) as server:
+        port = serial.serial_for_url(server.url)
+        check_pairs(port, _pairs())
+        port.close()
+
+
+def test_a_wrong_pair_fails():
+    with EmulatorServer.on_pty(McsEmulator(platform_channels(), RealClock())) as server:
+        port = serial.Serial(server.url)
+        with pytest.raises(AssertionError):
+            check_pairs(port, [(b":GNC\n", b":N14\n")])
+        port.close()
+
+
+def test_frm_status_goes_7_then_position_known():
+    emulator = McsEmulator(platform_channels(), RealClock(scale=10.0))
+    with EmulatorServer.on_pty(emulator) as server:
+        port = serial.Serial(server.url, timeout=1.0)
+        check_pairs(port, [(b":FRM0,0,0,1\n", b":E0,0\n"), (b":GS0\n", b":S0,7\n")])
+        while True:
+            port.write(b":GS0\n")
+            if port.read_until(b"\n") == b":S0,0\n":
+                break
+        check_pairs(port, [(b":GPPK0\n", b":PPK0,1\n"), (b":GP0\n", b":P0,0\n")])
+        port.close()
+
+
+@pytest.mark.parametrize("where", ["--pty", "--tcp"])
+def test_command_line_emulator_prints_where_it_serves(where):
+    args = [where] if where == "--pty" else [where, "127.0.0.1:0"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rig.emulate", "mcs", *args],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=os.getcwd(),
+    )
+    try:
+        assert proc.stdout is not None
+        url = proc.stdout.readline().strip()
+        port = serial.serial_for_url(url, timeout=1.0)
+        port.write(b":GNC\n")
+        assert port.read_until(b"\n") == b":N15\n"
+        port.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=5)
+        assert proc.stdout is not None
+        proc.stdout.close()
+    assert url.startswith("/dev/pts/" if where == "--pty" else "socket://127.0.0.1:")
+
+
+def test_tcp_port_is_free_after_stop():
+    server = EmulatorServer.on_tcp(McsEmulator(platform_channels(), RealClock()))
+    host, port = server.address or ("", 0)
+    server.stop()
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((host, port))

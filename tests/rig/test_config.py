@@ -1,0 +1,44 @@
+"""Rig TOML config: the shipped example loads; misspelt keys and wrong types are refused."""
+
+from __future__ import annotations
+
+import pytest
+
+from rig.config import load_rig_config
+from rig.errors import RigConfigError
+from rig.sim import SIMULATED_CONFIG
+
+
+def test_simulated_config_loads():
+    config = load_rig_config(SIMULATED_CONFIG)
+    assert set(config.manipulators) == {"N", "S", "W"}
+    assert [config.manipulators[n].x.channel for n in "NSW"] == [0, 3, 6]
+    assert [config.manipulators[n].gripper.channel for n in "NSW"] == [9, 10, 11]
+    assert config.rotary.channel == 12 and (config.xy_x.channel, config.xy_y.channel) == (13, 14)
+    assert config.zoom.calibrated_zoom == 2.0
+    assert config.navitar is not None and config.navitar.baudrate == 38400
+    assert config.manipulators["S"].common_from_sensor[0] == (-1.0, 0.0, 0.0, 6000.0)
+
+
+def test_misspelt_key_is_refused(tmp_path):
+    path = _write_replace(tmp_path, "speed_um_s = 4000.0", "sped_um_s = 4000.0")
+    with pytest.raises(RigConfigError, match=r"key 'xy_x\.sped_um_s': unknown key") as info:
+        load_rig_config(path)
+    assert "rig.toml" in str(info.value)
+
+
+def _write_replace(tmp_path, old: str, new: str):
+    path = tmp_path / "rig.toml"
+    path.write_text(SIMULATED_CONFIG.read_text().replace(old, new, 1))
+    return path
+
+
+def test_wrong_type_and_missing_key_are_refused(tmp_path):
+    with pytest.raises(RigConfigError, match=r"keep_alive_ms.*expected int"):
+        load_rig_config(_write_replace(tmp_path, "keep_alive_ms = 0", 'keep_alive_ms = "0"'))
+    with pytest.raises(RigConfigError, match=r"rotary\.channel.*missing"):
+        load_rig_config(_write_replace(tmp_path, "channel = 12\n", ""))
+    with pytest.raises(RigConfigError, match="not valid TOML"):
+        load_rig_config(_write_replace(tmp_path, "[mcs]", "[mcs"))
+    with pytest.raises(RigConfigError, match="does not exist"):
+        load_rig_config(tmp_path / "missing.toml")
