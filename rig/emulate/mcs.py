@@ -336,8 +336,7 @@ class McsEmulator:
     def _stop(self, c: int) -> str:
         ch = self.channels[c]
         ch.advance(self.clock.now())
-        if ch.status != 9:
-            ch.status = 0
+        ch.status = 0
         return f":E{c},0"
 
     def _scls(self, c: int, speed: int) -> str:

@@ -55,12 +55,19 @@ class FaultInjector:
     delay_s: float = 0.5
     faults: list[Fault] = field(default_factory=list)
     delivered: list[tuple[bytes, bytes]] = field(default_factory=list)
+    outcomes: list[tuple[bytes, str]] = field(default_factory=list)
+    """Every request in order with what happened to its reply: ok, drop, delay or corrupt."""
 
     def __post_init__(self) -> None:
         self._rng = random.Random(self.seed)
 
     def apply(self, request: bytes, reply: bytes) -> tuple[float, bytes | None]:
         """Return (delay in seconds, bytes to send or None) for one reply."""
+        delay, sent = self._decide(request, reply)
+        self.outcomes.append((request, self.faults[-1].kind if sent != reply or delay else "ok"))
+        return delay, sent
+
+    def _decide(self, request: bytes, reply: bytes) -> tuple[float, bytes | None]:
         u = self._rng.random()
         if u < self.p_drop:
             self.faults.append(Fault(request, reply, "drop", None))
@@ -134,7 +141,8 @@ class EmulatorServer:
         """A pyserial URL (or device path) a client opens."""
         if self.path is not None:
             return self.path
-        assert self.address is not None
+        if self.address is None:
+            raise RuntimeError("the server was not started with on_pty or on_tcp")
         return f"socket://{self.address[0]}:{self.address[1]}"
 
     def stop(self) -> None:

@@ -122,3 +122,15 @@ def test_one_command_in_flight_across_threads(mcs_server):
             th.join()
     assert errors == []
     assert len(t.traffic.lines) == 4 * 40 * 2
+
+
+# pyserial's spy:// never closes its dump file (a pyserial limitation, not ours).
+@pytest.mark.filterwarnings(
+    "ignore::ResourceWarning", "ignore::pytest.PytestUnraisableExceptionWarning"
+)
+def test_spy_url_dumps_the_traffic(mcs_server, tmp_path):
+    dump = tmp_path / "spy.txt"
+    with Transport(f"spy://{mcs_server.url}?file={dump}", read_timeout_s=0.05) as t:
+        assert t.exchange_line(":GNC") == ":N15"
+    text = dump.read_text()
+    assert "3A 47 4E 43 0A" in text and "RX" in text  # ":GNC\n" out, the reply in
