@@ -87,7 +87,7 @@ class ErrorCode(IntEnum):
 
 
 class Status(IntEnum):
-    """Channel status as answered by ``GS`` (``:S<channel>,<status>``)."""
+    """Channel status as answered by ``GS`` (``:S<channel>,<status>``); 8: a gripper moving."""
 
     STOPPED = 0
     STEPPING = 1
@@ -97,6 +97,7 @@ class Status(IntEnum):
     MOVE_DELAY = 5
     CALIBRATING = 6
     FINDING_REFERENCE = 7
+    OPENING = 8
     LOCKED = 9
 
 
@@ -386,6 +387,9 @@ class _Axis(ABC):
     @abstractmethod
     def _set_native_limits(self, lo: int, hi: int) -> None: ...
 
+    @abstractmethod
+    def _read_native_limits(self) -> tuple[int, int]: ...
+
     def position(self) -> float:
         """Read the position from the controller (never computed from a target)."""
         value = self._from_native(self._read_native())
@@ -447,8 +451,8 @@ class _Axis(ABC):
         self.mcs.stop(self.channel)
 
     def _raise_short(self, target: float, reached: float) -> None:
-        lo, hi = self.limits
-        at_limit = min(abs(reached - lo), abs(reached - hi)) <= self.tolerance
+        lo, hi = (self._from_native(v) for v in self._read_native_limits())
+        at_limit = lo != hi and min(abs(reached - lo), abs(reached - hi)) <= self.tolerance
         cls, code = (RangeLimitError, 147) if at_limit else (EndStopError, 142)
         raise cls(
             code,
@@ -511,6 +515,9 @@ class LinearAxis(_Axis):
     def _set_native_limits(self, lo: int, hi: int) -> None:
         self.mcs.set_position_limit(self.channel, lo, hi)
 
+    def _read_native_limits(self) -> tuple[int, int]:
+        return self.mcs.position_limit(self.channel)
+
 
 def split_udeg(total_udeg: int) -> tuple[int, int]:
     """Split a signed angle in micro-degrees into (angle 0..359999999, revolution)."""
@@ -568,6 +575,10 @@ class RotaryAxis(_Axis):
 
     def _set_native_limits(self, lo: int, hi: int) -> None:
         self.mcs.set_angle_limit(self.channel, split_udeg(lo), split_udeg(hi))
+
+    def _read_native_limits(self) -> tuple[int, int]:
+        lo_a, lo_r, hi_a, hi_r = self.mcs.angle_limit(self.channel)
+        return lo_a + lo_r * UDEG_PER_REV, hi_a + hi_r * UDEG_PER_REV
 
 
 class Gripper:

@@ -77,7 +77,7 @@ class _Channel:
     def advance(self, now: float) -> None:
         dt = max(0.0, now - self.t)
         self.t = now
-        if self.status in (4, 7):
+        if self.status in (4, 7, 8):
             step = self.rate * dt
             gap = self.goal - self.p
             if abs(gap) <= step:
@@ -279,7 +279,7 @@ class McsEmulator:
             return f":E{c},145"
         if (err := self._check(c, kind, moves=True)) is not None:
             return err
-        if direction not in (0, 1, 2, 3) or autozero not in (0, 1) or not 0 <= hold_ms <= 60_000:
+        if not 0 <= direction <= 7 or autozero not in (0, 1) or not 0 <= hold_ms <= 60_000:
             return f":E{c},7"
         now = self.clock.now()
         ch.t = now
@@ -389,6 +389,7 @@ class McsEmulator:
         ch.zero = 0
         ch.speed = speed
         ch.start(opening, 0, self.clock.now())
+        ch.status = 8
         return f":E{c},0"
 
     def _ggo(self, c: int) -> str:
