@@ -56,9 +56,12 @@ def test_bad_frames_are_refused():
         decode_frame(b"\x00" * 7)
 
 
-def test_pairs_over_a_pty_and_resync_after_a_bad_checksum():
-    with EmulatorServer.on_pty(NavitarEmulator(RealClock())) as server:
-        port = serial.Serial(server.url)
+@pytest.mark.parametrize("link", ["pty", "tcp"])
+def test_pairs_and_resync_after_a_bad_checksum(link):
+    emulator = NavitarEmulator(RealClock())
+    start = EmulatorServer.on_pty if link == "pty" else EmulatorServer.on_tcp
+    with start(emulator) as server:
+        port = serial.serial_for_url(server.url)
         bad = bytes.fromhex("ff 12 00 00 00 00 00")
         check_pairs(
             port,
