@@ -149,16 +149,27 @@ class McsController:
         self.poll_interval_s = poll_interval_s
 
     def command(
-        self, text: str, *, expect: str = "E", channel: int = SYSTEM, n: int = 0
+        self,
+        text: str,
+        *,
+        expect: str = "E",
+        channel: int = SYSTEM,
+        n: int = 0,
+        urgent: bool = False,
     ) -> tuple[int, ...]:
         """Send ``:<text>`` and return the reply's values after the channel.
 
         ``expect`` is the reply name (``E`` for a plain acknowledgement); an ``:E`` reply with a
         non-zero code raises its specific exception; a reply for another channel, of another
-        name or with another number of values raises ``ProtocolError``.
+        name or with another number of values raises ``ProtocolError``. ``urgent`` skips the
+        transport's drain after a failed exchange (see ``Transport.exchange_line``).
         """
         line = ":" + text
-        name, values = parse_reply(self.transport.exchange_line(line))
+        try:
+            name, values = parse_reply(self.transport.exchange_line(line, urgent=urgent))
+        except ProtocolError:
+            self.transport.mark_troubled()
+            raise
         if name == "E":
             if len(values) != 2:
                 raise ProtocolError(f"MCS: malformed error reply {values!r} to {line!r}")
@@ -253,8 +264,8 @@ class McsController:
         return angle, rev
 
     def stop(self, ch: int) -> None:
-        """``S``: stop channel ``ch``."""
-        self.command(f"S{ch}", channel=ch)
+        """``S``: stop channel ``ch`` (sent at once, even right after a failed exchange)."""
+        self.command(f"S{ch}", channel=ch, urgent=True)
 
     def status(self, ch: int) -> Status:
         """``GS``: the channel's movement status."""
@@ -317,7 +328,7 @@ class McsController:
             if status == Status.LOCKED:
                 raise MovementLockedError(146, ch, f"MCS channel {ch}: locked while moving")
             if time.monotonic() > deadline:
-                self.stop(ch)
+                self.stop_all([ch])
                 raise DeviceTimeout(f"MCS channel {ch}: still {status.name} after {timeout_s} s")
             time.sleep(self.poll_interval_s)
 
@@ -436,11 +447,16 @@ class _Axis(ABC):
             self.position()
         self._stale = True
         self._move_native(self._to_native(target))
-        self.last_statuses = self.mcs.wait_stopped(self.channel, self.move_timeout_s)
-        reached = self.position()
-        if abs(reached - target) > self.tolerance:
-            self._raise_short(target, reached)
-        return reached
+        deadline = time.monotonic() + self.move_timeout_s
+        while True:
+            remaining = max(deadline - time.monotonic(), 0.0)
+            self.last_statuses = self.mcs.wait_stopped(self.channel, remaining)
+            reached = self.position()
+            if abs(reached - target) <= self.tolerance:
+                return reached
+            # A late reply can pass for "stopped": only a second look that agrees ends it short.
+            if self.mcs.status(self.channel) in (Status.STOPPED, Status.HOLDING):
+                self._raise_short(target, reached)
 
     def move_by(self, delta: float) -> float:
         """Move by ``delta`` from the position read now; return the position reached."""

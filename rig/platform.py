@@ -8,6 +8,7 @@ other grippers' keep-out boxes before it is commanded.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.config import MANIPULATORS, ManipulatorConfig, RigConfig
-from rig.errors import RigConfigError
+from rig.errors import RigConfigError, RigError, ZoomMismatchError
 from rig.mcs import Gripper, LinearAxis, McsController, RotaryAxis
 from rig.navitar import NavitarController, NavitarZoom, ZoomTable, check_calibration_zoom
 from rig.safety import KeepOut, check_segment
@@ -47,11 +48,34 @@ class Manipulator:
         )
 
 
+class _Heartbeat:
+    """Feed the MCS keep-alive from a thread: the controller stops all axes if this host dies."""
+
+    def __init__(self, mcs: McsController, period_s: float) -> None:
+        self._mcs = mcs
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="mcs-keep-alive", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self._period_s):
+            try:
+                self._mcs.num_channels()
+            except RigError as exc:
+                _log.error("keep-alive command failed: %s", exc)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
 class Rig:
     """The platform on its controllers.
 
     Build it with ``Rig.open(config)``; ``initialise()`` sets synchronous mode, finds every
-    reference, sets speeds and limits, arms the keep-alive and homes the zoom.
+    reference, sets speeds and limits, arms the keep-alive (fed from a thread until
+    ``close()``) and homes the zoom.
     """
 
     def __init__(
@@ -65,6 +89,7 @@ class Rig:
         self.mcs = mcs
         self.zoom = zoom
         self._transports = list(transports)
+        self._heartbeat: _Heartbeat | None = None
         common = {"max_speed_um_s": config.max_speed_um_s, "move_timeout_s": config.move_timeout_s}
         self.manipulators = {
             name: _manipulator(mcs, name, config.manipulators[name], common)
@@ -150,6 +175,7 @@ class Rig:
                 axis.finish_reference()
             if self.config.keep_alive_ms:
                 self.mcs.set_keep_alive(self.config.keep_alive_ms)
+                self._heartbeat = _Heartbeat(self.mcs, self.config.keep_alive_ms / 3000.0)
             if self.zoom is not None:
                 self.zoom.home()
 
@@ -240,12 +266,19 @@ class Rig:
         elif self.config.zoom.calibrated_zoom is not None:
             zoom = self.config.zoom.calibrated_zoom
         else:
-            zoom = float("nan")
+            raise ZoomMismatchError("the optics' zoom is unknown: no Navitar and no zoom in config")
         check_calibration_zoom(calibration_zoom, zoom)
         return zoom
 
     def close(self) -> None:
-        """Close the links."""
+        """Stop feeding and disarm the keep-alive, then close the links."""
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
+            self._heartbeat = None
+            try:
+                self.mcs.set_keep_alive(0)
+            except RigError as exc:
+                _log.error("could not disarm the keep-alive: %s", exc)
         for t in self._transports:
             t.close()
 

@@ -103,9 +103,17 @@ class Transport:
         self.deadline_s = deadline_s
         self.traffic = TrafficLog() if traffic is None else traffic
         self._lock = threading.Lock()
+        self._troubled = False
 
-    def exchange_line(self, line: str, *, eol: bytes = b"\n") -> str:
+    def mark_troubled(self) -> None:
+        """Tell the transport its last reply was unusable (garbled): drain before the next."""
+        self._troubled = True
+
+    def exchange_line(self, line: str, *, eol: bytes = b"\n", urgent: bool = False) -> str:
         """Send ``line`` + ``eol`` and return the reply line without its ``eol``.
+
+        After a failed exchange the next one first drains the line for one deadline, so that a
+        late reply is not taken for its answer; ``urgent`` (stop commands) skips that wait.
 
         Raises
         ------
@@ -115,8 +123,8 @@ class Transport:
             A reply longer than ``MAX_LINE_BYTES`` or not ASCII.
         """
         with self._lock:
+            self._discard_stale(drain=not urgent)
             deadline = time.monotonic() + self.deadline_s
-            self._discard_stale()
             self._write(line.encode("ascii") + eol, line)
             raw = self._read(deadline, lambda buf: eol in buf, what=line)
             reply, _, extra = raw.partition(eol)
@@ -125,6 +133,7 @@ class Transport:
             try:
                 text = reply.decode("ascii")
             except UnicodeDecodeError:
+                self._troubled = True
                 self.traffic.record(self.name, "<-", repr(reply))
                 raise ProtocolError(f"{self.name}: non-ASCII reply {reply!r} to {line!r}") from None
             self.traffic.record(self.name, "<-", text)
@@ -144,8 +153,8 @@ class Transport:
         beside the hex bytes.
         """
         with self._lock:
-            deadline = time.monotonic() + self.deadline_s
             self._discard_stale()
+            deadline = time.monotonic() + self.deadline_s
             self._write(frame, frame.hex(" ") + (f"  ({note})" if note else ""))
             raw = self._read(deadline, lambda buf: len(buf) >= reply_size, what=frame.hex(" "))
             reply, extra = raw[:reply_size], raw[reply_size:]
@@ -166,11 +175,19 @@ class Transport:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _discard_stale(self) -> None:
-        # A late reply to an earlier command must never be read as the answer to this one.
+    def _discard_stale(self, *, drain: bool = True) -> None:
+        # A late reply to an earlier command must never be read as the answer to this one:
+        # drop what is waiting and, after a failed exchange, what arrives for one more deadline.
+        stale = b""
         try:
+            if self._troubled and drain:
+                end = time.monotonic() + self.deadline_s
+                while (remaining := end - time.monotonic()) > 0:
+                    self._serial.timeout = min(self.read_timeout_s, remaining)
+                    stale += self._serial.read(64)
+                self._troubled = False
             waiting = self._serial.in_waiting  # type: ignore[attr-defined]
-            stale = self._serial.read(waiting) if waiting else b""
+            stale += self._serial.read(waiting) if waiting else b""
         except serial.SerialException as exc:
             raise TransportError(f"{self.name}: port failed: {exc}") from exc
         if stale:
@@ -191,12 +208,14 @@ class Transport:
         while not complete(bytes(buf)):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
+                self._troubled = True
                 self.traffic.record(self.name, "!!", f"timeout, got {bytes(buf)!r}")
                 raise DeviceTimeout(
                     f"{self.name}: no complete reply to {what!r} within {self.deadline_s} s"
                     f" (got {bytes(buf)!r})"
                 )
             if len(buf) > MAX_LINE_BYTES:
+                self._troubled = True
                 self.traffic.record(self.name, "<-", repr(bytes(buf)))
                 raise ProtocolError(f"{self.name}: reply to {what!r} too long: {bytes(buf)!r}")
             try:

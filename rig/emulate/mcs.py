@@ -3,7 +3,8 @@
 Each channel is a linear or rotary positioner, or a gripper end effector, with a physical
 position, end stops, a reference mark and a sensor zero. Closed-loop motion runs at the set
 speed on the emulator's clock; ``GS`` changes while moving; positions are unknown until ``FRM``;
-the keep-alive stops all channels and locks the system; garbage is answered ``:E-1,1``.
+the keep-alive (on real time: it supervises the link) stops all channels and locks the system;
+garbage is answered ``:E-1,1``.
 Behaviour and its uncertain points: docs/rig-protocol.md.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
@@ -178,7 +180,7 @@ class McsEmulator:
         self.locked = False
         self.sensor_mode = 1
         self.keep_alive_ms = 0
-        self.last_command_t = now
+        self.last_command_real = time.monotonic()
 
     def feed(self, data: bytes) -> list[tuple[bytes, bytes]]:
         """Take received bytes; return (request line, reply line) for each complete line."""
@@ -193,7 +195,9 @@ class McsEmulator:
     def tick(self) -> None:
         """Advance motion and the keep-alive watchdog to the clock's time."""
         now = self.clock.now()
-        if self.keep_alive_ms and now - self.last_command_t > self.keep_alive_ms / 1000.0:
+        # The watchdog supervises the link, so it runs on real time whatever the clock.
+        silent_s = time.monotonic() - self.last_command_real
+        if self.keep_alive_ms and silent_s > self.keep_alive_ms / 1000.0:
             for ch in self.channels:
                 ch.advance(now)
                 ch.status = 0
@@ -206,7 +210,7 @@ class McsEmulator:
         """Answer one command line (without its LF)."""
         self.clock.on_command()
         self.tick()
-        self.last_command_t = self.clock.now()
+        self.last_command_real = time.monotonic()
         self.commands.append(line)
         match = _COMMAND.match(line)
         if match is None:

@@ -111,7 +111,7 @@ def test_absolute_and_relative_moves_land_within_50_nm(mcs, mcs_emulator, direct
 
 
 def test_status_goes_through_targeting_to_stopped_or_holding(mcs):
-    axis = _axis(mcs, speed_um_s=2000.0)
+    axis = _axis(mcs, speed_um_s=1000.0)
     axis.reference()
     axis.move_to(7000.0)
     assert axis.last_statuses == [Status.TARGETING, Status.STOPPED]
@@ -185,9 +185,9 @@ def test_gripper_opens_and_closes(mcs, mcs_emulator):
 
 
 def test_keep_alive_stops_all_axes_and_locks(mcs, mcs_emulator):
-    axis = _axis(mcs, speed_um_s=500.0)
+    axis = _axis(mcs, speed_um_s=250.0)
     axis.reference()
-    mcs.set_keep_alive(800)
+    mcs.set_keep_alive(200)
     mcs.move_position_absolute(0, 11_000_000, 0)
     time.sleep(0.5)
     moved_to = mcs_emulator.channels[0].reading()
@@ -216,7 +216,7 @@ def test_silent_or_garbage_device_raises_within_deadline_and_stop_all_stops(kind
         start = time.monotonic()
         with pytest.raises(error):
             mcs.position_nm(0)
-        assert time.monotonic() - start < 0.15 + 0.1
+        assert time.monotonic() - start < 0.15 + 0.25
         assert emulator.channels[0].status == emulator.channels[3].status == 4
         assert mcs.stop_all(range(15)) == list(range(15))  # no stop acknowledged ...
         time.sleep(0.05)

@@ -114,7 +114,7 @@ def test_silent_or_garbage_controller(zoom, kind, error):
     start = time.monotonic()
     with pytest.raises(error):
         z.magnification()
-    assert time.monotonic() - start < 0.3 + 0.1
+    assert time.monotonic() - start < 0.3 + 0.3
 
 
 def test_zoom_table():

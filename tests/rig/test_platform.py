@@ -109,3 +109,15 @@ def test_silent_controller_times_out_and_leaves_all_axes_stopped():
         assert time.monotonic() - start < 15 * 0.1 + 1.0  # the move, then 15 unanswered stops
         time.sleep(0.05)
         assert all(ch.status == 0 for ch in sim.mcs_emulator.channels)
+
+
+def test_keep_alive_is_fed_while_the_rig_is_open():
+    config = dataclasses.replace(load_rig_config(SIMULATED_CONFIG), keep_alive_ms=400)
+    with SimulatedRig(config) as sim:
+        sim.rig.initialise()
+        assert sim.mcs_emulator.keep_alive_ms == 400
+        time.sleep(1.0)  # 2.5 keep-alive periods with no command from the caller
+        assert not sim.mcs_emulator.locked
+        assert sim.rig.mcs.status(0) == Status.STOPPED
+        sim.rig.close()
+        assert sim.mcs_emulator.keep_alive_ms == 0

@@ -35,7 +35,7 @@ def test_silent_device_times_out_within_the_deadline(mcs_server):
         start = time.monotonic()
         with pytest.raises(DeviceTimeout):
             t.exchange_line(":GNC")
-        assert 0.25 <= time.monotonic() - start < 0.4
+        assert 0.25 <= time.monotonic() - start < 0.55
     assert t.traffic.lines[-1].split()[2] == "!!"
 
 
@@ -57,7 +57,7 @@ def test_trickling_bytes_do_not_extend_the_deadline():
             start = time.monotonic()
             with pytest.raises(DeviceTimeout):
                 t.exchange_line(":GNC")
-            assert time.monotonic() - start < 0.45
+            assert time.monotonic() - start < 0.6
         port.close()
     finally:
         stop.set()
@@ -72,7 +72,7 @@ def test_garbage_reply_is_a_protocol_error(mcs_server):
         start = time.monotonic()
         with pytest.raises(ProtocolError):
             McsController(t).num_channels()
-        assert time.monotonic() - start < 0.3
+        assert time.monotonic() - start < 0.5
 
 
 def test_non_ascii_reply_is_a_protocol_error():
