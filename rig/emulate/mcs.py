@@ -11,6 +11,7 @@ Behaviour and its uncertain points: docs/rig-protocol.md.
 from __future__ import annotations
 
 import math
+import random
 import re
 import time
 from collections.abc import Callable, Sequence
@@ -48,14 +49,17 @@ class ChannelSpec:
     """Sensor zero at power-up: the reading is ``physical - zero`` until a reference is found."""
     reference_s: float = 1.5
     """Emulated seconds a reference search takes, wherever it starts."""
+    settle: int = 20
+    """A closed-loop move ends within this many nm (µ°) of its target, uniformly at random."""
 
 
 SENSOR_TYPE = {"linear": 1, "rotary": 2, "gripper": 0}
 
 
 class _Channel:
-    def __init__(self, spec: ChannelSpec, now: float) -> None:
+    def __init__(self, spec: ChannelSpec, now: float, rng: random.Random) -> None:
         self.spec = spec
+        self.rng = rng
         self.power_up(now)
 
     def power_up(self, now: float) -> None:
@@ -84,6 +88,8 @@ class _Channel:
             gap = self.goal - self.p
             if abs(gap) <= step:
                 self.p = self.goal
+                if self.status == 4:
+                    self.p += self.rng.uniform(-self.spec.settle, self.spec.settle)
                 if self.status == 7:
                     self.known = True
                     self.zero = round(self.spec.mark) if self.ref_autozero else 0
@@ -131,14 +137,24 @@ class McsEmulator:
         Emulated time (``RealClock`` or ``StepClock``).
     system_id
         Answered to ``GSI``.
+    seed
+        Seeds the settling error of the moves.
     """
 
     def __init__(
-        self, channels: Sequence[ChannelSpec], clock: Clock, *, system_id: int = 3_118_211_345
+        self,
+        channels: Sequence[ChannelSpec],
+        clock: Clock,
+        *,
+        system_id: int = 3_118_211_345,
+        seed: int = 0,
     ) -> None:
         self.clock = clock
         self.system_id = system_id
-        self.channels = [_Channel(spec, clock.now()) for spec in channels]
+        self.channels = [
+            _Channel(spec, clock.now(), random.Random(seed * 1000 + i))
+            for i, spec in enumerate(channels)
+        ]
         self.commands: list[str] = []
         self._buffer = b""
         self._power_up()
@@ -409,7 +425,9 @@ def platform_channels() -> list[ChannelSpec]:
     13-14 the xy stage.
     """
     linear = ChannelSpec()
-    gripper = ChannelSpec(kind="gripper", travel=(0, 4095), mark=0, power_up=0, power_up_zero=0)
+    gripper = ChannelSpec(
+        kind="gripper", travel=(0, 4095), mark=0, power_up=0, power_up_zero=0, settle=0
+    )
     rotary = ChannelSpec(
         kind="rotary",
         travel=(-100 * UDEG_PER_REV, 100 * UDEG_PER_REV),
