@@ -17,6 +17,7 @@ from typing import Any
 from rig.errors import RigConfigError
 
 MANIPULATORS = ("N", "S", "W")
+MAX_ROTARY_RAD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -157,11 +158,59 @@ def load_rig_config(path: str | Path) -> RigConfig:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise RigConfigError(path, f"not valid TOML: {exc}") from None
     config = _build(RigConfig, doc, path, "")
-    missing = set(MANIPULATORS) - set(config.manipulators)
-    extra = set(config.manipulators) - set(MANIPULATORS)
-    if missing or extra:
-        raise RigConfigError(path, "needs exactly the tables N, S and W", key="manipulators")
+    _validate(config, path)
     return config
+
+
+def _validate(config: RigConfig, path: Path) -> None:
+    if set(config.manipulators) != set(MANIPULATORS):
+        raise RigConfigError(path, "needs exactly the tables N, S and W", key="manipulators")
+    linear = {f"xy_{a}": getattr(config, f"xy_{a}") for a in "xy"}
+    for name, m in config.manipulators.items():
+        linear |= {f"manipulators.{name}.{a}": getattr(m, a) for a in "xyz"}
+        T = m.common_from_sensor
+        if len(T) != 3 or any(len(row) != 4 for row in T):
+            raise RigConfigError(
+                path, "expected 3 rows of 4", key=f"manipulators.{name}.common_from_sensor"
+            )
+        R = [row[:3] for row in T]
+        for i in range(3):
+            for j in range(3):
+                dot = sum(R[k][i] * R[k][j] for k in range(3))
+                if abs(dot - (i == j)) > 1e-6:
+                    raise RigConfigError(
+                        path,
+                        "the 3x3 part must be a rotation",
+                        key=f"manipulators.{name}.common_from_sensor",
+                    )
+        if any(h < 0 for h in m.keep_out_half_um):
+            raise RigConfigError(
+                path, "half extents must be >= 0", key=f"manipulators.{name}.keep_out_half_um"
+            )
+    for key, a in linear.items():
+        _check_axis(path, key, a.direction, a.min_um, a.max_um, a.speed_um_s, config.max_speed_um_s)
+    r = config.rotary
+    _check_axis(path, "rotary", r.direction, r.min_rad, r.max_rad, r.speed_rad_s, MAX_ROTARY_RAD_S)
+    channels = [a.channel for a in linear.values()] + [r.channel]
+    channels += [m.gripper.channel for m in config.manipulators.values()]
+    if len(set(channels)) != len(channels):
+        raise RigConfigError(path, f"channels used twice in {sorted(channels)}", key="channel")
+    z = config.zoom
+    if len(z.counts) != len(z.magnification) or len(z.counts) < 2:
+        raise RigConfigError(path, "counts and magnification need 2+ values each", key="zoom")
+    if z.motor not in (1, 2):
+        raise RigConfigError(path, "expected 1 or 2", key="zoom.motor")
+
+
+def _check_axis(
+    path: Path, key: str, direction: int, lo: float, hi: float, speed: float, cap: float
+):
+    if direction not in (1, -1):
+        raise RigConfigError(path, "expected 1 or -1", key=f"{key}.direction")
+    if not lo < hi:
+        raise RigConfigError(path, f"soft limits need min < max, got {lo}, {hi}", key=key)
+    if not 0 < speed <= cap:
+        raise RigConfigError(path, f"speed {speed} outside (0, {cap}]", key=key)
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

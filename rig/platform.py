@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.config import MANIPULATORS, ManipulatorConfig, RigConfig
+from rig.config import MANIPULATORS, LinearAxisConfig, ManipulatorConfig, RigConfig
 from rig.errors import RigConfigError, RigError, ZoomMismatchError
 from rig.mcs import Gripper, LinearAxis, McsController, RotaryAxis
 from rig.navitar import NavitarController, NavitarZoom, ZoomTable, check_calibration_zoom
@@ -289,7 +289,9 @@ class Rig:
         self.close()
 
 
-def _linear(mcs: McsController, c, name: str, common: dict) -> LinearAxis:
+def _linear(
+    mcs: McsController, c: LinearAxisConfig, name: str, common: dict[str, float]
+) -> LinearAxis:
     return LinearAxis(
         mcs,
         c.channel,
@@ -303,7 +305,9 @@ def _linear(mcs: McsController, c, name: str, common: dict) -> LinearAxis:
     )
 
 
-def _manipulator(mcs: McsController, name: str, c: ManipulatorConfig, common: dict) -> Manipulator:
+def _manipulator(
+    mcs: McsController, name: str, c: ManipulatorConfig, common: dict[str, float]
+) -> Manipulator:
     axes = (
         _linear(mcs, c.x, f"{name}.x", common),
         _linear(mcs, c.y, f"{name}.y", common),
@@ -319,6 +323,4 @@ def _manipulator(mcs: McsController, name: str, c: ManipulatorConfig, common: di
         name=f"{name}.gripper",
     )
     T = np.asarray(c.common_from_sensor, float)
-    if T.shape != (3, 4):
-        raise ValueError(f"manipulator {name}: common_from_sensor must be 3x4, got {T.shape}")
     return Manipulator(name, axes, gripper, np.asarray(c.keep_out_half_um, float), T)

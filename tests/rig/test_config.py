@@ -42,3 +42,17 @@ def test_wrong_type_and_missing_key_are_refused(tmp_path):
         load_rig_config(_write_replace(tmp_path, "[mcs]", "[mcs"))
     with pytest.raises(RigConfigError, match="does not exist"):
         load_rig_config(tmp_path / "missing.toml")
+
+
+def test_values_are_checked(tmp_path):
+    speed = "speed_um_s = 4000.0"
+    cases = [
+        (speed, speed + "\ndirection = 2", r"xy_x\.direction"),
+        (speed, "speed_um_s = 0.0", r"'xy_x': speed 0\.0"),
+        ("min_um = 1000.0", "min_um = 11000.0", r"'xy_x': soft limits"),
+        ("[1.0, 0.0, 0.0, -6000.0]", "[2.0, 0.0, 0.0, -6000.0]", "rotation"),
+        ("channel = 14", "channel = 13", "channels used twice"),
+    ]
+    for old, new, message in cases:
+        with pytest.raises(RigConfigError, match=message):
+            load_rig_config(_write_replace(tmp_path, old, new))
