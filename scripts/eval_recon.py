@@ -69,8 +69,7 @@ def evaluate(dataset_path: Path, results_dir: Path) -> dict:
             continue
         if result.frame != truth.frame:
             raise InputError(path, f"result frame {result.frame} is not the truth's {truth.frame}")
-        row.update(legal=result.legal, reason=result.reason, error=result.error,
-                   seconds=result.timing_s["total"])  # fmt: skip
+        row.update(legal=result.legal, reason=result.reason, seconds=result.timing_s["total"])
         if truth.legal and result.legal and result.fibers_um is not None:
             dist, da, db = score_bond(
                 result, truth.fibers["A"].centerline_um, truth.fibers["B"].centerline_um

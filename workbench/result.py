@@ -1,14 +1,12 @@
 """The detection result ``result.json`` (``fiberbond-detect/1``): reader, writer and stages.
 
-A result that could not be computed because an input was bad (an unreadable image, say) is
-still written in dataset runs, so no bond is skipped silently: it has ``legal: false``,
-``reason: null`` and an extra key ``error`` with the message.
+A bond whose inputs are bad (an unreadable image, say) has no result: dataset runs list it
+with its error in ``summary.json`` beside the results, so none is skipped silently, and no
+result file claims a legality that was never computed.
 """
 
 from __future__ import annotations
 
-import logging
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,12 +14,9 @@ from typing import Any, get_args
 
 import numpy as np
 
-from recon.analyse import PreprocessConfig
-from recon.calib import FRAMES, Calibration, read_calib
-from recon.dataset import read_dataset
-from recon.detect import DetectConfig, Detection, detect_bond, detect_params
-from recon.errors import FormatError, InputError
-from recon.images import read_image
+from recon.calib import FRAMES
+from recon.detect import Detection
+from recon.errors import FormatError
 from recon.jsonio import (
     as_array,
     as_bool_or_none,
@@ -33,9 +28,6 @@ from recon.jsonio import (
     write_json,
 )
 from recon.reasons import ILLEGAL_REASONS, Reason
-from recon.reconstruct import write_lineset_ply
-
-logger = logging.getLogger("fiberbond.result")
 
 FORMAT = "fiberbond-detect"
 MAJOR = 1
@@ -43,7 +35,7 @@ TIMING_KEYS = ("preprocess", "pair", "reconstruct", "grasp", "total")
 _REASONS: tuple[str, ...] = get_args(Reason)
 _KNOWN = {
     "format", "frame", "legal", "graspable", "reason", "fibers", "bond_point", "grasp",
-    "alpha_rad", "params", "timing_s", "error",
+    "alpha_rad", "params", "timing_s",
 }  # fmt: skip
 
 
@@ -61,7 +53,6 @@ class DetectResult:
     alpha_rad: float | None
     params: dict[str, Any]
     timing_s: dict[str, float]  # TIMING_KEYS -> seconds
-    error: str | None = None  # the input error that stopped the run, if one did
     extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
     source: Path | None = None
 
@@ -84,23 +75,6 @@ def result_from_detection(detection: Detection, params: Mapping[str, Any]) -> De
     )
 
 
-def error_result(message: str, *, frame: str, params: Mapping[str, Any]) -> DetectResult:
-    """The result written for a bond whose inputs could not be used."""
-    return DetectResult(
-        frame=frame,
-        legal=False,
-        graspable=False,
-        reason=None,
-        fibers_um=None,
-        bond_point_um=None,
-        grasp=None,
-        alpha_rad=None,
-        params=dict(params),
-        timing_s=dict.fromkeys(TIMING_KEYS, 0.0),
-        error=message,
-    )
-
-
 def write_result(path: str | Path, result: DetectResult) -> Path:
     """Write ``result`` as ``result.json`` atomically."""
     doc: dict[str, Any] = {
@@ -119,8 +93,6 @@ def write_result(path: str | Path, result: DetectResult) -> Path:
     }
     if result.fibers_um is None:
         del doc["fibers"]
-    if result.error is not None:
-        doc["error"] = result.error
     return write_json(path, doc)
 
 
@@ -141,10 +113,7 @@ def read_result(path: str | Path) -> DetectResult:
     if reason is not None and reason not in _REASONS:
         raise FormatError(path, f"unknown reason {reason!r}; expected one of {_REASONS}",
                           key="reason")  # fmt: skip
-    error = doc.get("error")
-    if error is not None:
-        error = as_str(error, path, "error")
-    if not legal and reason not in ILLEGAL_REASONS and error is None:
+    if not legal and reason not in ILLEGAL_REASONS:
         raise FormatError(path, f"an illegal bond needs one of {ILLEGAL_REASONS}", key="reason")
     if graspable and not legal:
         raise FormatError(path, "an illegal bond cannot be graspable", key="graspable")
@@ -191,7 +160,6 @@ def read_result(path: str | Path) -> DetectResult:
         alpha_rad=alpha,
         params=params,
         timing_s=timing,
-        error=error,
         extra={k: v for k, v in doc.items() if k not in _KNOWN},
         source=path,
     )
@@ -224,92 +192,3 @@ def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
                               key=f"grasp.targets.{frame}")  # fmt: skip
     out["targets"] = {f: as_array(v, (3,), path, f"grasp.targets.{f}") for f, v in targets.items()}
     return out
-
-
-def detect_pair(
-    c1_path: str | Path,
-    c2_path: str | Path,
-    calib: Calibration,
-    out_path: str | Path,
-    *,
-    config: DetectConfig,
-    preprocess: PreprocessConfig,
-    lineset_path: str | Path | None = None,
-) -> Path:
-    """Detect one bond from its two image files and write ``out_path`` (and the PLY if asked).
-
-    Raises
-    ------
-    InputError
-        An image is missing, unreadable, truncated or not of the calibration's size, or the
-        calibration lacks the frame; nothing is written then.
-    """
-    image1 = read_image(c1_path, size=calib.image_size)
-    image2 = read_image(c2_path, size=calib.image_size)
-    try:
-        detection = detect_bond(image1, image2, calib, config, preprocess)
-    except InputError as exc:
-        if exc.path is None:
-            raise InputError(c1_path, exc.detail, key=exc.key) from None
-        raise
-    result = result_from_detection(detection, detect_params(config, preprocess))
-    if lineset_path is not None and detection.fibers is not None:
-        write_lineset_ply(lineset_path, detection.fibers)
-    return write_result(out_path, result)
-
-
-@dataclass(frozen=True)
-class DatasetSummary:
-    """Counts of a dataset run."""
-
-    legal: int
-    illegal: int
-    errors: int
-    reasons: dict[str, int]  # reason code -> bonds
-    seconds: float
-
-
-def detect_dataset(
-    dataset_path: str | Path,
-    out_dir: str | Path,
-    *,
-    config: DetectConfig,
-    preprocess: PreprocessConfig,
-) -> DatasetSummary:
-    """Detect every bond of a dataset into ``out_dir/<id>.json``, one process, none skipped.
-
-    A bond whose inputs are bad gets an error result (see the module docstring) and the run
-    goes on; so does a bond that meets an unexpected error (logged with its traceback). A bad
-    dataset or calibration file stops the run before anything is written.
-    """
-    start = time.perf_counter()
-    dataset = read_dataset(dataset_path)
-    calib = read_calib(dataset.calib)
-    calib.camera_pair(config.frame)
-    params = detect_params(config, preprocess)
-    out = Path(out_dir)
-    counts = {"legal": 0, "illegal": 0, "errors": 0}
-    reasons: dict[str, int] = {}
-    for entry in dataset.bonds:
-        target = out / f"{entry.id}.json"
-        try:
-            detect_pair(entry.images["C1"], entry.images["C2"], calib, target, config=config,
-                        preprocess=preprocess)  # fmt: skip
-        except InputError as exc:
-            logger.warning("bond %s: %s", entry.id, exc)
-            write_result(target, error_result(str(exc), frame=config.frame, params=params))
-            counts["errors"] += 1
-            continue
-        except Exception as exc:  # a bug on one bond must not lose the others' results
-            logger.exception("bond %s: internal error", entry.id)
-            message = f"internal error: {type(exc).__name__}: {exc}"
-            write_result(target, error_result(message, frame=config.frame, params=params))
-            counts["errors"] += 1
-            continue
-        result = read_result(target)
-        counts["legal" if result.legal else "illegal"] += 1
-        if result.reason is not None:
-            reasons[result.reason] = reasons.get(result.reason, 0) + 1
-    return DatasetSummary(
-        counts["legal"], counts["illegal"], counts["errors"], reasons, time.perf_counter() - start
-    )

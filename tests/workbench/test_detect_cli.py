@@ -186,9 +186,11 @@ def test_dataset_mode_writes_every_bond_and_survives_a_bad_one(dataset, tmp_path
     out = tmp_path / "out"
     code, stdout, _, _ = _detect(capsys, "--dataset", copy, "--out", out)
     assert code == 1  # one bond had bad input
-    assert sorted(p.name for p in out.iterdir()) == [f"b000{i}.json" for i in range(1, 5)]
+    names = [f"b000{i}.json" for i in (1, 3, 4)] + ["summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == names
     assert "4 bonds" in stdout and "1 errors" in stdout
-    error = read_result(out / "b0002.json")
-    assert not error.legal and error.error is not None and "c2.png" in error.error
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["errors"]) == ["b0002"] and "c2.png" in summary["errors"]["b0002"]
+    assert summary["legal"] + summary["illegal"] == 3
     assert read_result(out / "b0001.json").legal
     assert read_result(out / "b0004.json").reason == "out-of-view"

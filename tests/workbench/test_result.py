@@ -11,7 +11,6 @@ from recon.errors import FormatError
 from workbench.result import (
     TIMING_KEYS,
     DetectResult,
-    error_result,
     read_result,
     write_result,
 )
@@ -53,15 +52,12 @@ def test_round_trip_keeps_values_and_extra_keys(tmp_path):
     assert again.extra == {"note": "kept"}
 
 
-def test_illegal_and_error_results_read_back(tmp_path):
+def test_illegal_results_read_back(tmp_path):
     illegal = DetectResult("N", False, False, "branch-points", None, None, None, None, {},
                            dict.fromkeys(TIMING_KEYS, 0.0))  # fmt: skip
     got = read_result(write_result(tmp_path / "i.json", illegal))
     assert got.reason == "branch-points" and got.fibers_um is None
     assert "fibers" not in json.loads((tmp_path / "i.json").read_text())
-    error = error_result("c1.png: unreadable", frame="S", params={"T": 30})
-    got = read_result(write_result(tmp_path / "e.json", error))
-    assert got.error == "c1.png: unreadable" and not got.legal and got.frame == "S"
 
 
 @pytest.mark.parametrize(

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from recon.calib import FRAMES, read_calib
 from recon.config import config_from_toml, with_overrides
-from recon.errors import InputError
 from workbench.commands import HelpFormatter
 
 
@@ -42,12 +42,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="correspondence matcher (default: epipolar; curvature is the paper's)",
     )
-    parser.add_argument("--T", type=int, default=None, help="low threshold T in DN (default 30)")
+    parser.add_argument("--T", type=int, default=None, help="low threshold T in DN (default: 30)")
     parser.add_argument(
-        "--D-px", type=int, default=None, help="max trash diameter D in px (default 100)"
+        "--D-px", type=int, default=None, help="max trash diameter D in px (default: 100)"
     )
     parser.add_argument(
-        "--W-um", type=float, default=None, help="max fibre width W in µm (default 50)"
+        "--W-um", type=float, default=None, help="max fibre width W in µm (default: 50)"
     )
     parser.set_defaults(run=_run)
 
@@ -56,7 +56,8 @@ def _run(args: argparse.Namespace) -> int:
     # Imported here so the CLI (and --help) does not load the vision pipeline up front.
     from recon.analyse import PreprocessConfig
     from recon.detect import detect_config_from_mapping, load_detect_config
-    from workbench.result import detect_dataset, detect_pair, read_result
+    from workbench.detection import detect_dataset, detect_files
+    from workbench.result import write_result
 
     preprocess = with_overrides(
         config_from_toml(PreprocessConfig, args.config, section="preprocess"),
@@ -70,33 +71,40 @@ def _run(args: argparse.Namespace) -> int:
     )
     if args.dataset is not None:
         if args.images or args.calib or args.lineset:
-            raise InputError(None, "--dataset takes no images, --calib or --lineset")
+            return _usage("--dataset takes no images, --calib or --lineset")
         dataset = Path(args.dataset)
         if dataset.is_dir():
             dataset = dataset / "dataset.json"
         s = detect_dataset(dataset, args.out, config=config, preprocess=preprocess)
-        total = s.legal + s.illegal + s.errors
+        total = s.legal + s.illegal + len(s.errors)
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items())) or "none"
+        for bond_id, message in s.errors.items():
+            print(f"fiberbond detect: error: bond {bond_id}: {message}", file=sys.stderr)
         print(
             f"{total} bonds in {s.seconds:.1f} s: {s.legal} legal, {s.illegal} illegal "
-            f"(reasons: {reasons}), {s.errors} errors; results in {args.out}"
+            f"(reasons: {reasons}), {len(s.errors)} errors; results in {args.out}, "
+            f"summary {s.path}"
         )
         return 1 if s.errors else 0
     if len(args.images) != 2 or args.calib is None:
-        raise InputError(None, "expected two images (C1 then C2) and --calib, or --dataset")
+        return _usage("expected two images (C1 then C2) and --calib, or --dataset")
     calib = read_calib(args.calib)
-    path = detect_pair(
+    result = detect_files(
         args.images[0],
         args.images[1],
         calib,
-        args.out,
         config=config,
         preprocess=preprocess,
         lineset_path=args.lineset,
     )
-    result = read_result(path)
-    state = "legal" if result.legal else f"illegal ({result.reason or result.error})"
+    path = write_result(args.out, result)
+    state = "legal" if result.legal else f"illegal ({result.reason})"
     print(f"wrote {path}: {state}")
     if args.lineset:
         print(f"wrote {args.lineset}" if result.legal else "no line set: the bond is illegal")
     return 0
+
+
+def _usage(message: str) -> int:
+    print(f"fiberbond detect: usage error: {message}", file=sys.stderr)
+    return 2

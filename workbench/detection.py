@@ -1,0 +1,140 @@
+"""Detection stages: one image pair to ``result.json``, and every bond of a dataset."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from recon.analyse import PreprocessConfig
+from recon.calib import Calibration, read_calib
+from recon.dataset import read_dataset
+from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.errors import InputError
+from recon.images import read_image
+from recon.jsonio import write_json
+from recon.reconstruct import write_lineset_ply
+from workbench.result import DetectResult, result_from_detection, write_result
+
+logger = logging.getLogger("fiberbond.detection")
+
+SUMMARY_FORMAT = "fiberbond-detect-summary/1"
+
+
+def detect_files(
+    c1_path: str | Path,
+    c2_path: str | Path,
+    calib: Calibration,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+    lineset_path: str | Path | None = None,
+) -> DetectResult:
+    """Detect one bond from its two image files (and write its PLY line set if asked).
+
+    Raises
+    ------
+    InputError
+        An image is missing, unreadable, truncated or not of the calibration's size, or the
+        calibration lacks the frame.
+    """
+    image1 = read_image(c1_path, size=calib.image_size)
+    image2 = read_image(c2_path, size=calib.image_size)
+    try:
+        detection = detect_bond(image1, image2, calib, config, preprocess)
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(c1_path, exc.detail, key=exc.key) from None
+        raise
+    if lineset_path is not None and detection.fibers is not None:
+        write_lineset_ply(lineset_path, detection.fibers)
+    return result_from_detection(detection, detect_params(config, preprocess))
+
+
+def detect_pair(
+    c1_path: str | Path,
+    c2_path: str | Path,
+    calib: Calibration,
+    out_path: str | Path,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+    lineset_path: str | Path | None = None,
+) -> Path:
+    """Detect one bond and write ``out_path``; nothing is written when an input is bad."""
+    result = detect_files(
+        c1_path, c2_path, calib, config=config, preprocess=preprocess, lineset_path=lineset_path
+    )
+    return write_result(out_path, result)
+
+
+@dataclass(frozen=True)
+class DatasetSummary:
+    """Counts of a dataset run, and the bonds that had no result because of an error."""
+
+    legal: int
+    illegal: int
+    errors: dict[str, str]  # bond id -> error message
+    reasons: dict[str, int]  # reason code -> bonds
+    seconds: float
+    path: Path  # the summary.json written beside the results
+
+
+def detect_dataset(
+    dataset_path: str | Path,
+    out_dir: str | Path,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+) -> DatasetSummary:
+    """Detect every bond of a dataset into ``out_dir/<id>.json`` and write ``summary.json``.
+
+    A bond whose inputs are bad, or that meets an unexpected error (logged with its
+    traceback), gets no result file (an older one of that id is removed, since it no longer
+    describes the inputs) and is listed with its error in the summary; the run goes on. A bad
+    dataset or calibration file stops the run before anything is written.
+    """
+    start = time.perf_counter()
+    dataset = read_dataset(dataset_path)
+    calib = read_calib(dataset.calib)
+    calib.camera_pair(config.frame)
+    out = Path(out_dir)
+    legal = illegal = 0
+    errors: dict[str, str] = {}
+    reasons: dict[str, int] = {}
+    for entry in dataset.bonds:
+        target = out / f"{entry.id}.json"
+        try:
+            result = detect_files(
+                entry.images["C1"], entry.images["C2"], calib, config=config, preprocess=preprocess
+            )
+        except InputError as exc:
+            logger.warning("bond %s: %s", entry.id, exc)
+            errors[entry.id] = str(exc)
+        except Exception as exc:  # a bug on one bond must not lose the others' results
+            logger.exception("bond %s: internal error", entry.id)
+            errors[entry.id] = f"internal error: {type(exc).__name__}: {exc}"
+        else:
+            write_result(target, result)
+            legal += result.legal
+            illegal += not result.legal
+            if result.reason is not None:
+                reasons[result.reason] = reasons.get(result.reason, 0) + 1
+            continue
+        target.unlink(missing_ok=True)
+    seconds = time.perf_counter() - start
+    path = write_json(
+        out / "summary.json",
+        {
+            "format": SUMMARY_FORMAT,
+            "dataset": str(Path(dataset_path)),
+            "legal": legal,
+            "illegal": illegal,
+            "reasons": reasons,
+            "errors": errors,
+            "params": detect_params(config, preprocess),
+            "seconds": seconds,
+        },
+    )
+    return DatasetSummary(legal, illegal, errors, reasons, seconds, path)
