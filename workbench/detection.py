@@ -7,8 +7,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
 from recon.calib import Calibration, read_calib
+from recon.config import config_to_dict
 from recon.dataset import read_dataset
 from recon.detect import DetectConfig, detect_bond, detect_params
 from recon.errors import InputError
@@ -30,8 +33,11 @@ def detect_files(
     config: DetectConfig,
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
+    grasp: GraspParams | None = None,
 ) -> DetectResult:
     """Detect one bond from its two image files (and write its PLY line set if asked).
+
+    With ``grasp`` parameters, a legal bond's grasp is also planned (`grasp.plan.plan_grasp`).
 
     Raises
     ------
@@ -49,7 +55,13 @@ def detect_files(
         raise
     if lineset_path is not None and detection.fibers is not None:
         write_lineset_ply(lineset_path, detection.fibers)
-    return result_from_detection(detection, detect_params(config, preprocess))
+    params = detect_params(config, preprocess)
+    if grasp is None or detection.fibers is None:
+        return result_from_detection(detection, params)
+    start = time.perf_counter()
+    plan = plan_grasp(detection.fibers, grasp, calib)
+    grasp_s = time.perf_counter() - start
+    return result_from_detection(detection, {**params, **config_to_dict(grasp)}, plan, grasp_s)
 
 
 def detect_pair(
@@ -61,10 +73,17 @@ def detect_pair(
     config: DetectConfig,
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
+    grasp: GraspParams | None = None,
 ) -> Path:
     """Detect one bond and write ``out_path``; nothing is written when an input is bad."""
     result = detect_files(
-        c1_path, c2_path, calib, config=config, preprocess=preprocess, lineset_path=lineset_path
+        c1_path,
+        c2_path,
+        calib,
+        config=config,
+        preprocess=preprocess,
+        lineset_path=lineset_path,
+        grasp=grasp,
     )
     return write_result(out_path, result)
 
@@ -87,8 +106,11 @@ def detect_dataset(
     *,
     config: DetectConfig,
     preprocess: PreprocessConfig,
+    grasp: GraspParams | None = None,
 ) -> DatasetSummary:
     """Detect every bond of a dataset into ``out_dir/<id>.json`` and write ``summary.json``.
+
+    With ``grasp`` parameters, each legal bond's grasp is also planned.
 
     A bond whose inputs are bad, or that meets an unexpected error (logged with its
     traceback), gets no result file (an older one of that id is removed, since it no longer
@@ -107,7 +129,12 @@ def detect_dataset(
         target = out / f"{entry.id}.json"
         try:
             result = detect_files(
-                entry.images["C1"], entry.images["C2"], calib, config=config, preprocess=preprocess
+                entry.images["C1"],
+                entry.images["C2"],
+                calib,
+                config=config,
+                preprocess=preprocess,
+                grasp=grasp,
             )
         except InputError as exc:
             logger.warning("bond %s: %s", entry.id, exc)
@@ -133,7 +160,10 @@ def detect_dataset(
             "illegal": illegal,
             "reasons": reasons,
             "errors": errors,
-            "params": detect_params(config, preprocess),
+            "params": {
+                **detect_params(config, preprocess),
+                **(config_to_dict(grasp) if grasp is not None else {}),
+            },
             "seconds": seconds,
         },
     )

@@ -14,6 +14,7 @@ from typing import Any, get_args
 
 import numpy as np
 
+from grasp.plan import GraspResult, grasp_to_json
 from recon.calib import FRAMES
 from recon.detect import Detection
 from recon.errors import FormatError
@@ -57,19 +58,26 @@ class DetectResult:
     source: Path | None = None
 
 
-def result_from_detection(detection: Detection, params: Mapping[str, Any]) -> DetectResult:
-    """The result of a detection; grasp fields stay empty until the grasp step is added."""
+def result_from_detection(
+    detection: Detection,
+    params: Mapping[str, Any],
+    plan: GraspResult | None = None,
+    grasp_s: float = 0.0,
+) -> DetectResult:
+    """The result of a detection and, if given, of the grasp plan made on its fibres."""
     timing = {k: float(detection.timing_s.get(k, 0.0)) for k in TIMING_KEYS}
+    timing["grasp"] = grasp_s
+    timing["total"] += grasp_s
     fibers = detection.fibers
     return DetectResult(
         frame=detection.frame,
         legal=detection.legal,
-        graspable=False,
-        reason=detection.reason,
+        graspable=plan is not None and plan.graspable,
+        reason=detection.reason if plan is None else plan.reason,
         fibers_um=None if fibers is None else {"A": fibers.fiber_a_um, "B": fibers.fiber_b_um},
         bond_point_um=None if fibers is None else fibers.bond_point_um,
-        grasp=None,
-        alpha_rad=None,
+        grasp=None if plan is None else grasp_to_json(plan),
+        alpha_rad=None if plan is None else plan.alpha_rad,
         params=dict(params),
         timing_s=timing,
     )

@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="detect a bond in an image pair and reconstruct its two fibres",
         description=(
             "Write a fiberbond-detect/1 result: legal, reason, the fibres A and B and the bond "
-            "point in --frame. Either C1_IMAGE C2_IMAGE --calib CALIB --out RESULT.json, or "
+            "point in --frame, and for a legal bond its grasp plan (points, stage turn alpha, "
+            "gripper targets). Either C1_IMAGE C2_IMAGE --calib CALIB --out RESULT.json, or "
             "--dataset DIR --out FOLDER (every bond into FOLDER/<id>.json)."
         ),
         formatter_class=HelpFormatter,
@@ -34,7 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--frame", choices=FRAMES, default=None, help="reconstruction frame (default: N)"
     )
     parser.add_argument(
-        "--config", default=None, help="TOML file with [preprocess] and [detect] tables"
+        "--config", default=None, help="TOML file with [preprocess], [detect] and [grasp] tables"
+    )
+    parser.add_argument(
+        "--no-grasp", action="store_true", help="reconstruct only; skip the grasp step"
     )
     parser.add_argument(
         "--matcher",
@@ -54,6 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     # Imported here so the CLI (and --help) does not load the vision pipeline up front.
+    from grasp.params import load_grasp_params
     from recon.analyse import PreprocessConfig
     from recon.detect import detect_config_from_mapping, load_detect_config
     from workbench.detection import detect_dataset, detect_files
@@ -69,13 +74,14 @@ def _run(args: argparse.Namespace) -> int:
         source=None,
         base=load_detect_config(args.config),
     )
+    grasp = None if args.no_grasp else load_grasp_params(args.config)
     if args.dataset is not None:
         if args.images or args.calib or args.lineset:
             return _usage("--dataset takes no images, --calib or --lineset")
         dataset = Path(args.dataset)
         if dataset.is_dir():
             dataset = dataset / "dataset.json"
-        s = detect_dataset(dataset, args.out, config=config, preprocess=preprocess)
+        s = detect_dataset(dataset, args.out, config=config, preprocess=preprocess, grasp=grasp)
         total = s.legal + s.illegal + len(s.errors)
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items())) or "none"
         for bond_id, message in s.errors.items():
@@ -96,9 +102,12 @@ def _run(args: argparse.Namespace) -> int:
         config=config,
         preprocess=preprocess,
         lineset_path=args.lineset,
+        grasp=grasp,
     )
     path = write_result(args.out, result)
     state = "legal" if result.legal else f"illegal ({result.reason})"
+    if result.legal and grasp is not None:
+        state += ", graspable" if result.graspable else f", ungraspable ({result.reason})"
     print(f"wrote {path}: {state}")
     if args.lineset:
         print(f"wrote {args.lineset}" if result.legal else "no line set: the bond is illegal")
