@@ -41,7 +41,8 @@ def test_truth_fields_are_valid(rig, case):
         truth = bond_truth(bond, rig)
         names = {"A", "B", "C"} if case == "triple" else {"A", "B"}
         assert set(truth.fibers) == names
-        assert truth.frame == "N" and truth.case == case and truth.graspable is None
+        assert truth.frame == "N" and truth.case == case
+        assert (truth.graspable is None) is (case != "legal")
         assert truth.top in {"A", "B"}
         assert truth.legal is (case == "legal")
         for fiber in truth.fibers.values():
@@ -190,3 +191,12 @@ def test_same_generator_same_bond_other_seed_other_bond(rig):
 def test_unknown_case_is_refused(rig):
     with pytest.raises(ValueError, match="unknown case 'cross'"):
         make_bond(np.random.default_rng(0), rig, "cross")
+
+
+def test_reference_graspability_varies_over_legal_bonds(rig):
+    # Crossings land anywhere along the fibres, some near an end: Table I rejects those.
+    answers = []
+    for k in range(12):
+        bond = make_bond(np.random.default_rng([31, k]), rig, "legal")
+        answers.append(bond_truth(bond, rig).graspable)
+    assert set(answers) == {True, False}

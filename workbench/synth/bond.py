@@ -19,6 +19,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import KDTree
 
+from grasp.plan import reference_graspable
 from recon.camera import pixel_size_um, project
 from recon.truth import FiberTruth, Truth
 from workbench.synth.rig import SyntheticRig
@@ -202,24 +203,34 @@ def rotate_bond(bond: SyntheticBond, alpha_rad: float) -> SyntheticBond:
 
 
 def bond_truth(bond: SyntheticBond, rig: SyntheticRig, *, frame: str = "N") -> Truth:
-    """Return the bond's ground truth in ``frame`` (``graspable`` is None: not computed).
+    """Return the bond's ground truth in ``frame``.
 
     ``legal`` is true for case 'legal' while every fibre lies wholly inside both images.
+    ``graspable`` is the reference grasp search (Table I) on the true centrelines in ``frame``
+    for a legal bond, and None (not computed) for an illegal one, which never reaches the
+    search.
     """
     a = bond.fiber("A").centerline_um
     b = bond.fiber("B").centerline_um
-    bond_point = _closest_midpoint(a, b)
+    bond_point = rig.to_frame(frame, _closest_midpoint(a, b)[None])[0]
     in_view = all(outside_px(rig, _outline(f)) < 0 for f in bond.fibers)
+    fibers = {
+        f.name: FiberTruth(rig.to_frame(frame, f.centerline_um), float(f.width_um))
+        for f in sorted(bond.fibers, key=lambda f: f.name)
+    }
+    legal = bond.case == "legal" and in_view
+    graspable = None
+    if legal:
+        graspable = reference_graspable(
+            fibers["A"].centerline_um, fibers["B"].centerline_um, bond_point
+        )
     return Truth(
         frame=frame,
-        fibers={
-            f.name: FiberTruth(rig.to_frame(frame, f.centerline_um), float(f.width_um))
-            for f in sorted(bond.fibers, key=lambda f: f.name)
-        },
+        fibers=fibers,
         top=bond.top,
-        bond_point_um=rig.to_frame(frame, bond_point[None])[0],
-        legal=bond.case == "legal" and in_view,
-        graspable=None,
+        bond_point_um=bond_point,
+        legal=legal,
+        graspable=graspable,
         case=bond.case,
         extra={"alpha_rad": float(bond.alpha_rad)} if bond.alpha_rad else {},
     )
