@@ -93,6 +93,7 @@ class DatasetSummary:
     """Counts of a dataset run, and the bonds that had no result because of an error."""
 
     legal: int
+    graspable: int
     illegal: int
     errors: dict[str, str]  # bond id -> error message
     reasons: dict[str, int]  # reason code -> bonds
@@ -107,10 +108,12 @@ def detect_dataset(
     config: DetectConfig,
     preprocess: PreprocessConfig,
     grasp: GraspParams | None = None,
+    calib_path: str | Path | None = None,
 ) -> DatasetSummary:
     """Detect every bond of a dataset into ``out_dir/<id>.json`` and write ``summary.json``.
 
-    With ``grasp`` parameters, each legal bond's grasp is also planned.
+    With ``grasp`` parameters, each legal bond's grasp is also planned. ``calib_path`` replaces
+    the dataset's own calibration (e.g. one solved from its calibration sequence).
 
     A bond whose inputs are bad, or that meets an unexpected error (logged with its
     traceback), gets no result file (an older one of that id is removed, since it no longer
@@ -119,10 +122,10 @@ def detect_dataset(
     """
     start = time.perf_counter()
     dataset = read_dataset(dataset_path)
-    calib = read_calib(dataset.calib)
+    calib = read_calib(dataset.calib if calib_path is None else calib_path)
     calib.camera_pair(config.frame)
     out = Path(out_dir)
-    legal = illegal = 0
+    legal = graspable = illegal = 0
     errors: dict[str, str] = {}
     reasons: dict[str, int] = {}
     for entry in dataset.bonds:
@@ -145,6 +148,7 @@ def detect_dataset(
         else:
             write_result(target, result)
             legal += result.legal
+            graspable += result.graspable
             illegal += not result.legal
             if result.reason is not None:
                 reasons[result.reason] = reasons.get(result.reason, 0) + 1
@@ -156,7 +160,9 @@ def detect_dataset(
         {
             "format": SUMMARY_FORMAT,
             "dataset": str(Path(dataset_path)),
+            "calib": str(calib.source),
             "legal": legal,
+            "graspable": graspable,
             "illegal": illegal,
             "reasons": reasons,
             "errors": errors,
@@ -167,4 +173,4 @@ def detect_dataset(
             "seconds": seconds,
         },
     )
-    return DatasetSummary(legal, illegal, errors, reasons, seconds, path)
+    return DatasetSummary(legal, graspable, illegal, errors, reasons, seconds, path)

@@ -1,4 +1,4 @@
-"""The main job on a dataset: calibrate from its dot-grid sequence, then check the result.
+"""The main job on a dataset: calibrate its rig, detect and plan every bond, score the truth.
 
 Each stage takes paths, skips work whose artifact already exists (unless ``overwrite``),
 writes one artifact and returns its path; `run_pipeline` only chains them.
@@ -10,11 +10,16 @@ import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from grasp.params import GraspParams
+from recon.analyse import PreprocessConfig
 from recon.calib import read_calib
 from recon.calibration.compare import compare_calibrations
 from recon.calibration.run import calibrate
 from recon.dataset import read_dataset
+from recon.detect import DetectConfig
 from recon.jsonio import load_json, write_json
+from workbench.detection import detect_dataset
+from workbench.evaluate import evaluate_results
 from workbench.synth.calibration_scene import synth_calibration
 
 log = logging.getLogger("fiberbond.pipeline")
@@ -29,6 +34,8 @@ class PipelineOutputs:
     sequence: Path  # sequence.json of the calibration sequence used
     calib: Path  # the solved calib.json
     calibration_check: Path  # calibration_check.json: solved vs the dataset's calibration
+    detections: Path  # folder of <id>.json results and summary.json
+    evaluation: Path | None  # evaluation.json: results against the truth (None without truth)
 
 
 def calibration_sequence_stage(dataset_dir: Path, *, workers: int) -> Path:
@@ -62,6 +69,29 @@ def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
     )
 
 
+def detection_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
+    """Detect and plan every bond with the solved calibration (III.A-E) into ``out``."""
+    if (out / "summary.json").is_file() and not overwrite:
+        return out
+    detect_dataset(
+        dataset_dir / "dataset.json",
+        out,
+        config=DetectConfig(),
+        preprocess=PreprocessConfig(),
+        grasp=GraspParams(),
+        calib_path=calib,
+    )
+    return out
+
+
+def evaluation_stage(dataset_dir: Path, detections: Path, out: Path) -> Path | None:
+    """Score the detections against the dataset's truth files, if it has any."""
+    dataset = read_dataset(dataset_dir / "dataset.json")
+    if all(entry.truth is None for entry in dataset.bonds):
+        return None
+    return write_json(out, evaluate_results(dataset_dir / "dataset.json", detections))
+
+
 def run_pipeline(
     dataset_dir: str | Path, out_dir: str | Path, *, workers: int = 2, overwrite: bool = False
 ) -> PipelineOutputs:
@@ -73,7 +103,15 @@ def run_pipeline(
         sequence, out_dir / "calib.json", workers=workers, overwrite=overwrite
     )
     check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
-    return PipelineOutputs(sequence=sequence, calib=calib, calibration_check=check)
+    detections = detection_stage(dataset_dir, calib, out_dir / "detect", overwrite=overwrite)
+    evaluation = evaluation_stage(dataset_dir, detections, out_dir / "evaluation.json")
+    return PipelineOutputs(
+        sequence=sequence,
+        calib=calib,
+        calibration_check=check,
+        detections=detections,
+        evaluation=evaluation,
+    )
 
 
 def calibration_summary(outputs: PipelineOutputs) -> list[str]:
@@ -96,4 +134,37 @@ def calibration_summary(outputs: PipelineOutputs) -> list[str]:
             f"stage axis error {check['axis_point_error_um']:.2f} µm,"
             f" {check['axis_angle_error_deg']:.4f} deg"
         )
+    return lines
+
+
+def detection_summary(outputs: PipelineOutputs) -> list[str]:
+    """Lines summarising the detections and, with truth, their scores, for the CLI to print."""
+    report = load_json(outputs.evaluation) if outputs.evaluation is not None else None
+    summary = load_json(outputs.detections / "summary.json")
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(summary["reasons"].items())) or "none"
+    lines = [
+        f"bonds: {summary['legal']} legal ({summary['graspable']} graspable), "
+        f"{summary['illegal']} illegal, {len(summary['errors'])} errors; reasons: {reasons}"
+    ]
+    if report is None:
+        return lines
+    lines.append("id      case        legal (truth/got)  graspable (truth/got)  fibre error µm")
+    for row in report["bonds"]:
+        dist = f"{row['fiber_dist_um']:.1f}" if "fiber_dist_um" in row else "-"
+        lines.append(
+            f"{row['id']:7} {row['case'] or '-':11} {row['truth_legal']!s:>6}/{row['legal']!s:6}"
+            f"   {row['truth_graspable']!s:>9}/{row['graspable']!s:6}        {dist}"
+        )
+    s = report["summary"]
+    figures = {
+        "legal agreement": s["legal_agreement"],
+        "graspable agreement": s["graspable_agreement"],
+        "grasp validity": s["grasp_validity"],
+        "fibre error median µm": s["fiber_dist_um_median"],
+        "bond point error median µm": s["bond_point_err_um_median"],
+        "yield (truth / detected)": f"{s['yield_truth']:.2f} / {s['yield_detected']:.2f}",
+    }
+    for name, value in figures.items():
+        shown = "-" if value is None else f"{value:.3f}" if isinstance(value, float) else value
+        lines.append(f"{name:28} {shown}")
     return lines

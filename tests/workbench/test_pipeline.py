@@ -18,6 +18,14 @@ def test_pipeline_calibrates_checks_and_skips_finished_work(tmp_path, capsys):
         assert max(frame["reprojection_rms_px"].values()) < 0.2
         assert frame["triangulation_rms_um"] < 5.0  # 0.3-scale pixels are 8 µm wide
     assert check["t_c_error_px"] < 0.5
+    # Detection with the solved calibration, scored against the truth.
+    summary = json.loads((out / "detect" / "summary.json").read_text())
+    assert summary["calib"] == str(out / "calib.json")
+    assert summary["legal"] + summary["illegal"] == 2 and not summary["errors"]
+    evaluation = json.loads((out / "evaluation.json").read_text())
+    assert [r["id"] for r in evaluation["bonds"]] == ["b0001", "b0002"]
+    assert evaluation["summary"]["legal_agreement"] is not None
+    assert f"evaluation:           {out / 'evaluation.json'}" in printed
     # A second run reuses the sequence and the solved calibration.
     stamp = (out / "calib.json").stat().st_mtime_ns
     assert main(["pipeline", str(dataset.parent), "--out", str(out), "--workers", "1"]) == 0

@@ -87,7 +87,8 @@ def _run(args: argparse.Namespace) -> int:
         for bond_id, message in s.errors.items():
             print(f"fiberbond detect: error: bond {bond_id}: {message}", file=sys.stderr)
         print(
-            f"{total} bonds in {s.seconds:.1f} s: {s.legal} legal, {s.illegal} illegal "
+            f"{total} bonds in {s.seconds:.1f} s: {s.legal} legal ({s.graspable} graspable), "
+            f"{s.illegal} illegal "
             f"(reasons: {reasons}), {len(s.errors)} errors; results in {args.out}, "
             f"summary {s.path}"
         )

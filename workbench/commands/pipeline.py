@@ -7,16 +7,18 @@ import time
 from pathlib import Path
 
 from workbench.commands import HelpFormatter
-from workbench.pipeline import calibration_summary, run_pipeline
+from workbench.pipeline import calibration_summary, detection_summary, run_pipeline
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``pipeline`` subcommand."""
     parser = subparsers.add_parser(
         "pipeline",
-        help="calibrate a dataset's rig and check the calibration",
+        help="calibrate a dataset's rig, detect and plan every bond, score against truth",
         description="Run the main job on a dataset: render its calibration sequence if it is "
-        "missing, solve calib.json from it, and compare it with the dataset's calibration.",
+        "missing, solve calib.json from it and compare it with the dataset's calibration, "
+        "detect and plan the grasp of every bond with the solved calibration (Table I), and "
+        "score the results against the dataset's truth files.",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
@@ -32,8 +34,14 @@ def _run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     outputs = run_pipeline(args.dataset, args.out, workers=args.workers, overwrite=args.overwrite)
     print("\n".join(calibration_summary(outputs)))
+    print()
+    print("\n".join(detection_summary(outputs)))
+    print()
     print(f"calibration sequence: {outputs.sequence}")
     print(f"solved calibration:   {outputs.calib}")
     print(f"calibration check:    {outputs.calibration_check}")
+    print(f"detections:           {outputs.detections}")
+    if outputs.evaluation is not None:
+        print(f"evaluation:           {outputs.evaluation}")
     print(f"done in {time.perf_counter() - start:.1f} s")
     return 0

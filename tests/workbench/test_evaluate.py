@@ -1,0 +1,70 @@
+"""Scoring results against truth, on hand-made results of known error."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from recon.dataset import read_dataset
+from recon.truth import read_truth
+from workbench.evaluate import evaluate_results, symmetric_mean_distance_um
+from workbench.result import TIMING_KEYS, DetectResult, write_result
+
+SAMPLE = Path(__file__).resolve().parents[2] / "datasets" / "sample"
+
+
+def test_symmetric_mean_distance_of_parallel_lines():
+    line = np.c_[np.linspace(0, 1000, 101), np.zeros(101), np.zeros(101)]
+    assert symmetric_mean_distance_um(line, line + np.array([0, 3.0, 4.0])) == pytest.approx(
+        5.0, abs=1e-6
+    )
+    # A reconstruction that stops 100 µm short: one side sees 0, the other a ramp of 0..100.
+    short = line[line[:, 0] <= 900]
+    expected = 0.5 * (0.0 + np.mean(np.clip(np.arange(0, 1000.5, 0.5) - 900, 0, None)))
+    assert symmetric_mean_distance_um(short, line) == pytest.approx(expected, rel=1e-3)
+
+
+def _result(truth, *, shift_um, swap):
+    a, b = truth.fibers["A"].centerline_um, truth.fibers["B"].centerline_um
+    if swap:
+        a, b = b, a
+    return DetectResult(
+        frame=truth.frame,
+        legal=True,
+        graspable=False,
+        reason="no-primary-points",
+        fibers_um={"A": a + shift_um, "B": b + shift_um},
+        bond_point_um=truth.bond_point_um + shift_um,
+        grasp=None,
+        alpha_rad=None,
+        params={},
+        timing_s=dict.fromkeys(TIMING_KEYS, 0.5),
+    )
+
+
+def test_evaluation_of_known_errors_on_the_sample(tmp_path):
+    dataset = read_dataset(SAMPLE / "dataset.json")
+    legal = [e for e in dataset.bonds if read_truth(e.truth).legal]
+    first, second = legal[0], legal[1]
+    # Perfect fibres for one bond, named the other way round; 6 µm off (in z) for another.
+    write_result(tmp_path / f"{first.id}.json", _result(read_truth(first.truth), shift_um=0.0,
+                                                        swap=True))  # fmt: skip
+    shift = np.array([0.0, 0.0, 6.0])
+    write_result(tmp_path / f"{second.id}.json", _result(read_truth(second.truth), shift_um=shift,
+                                                         swap=False))  # fmt: skip
+    report = evaluate_results(SAMPLE / "dataset.json", tmp_path)
+    rows = {r["id"]: r for r in report["bonds"]}
+    assert rows[first.id]["fiber_dist_um"] == pytest.approx(0.0, abs=0.2)
+    assert rows[second.id]["fiber_dist_um"] == pytest.approx(6.0, abs=0.2)
+    assert rows[second.id]["bond_point_err_um"] == pytest.approx(6.0)
+    summary = report["summary"]
+    # Every other bond has no result: counted illegal, so the illegal ones agree.
+    assert summary["missing_results"] == len(dataset.bonds) - 2
+    n_legal = len(legal)
+    assert summary["false_illegal"] == n_legal - 2
+    assert summary["legal_agreement"] == pytest.approx(1 - (n_legal - 2) / len(dataset.bonds))
+    assert summary["coverage"] == pytest.approx(2 / n_legal)
+    graded = [read_truth(e.truth).graspable for e in legal]
+    agree = sum(g is False for g in graded)  # every hand-made or missing result is ungraspable
+    assert summary["graspable_agreement"] == pytest.approx(agree / n_legal)
+    assert summary["grasp_validity"] is None  # no plan called graspable

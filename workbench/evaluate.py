@@ -1,0 +1,188 @@
+"""Score detection results against a dataset's ground truth: legality, 3D accuracy, grasps.
+
+Per bond with truth: legal agreement (result ``legal`` == truth ``legal``; a missing result
+counts as illegal). For bonds legal in both: the symmetric mean distance of each reconstructed
+fibre to its true centreline (the mean of the two one-sided mean distances, the polylines
+sampled every 0.5 µm; the A/B naming is matched to the truth by the cheaper of the two
+assignments), averaged over the two fibres, and the bond point error. Coverage is the share of
+truly legal bonds with both fibres reconstructed. Where the truth has ``graspable``: graspable
+agreement, and for every plan called graspable its validity on the true centrelines
+(`grasp.validate.check_on_truth`: points within 15 µm of the fibre they claim, primaries on
+opposite sides of the true bond point, every condition within 10 µm / 2 degrees).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import KDTree
+
+from grasp.params import GraspParams
+from grasp.validate import check_on_truth, match_fibers
+from recon.dataset import read_dataset
+from recon.errors import InputError
+from recon.reconstruct import resample
+from recon.truth import Truth, read_truth
+from workbench.result import DetectResult, read_result
+
+GRASP_PARAM_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
+
+
+def symmetric_mean_distance_um(a_um: np.ndarray, b_um: np.ndarray) -> float:
+    """Mean of the two one-sided mean distances between polylines (sampled every 0.5 µm)."""
+    a = resample(a_um, 0.5)
+    b = resample(b_um, 0.5)
+    ab = np.asarray(KDTree(b).query(a)[0])
+    ba = np.asarray(KDTree(a).query(b)[0])
+    return 0.5 * (float(ab.mean()) + float(ba.mean()))
+
+
+def score_bond(result: DetectResult, true_a: np.ndarray, true_b: np.ndarray) -> tuple[float, ...]:
+    """(fibre distance µm, distance of A, of B) for the better of the two namings."""
+    if result.fibers_um is None:
+        raise ValueError("result has no fibres")
+    rec_a, rec_b = result.fibers_um["A"], result.fibers_um["B"]
+    straight = (
+        symmetric_mean_distance_um(rec_a, true_a),
+        symmetric_mean_distance_um(rec_b, true_b),
+    )
+    crossed = (symmetric_mean_distance_um(rec_a, true_b), symmetric_mean_distance_um(rec_b, true_a))
+    best = min(straight, crossed, key=sum)
+    return (float(np.mean(best)), *best)
+
+
+def grasp_valid_on_truth(result: DetectResult, truth: Truth) -> bool:
+    """Check a graspable result's plan against the true centrelines (see the module docstring)."""
+    if result.grasp is None or result.fibers_um is None:
+        raise ValueError("result has no grasp plan")
+    true = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
+    claimed = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    params = GraspParams(**{k: result.params[k] for k in GRASP_PARAM_KEYS if k in result.params})
+    check = check_on_truth(
+        np.asarray(result.grasp["primary"]),
+        np.asarray(result.grasp["secondary"]),
+        claimed,
+        true,
+        truth.bond_point_um,
+        params,
+    )
+    return check.valid
+
+
+def evaluate_results(dataset_path: str | Path, results_dir: str | Path) -> dict[str, Any]:
+    """Score every bond of the dataset that has a truth file; return the summary and rows."""
+    dataset = read_dataset(dataset_path)
+    results_dir = Path(results_dir)
+    rows = []
+    for entry in dataset.bonds:
+        if entry.truth is None:
+            continue
+        truth = read_truth(entry.truth)
+        rows.append(_score_entry(entry.id, truth, results_dir / f"{entry.id}.json"))
+    return {
+        "dataset": str(dataset_path),
+        "results": str(results_dir),
+        "summary": _summary(rows),
+        "bonds": rows,
+    }
+
+
+def _score_entry(bond_id: str, truth: Truth, path: Path) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "id": bond_id,
+        "case": truth.case,
+        "truth_legal": truth.legal,
+        "truth_graspable": truth.graspable,
+    }
+    if not path.is_file():
+        row.update(legal=False, graspable=False, reason=None, missing=True)
+        return row
+    result = read_result(path)
+    if result.frame != truth.frame:
+        raise InputError(path, f"result frame {result.frame} is not the truth's {truth.frame}")
+    row.update(
+        legal=result.legal,
+        graspable=result.graspable,
+        reason=result.reason,
+        seconds=result.timing_s["total"],
+    )
+    if truth.legal and result.legal and result.fibers_um is not None:
+        dist, da, db = score_bond(
+            result, truth.fibers["A"].centerline_um, truth.fibers["B"].centerline_um
+        )
+        row.update(fiber_dist_um=dist, fiber_a_um=da, fiber_b_um=db)
+        if result.bond_point_um is not None:
+            row["bond_point_err_um"] = float(
+                np.linalg.norm(result.bond_point_um - truth.bond_point_um)
+            )
+    if result.graspable and truth.legal:
+        row["grasp_valid"] = grasp_valid_on_truth(result, truth)
+    return row
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    n = len(rows)
+    legal_truth = [r for r in rows if r["truth_legal"]]
+    covered = [r for r in legal_truth if "fiber_dist_um" in r]
+    dist = np.array([r["fiber_dist_um"] for r in covered])
+    bond = np.array([r["bond_point_err_um"] for r in covered if "bond_point_err_um" in r])
+    secs = np.array([r["seconds"] for r in rows if "seconds" in r])
+    graded = [r for r in legal_truth if r["truth_graspable"] is not None]
+    planned = [r for r in rows if "grasp_valid" in r]
+
+    def q(values: np.ndarray, p: float) -> float | None:
+        return float(np.percentile(values, p)) if values.size else None
+
+    def share(part: int, whole: int) -> float | None:
+        return part / whole if whole else None
+
+    return {
+        "bonds": n,
+        "legal_agreement": share(sum(r["legal"] == r["truth_legal"] for r in rows), n),
+        "false_legal": sum(r["legal"] and not r["truth_legal"] for r in rows),
+        "false_illegal": sum(r["truth_legal"] and not r["legal"] for r in rows),
+        "missing_results": sum(r.get("missing", False) for r in rows),
+        "coverage": share(len(covered), len(legal_truth)),
+        "fiber_dist_um_median": q(dist, 50),
+        "fiber_dist_um_p90": q(dist, 90),
+        "bond_point_err_um_median": q(bond, 50),
+        "bond_point_err_um_p90": q(bond, 90),
+        "graspable_agreement": share(
+            sum(r["graspable"] == r["truth_graspable"] for r in graded), len(graded)
+        ),
+        "grasp_validity": share(sum(r["grasp_valid"] for r in planned), len(planned)),
+        "yield_truth": share(sum(bool(r["truth_graspable"]) for r in rows), n),
+        "yield_detected": share(sum(r["graspable"] for r in rows), n),
+        "seconds_median": q(secs, 50),
+        "seconds_max": q(secs, 100),
+    }
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The per-bond table and the summary as text."""
+    head = ["id", "case", "truth", "got", "reason", "dist", "A", "B", "bond", "grasp"]
+    lines = [
+        f"{head[0]:8} {head[1]:12} {head[2]:>5} {head[3]:>5} {head[4]:24} "
+        + " ".join(f"{h:>6}" for h in head[5:9])
+        + f" {head[9]:>9}"
+    ]
+    for r in report["bonds"]:
+
+        def f(key: str, row: dict[str, Any] = r) -> str:
+            return f"{row[key]:6.1f}" if key in row else f"{'-':>6}"
+
+        truth_grasp = {True: "G", False: "u", None: "-"}[r["truth_graspable"]]
+        got_grasp = "G" if r["graspable"] else "u"
+        valid = {True: " ok", False: " BAD"}.get(r.get("grasp_valid"), "")
+        reason = r.get("reason") or ("no result" if r.get("missing") else "-")
+        lines.append(
+            f"{r['id']:8} {r['case'] or '-':12} {r['truth_legal']!s:>5} {r['legal']!s:>5} "
+            f"{reason:24} {f('fiber_dist_um')} {f('fiber_a_um')} {f('fiber_b_um')} "
+            f"{f('bond_point_err_um')} {truth_grasp + '/' + got_grasp + valid:>9}"
+        )
+    lines.append("")
+    for key, value in report["summary"].items():
+        lines.append(f"{key:26} {round(value, 3) if isinstance(value, float) else value}")
+    return "\n".join(lines)
