@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -12,6 +10,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from recon.errors import ImageError
+from recon.fileio import write_bytes_atomically
 
 _FORMATS = {"PNG", "TIFF"}
 
@@ -63,30 +62,22 @@ def read_image(path: str | Path, *, size: tuple[int, int] | None = None) -> np.n
     return image
 
 
-def write_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write a (H, W) uint8 image as PNG atomically; the same array gives the same bytes."""
+def write_png(
+    path: str | Path, image: np.ndarray, *, compression: int = 3, rle: bool = False
+) -> Path:
+    """Write a (H, W) uint8 image as PNG atomically; the same array gives the same bytes.
+
+    ``compression`` is zlib's level (0-9); ``rle`` selects run-length deflate, smaller and
+    faster for dark frames with sparse noise (calibration images).
+    """
     path = Path(path)
     image = np.asarray(image)
     if image.ndim != 2 or image.dtype != np.uint8:
         raise ValueError(f"expected a (H, W) uint8 image, got {image.dtype} {image.shape}")
-    ok, buffer = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    params = [cv2.IMWRITE_PNG_COMPRESSION, compression]
+    if rle:
+        params += [cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+    ok, buffer = cv2.imencode(".png", image, params)
     if not ok:
         raise ImageError(path, "PNG encoding failed")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(buffer.tobytes())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _umask() -> int:
-    # mkstemp creates files readable by the owner only; images are meant to be shared.
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    return write_bytes_atomically(path, buffer.tobytes())

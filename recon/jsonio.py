@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -13,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from recon.errors import FormatError
+from recon.fileio import write_bytes_atomically
 
 
 def load_json(path: str | Path) -> dict[str, Any]:
@@ -35,26 +34,8 @@ def load_json(path: str | Path) -> dict[str, Any]:
 
 def write_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
     """Write ``doc`` to ``path`` atomically, so a killed run never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(_plain(doc), indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def _umask() -> int:
-    # mkstemp creates files readable by the owner only; results are meant to be shared.
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+    return write_bytes_atomically(path, text.encode("utf-8"))
 
 
 def check_format(doc: Mapping[str, Any], name: str, major: int, path: Path) -> int:

@@ -10,8 +10,6 @@ over the bottom one (a drape over the bottom fibre's width and some way beyond) 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,6 +19,7 @@ from scipy.spatial import KDTree
 
 from recon.camera import triangulate
 from recon.correspond import FiberCorrespondence, arc_length, local_linear
+from recon.fileio import replace_atomically
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
@@ -151,14 +150,9 @@ def write_lineset_ply(path: str | Path, fibers: Fibers3D) -> Path:
     import open3d as o3d
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".ply", dir=path.parent)
-    os.close(fd)
-    try:
-        if not o3d.io.write_line_set(Path(tmp), to_lineset(fibers), write_ascii=False):
+
+    def write(tmp: Path) -> None:
+        if not o3d.io.write_line_set(tmp, to_lineset(fibers), write_ascii=False):
             raise OSError(f"Open3D could not write {path}")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+    return replace_atomically(path, write)

@@ -30,6 +30,7 @@ from recon.calibration.sequence import (
 )
 from recon.camera import project, triangulate
 from recon.errors import InputError
+from recon.images import write_png
 from workbench.synth.rig import random_rig
 
 N_POSITIONS = 32
@@ -265,19 +266,7 @@ def synth_calibration(
 def _render_file(task: tuple) -> None:
     path, size, P, patterns, seed, style = task
     image = render_image(size, P, patterns, np.random.default_rng(seed), style=style)
-    # Run-length deflate suits dark frames with sparse noise: smaller and faster than the default.
-    params = [
-        cv2.IMWRITE_PNG_COMPRESSION,
-        PNG_COMPRESSION,
-        cv2.IMWRITE_PNG_STRATEGY,
-        cv2.IMWRITE_PNG_STRATEGY_RLE,
-    ]
-    ok, data = cv2.imencode(".png", image, params)
-    if not ok:
-        raise OSError(f"cannot encode {path}")
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(data.tobytes())
-    tmp.replace(path)
+    write_png(path, image, compression=PNG_COMPRESSION, rle=True)
 
 
 def _add_pattern(
