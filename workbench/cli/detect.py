@@ -8,7 +8,7 @@ from pathlib import Path
 
 from recon.calib import FRAMES, read_calib
 from recon.config import config_from_toml, with_overrides
-from workbench.commands import HelpFormatter
+from workbench.cli import HelpFormatter
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

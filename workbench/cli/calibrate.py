@@ -7,7 +7,7 @@ from pathlib import Path
 
 from recon.calibration import CalibrateConfig, CalibrationReport, calibrate
 from recon.config import config_from_toml
-from workbench.commands import HelpFormatter
+from workbench.cli import HelpFormatter
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

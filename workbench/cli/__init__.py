@@ -1,7 +1,7 @@
 """The ``fiberbond`` command line (also ``python -m workbench``): parsing only.
 
-Each subcommand lives in ``workbench/commands/<name>.py`` with ``register(subparsers)``, which
-adds its parser and sets ``run(args) -> int``. Exit codes: 0 success, 1 failed run, 2 bad usage.
+Each subcommand lives in ``workbench/cli/<name>.py`` with ``register(subparsers)``, which adds
+its parser and sets ``run(args) -> int``. Exit codes: 0 success, 1 failed run, 2 bad usage.
 """
 
 from __future__ import annotations
@@ -14,6 +14,17 @@ from collections.abc import Sequence
 
 from recon.errors import InputError
 
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show each flag's default, unless the help already names it or there is none."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.default is None or action.default is argparse.SUPPRESS or "(default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
 COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
 
 
@@ -22,12 +33,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fiberbond",
         description="Fibre-bond workbench: synthetic bonds, calibration, detection, rig runs.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
-        importlib.import_module(f"workbench.commands.{name}").register(subparsers)
+        importlib.import_module(f"workbench.cli.{name}").register(subparsers)
     return parser
 
 

@@ -6,7 +6,7 @@ import argparse
 
 from recon.config import config_from_toml
 from recon.errors import InputError
-from workbench.commands import HelpFormatter
+from workbench.cli import HelpFormatter
 from workbench.synth.bond import CASES, SynthConfig
 from workbench.synth.dataset import parse_cases, synth_dataset
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from workbench.commands import HelpFormatter
+from workbench.cli import HelpFormatter
 from workbench.synth.calibration_scene import synth_calibration
 
 
