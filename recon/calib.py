@@ -123,14 +123,7 @@ def read_calib(path: str | Path) -> Calibration:
             require(raw, "axis_point", path, prefix="stage."), (3,), path, "stage.axis_point"
         )
         stage = StageAxis(frame=frame, point_um=point, direction=direction / norm)
-    offsets = {}
-    for frame, value in (doc.get("tool_offsets") or {}).items():
-        if frame not in FRAMES:
-            raise FormatError(
-                path, f"unknown frame; expected one of {FRAMES}", key=f"tool_offsets.{frame}"
-            )
-        offsets[frame] = as_array(value, (3,), path, f"tool_offsets.{frame}")
-    zoom = None if doc.get("zoom") is None else as_number(doc["zoom"], path, "zoom")
+    offsets, zoom = read_tool_offsets_and_zoom(doc, path)
     known = {
         "format",
         "image_size",
@@ -152,6 +145,21 @@ def read_calib(path: str | Path) -> Calibration:
         extra={k: v for k, v in doc.items() if k not in known},
         source=path,
     )
+
+
+def read_tool_offsets_and_zoom(
+    doc: dict[str, Any], path: Path
+) -> tuple[dict[str, np.ndarray], float | None]:
+    """Read the optional ``tool_offsets`` (frame -> (3,) µm) and ``zoom`` keys of ``doc``."""
+    offsets = {}
+    for frame, value in (doc.get("tool_offsets") or {}).items():
+        if frame not in FRAMES:
+            raise FormatError(
+                path, f"unknown frame; expected one of {FRAMES}", key=f"tool_offsets.{frame}"
+            )
+        offsets[frame] = as_array(value, (3,), path, f"tool_offsets.{frame}")
+    zoom = None if doc.get("zoom") is None else as_number(doc["zoom"], path, "zoom")
+    return offsets, zoom
 
 
 def write_calib(path: str | Path, calib: Calibration) -> Path:

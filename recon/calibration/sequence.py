@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from recon.calib import CAMERAS, FRAMES
+from recon.calib import CAMERAS, FRAMES, read_tool_offsets_and_zoom
 from recon.calibration.grid import GridLayout
 from recon.errors import FormatError
 from recon.jsonio import as_array, as_number, as_str, check_format, load_json, require, write_json
@@ -108,14 +108,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
             positions.append(GridPosition(reading_um=reading, images=images))
         manipulators[frame] = ManipulatorSequence(frame, layout, tuple(positions))
     target = _target(require(doc, "target", path), path)
-    offsets = {}
-    for frame, value in (doc.get("tool_offsets") or {}).items():
-        if frame not in FRAMES:
-            raise FormatError(
-                path, f"unknown frame; expected one of {FRAMES}", key=f"tool_offsets.{frame}"
-            )
-        offsets[frame] = as_array(value, (3,), path, f"tool_offsets.{frame}")
-    zoom = None if doc.get("zoom") is None else as_number(doc["zoom"], path, "zoom")
+    offsets, zoom = read_tool_offsets_and_zoom(doc, path)
     return CalibrationSequence(
         image_size=(int(size[0]), int(size[1])),
         manipulators=manipulators,
