@@ -6,7 +6,7 @@ import dataclasses
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -28,21 +28,38 @@ def config_from_mapping(cls: type[C], values: Mapping[str, Any], *, source: Path
     return cls(**kwargs)
 
 
+def read_toml_table(path: str | Path, section: str) -> dict[str, Any]:
+    """Return ``[section]`` of the TOML file at ``path`` ({} when it has none)."""
+    table = _load_toml(Path(path)).get(section, {})
+    if not isinstance(table, dict):
+        raise FormatError(path, "expected a table", key=section)
+    return table
+
+
+def check_toml_tables(path: str | Path, known: Iterable[str]) -> None:
+    """Refuse a TOML file with a table not in ``known`` (a misspelt table is not ignored)."""
+    names = sorted(known)
+    for name in _load_toml(Path(path)):
+        if name not in names:
+            raise FormatError(path, f"unknown table; expected one of {', '.join(names)}", key=name)
+
+
+def _load_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FormatError(path, "file does not exist") from None
+    except OSError as exc:
+        raise FormatError(path, f"cannot be read: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(path, f"not valid TOML: {exc}") from None
+
+
 def config_from_toml(cls: type[C], path: str | Path | None, *, section: str) -> C:
     """Load ``[section]`` of the TOML file at ``path`` into ``cls`` (defaults when path is None)."""
     if path is None:
         return cls()
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FormatError(path, "file does not exist") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FormatError(path, f"not valid TOML: {exc}") from None
-    table = doc.get(section, {})
-    if not isinstance(table, dict):
-        raise FormatError(path, "expected a table", key=section)
-    return config_from_mapping(cls, table, source=path)
+    return config_from_mapping(cls, read_toml_table(path, section), source=Path(path))
 
 
 def with_overrides(config: C, overrides: Mapping[str, Any]) -> C:

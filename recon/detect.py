@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
 from recon.calib import FRAMES, Calibration
-from recon.config import config_from_mapping, config_to_dict
+from recon.config import config_from_mapping, config_to_dict, read_toml_table
 from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
 from recon.pairing import Pairing, PairingConfig, pair_fibers
@@ -86,17 +85,7 @@ def load_detect_config(path: str | Path | None) -> DetectConfig:
     """Load the ``[detect]`` table of a TOML file (defaults when ``path`` is None or lacks it)."""
     if path is None:
         return DetectConfig()
-    path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FormatError(path, "file does not exist") from None
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FormatError(path, f"not valid TOML: {exc}") from None
-    table = doc.get("detect", {})
-    if not isinstance(table, dict):
-        raise FormatError(path, "expected a table", key="detect")
-    return detect_config_from_mapping(table, source=path)
+    return detect_config_from_mapping(read_toml_table(path, "detect"), source=Path(path))
 
 
 def detect_params(config: DetectConfig, preprocess: PreprocessConfig) -> dict[str, Any]:

@@ -67,9 +67,12 @@ def as_array(value: Any, shape: tuple[int | None, ...], path: Path, key: str) ->
     """Convert ``value`` to a finite float64 array of ``shape`` (None: any length)."""
     want = "x".join("N" if n is None else str(n) for n in shape)
     try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
         raise FormatError(path, f"expected a {want} array of numbers", key=key) from None
+    if raw.size and raw.dtype.kind not in "iuf":  # strings, booleans and mixed objects
+        raise FormatError(path, f"expected a {want} array of numbers", key=key)
+    array = raw.astype(np.float64)
     if array.ndim != len(shape) or any(
         n is not None and n != got for n, got in zip(shape, array.shape, strict=False)
     ):

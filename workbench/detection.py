@@ -148,7 +148,7 @@ def detect_dataset(
         else:
             write_result(target, result)
             legal += result.legal
-            graspable += result.graspable
+            graspable += bool(result.graspable)
             illegal += not result.legal
             if result.reason is not None:
                 reasons[result.reason] = reasons.get(result.reason, 0) + 1

@@ -129,7 +129,9 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     dist = np.array([r["fiber_dist_um"] for r in covered])
     bond = np.array([r["bond_point_err_um"] for r in covered if "bond_point_err_um" in r])
     secs = np.array([r["seconds"] for r in rows if "seconds" in r])
-    graded = [r for r in legal_truth if r["truth_graspable"] is not None]
+    graded = [
+        r for r in legal_truth if r["truth_graspable"] is not None and r["graspable"] is not None
+    ]
     planned = [r for r in rows if "grasp_valid" in r]
 
     def q(values: np.ndarray, p: float) -> float | None:
@@ -154,7 +156,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         ),
         "grasp_validity": share(sum(r["grasp_valid"] for r in planned), len(planned)),
         "yield_truth": share(sum(bool(r["truth_graspable"]) for r in rows), n),
-        "yield_detected": share(sum(r["graspable"] for r in rows), n),
+        "yield_detected": share(sum(bool(r["graspable"]) for r in rows), n),
         "seconds_median": q(secs, 50),
         "seconds_max": q(secs, 100),
     }
@@ -174,7 +176,7 @@ def format_report(report: dict[str, Any]) -> str:
             return f"{row[key]:6.1f}" if key in row else f"{'-':>6}"
 
         truth_grasp = {True: "G", False: "u", None: "-"}[r["truth_graspable"]]
-        got_grasp = "G" if r["graspable"] else "u"
+        got_grasp = {True: "G", False: "u", None: "-"}[r["graspable"]]
         valid = {True: " ok", False: " BAD"}.get(r.get("grasp_valid"), "")
         reason = r.get("reason") or ("no result" if r.get("missing") else "-")
         lines.append(

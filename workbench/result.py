@@ -28,7 +28,7 @@ from recon.jsonio import (
     require,
     write_json,
 )
-from recon.reasons import ILLEGAL_REASONS, Reason
+from recon.reasons import ILLEGAL_REASONS, UNGRASPABLE_REASONS, Reason
 
 FORMAT = "fiberbond-detect"
 MAJOR = 1
@@ -46,7 +46,7 @@ class DetectResult:
 
     frame: str
     legal: bool
-    graspable: bool
+    graspable: bool | None  # None for a legal bond whose grasp was not planned (--no-grasp)
     reason: Reason | None
     fibers_um: dict[str, np.ndarray] | None  # "A", "B" -> (N, 3) µm in frame
     bond_point_um: np.ndarray | None  # (3,) µm in frame
@@ -72,7 +72,7 @@ def result_from_detection(
     return DetectResult(
         frame=detection.frame,
         legal=detection.legal,
-        graspable=plan is not None and plan.graspable,
+        graspable=(None if detection.legal else False) if plan is None else plan.graspable,
         reason=detection.reason if plan is None else plan.reason,
         fibers_um=None if fibers is None else {"A": fibers.fiber_a_um, "B": fibers.fiber_b_um},
         bond_point_um=None if fibers is None else fibers.bond_point_um,
@@ -114,17 +114,22 @@ def read_result(path: str | Path) -> DetectResult:
         raise FormatError(path, f"expected one of {FRAMES}, got {frame!r}", key="frame")
     legal = as_bool_or_none(require(doc, "legal", path), path, "legal")
     graspable = as_bool_or_none(require(doc, "graspable", path), path, "graspable")
-    if legal is None or graspable is None:
-        raise FormatError(path, "expected true or false", key="legal" if legal is None else
-                          "graspable")  # fmt: skip
+    if legal is None:
+        raise FormatError(path, "expected true or false", key="legal")
     reason = require(doc, "reason", path)
     if reason is not None and reason not in _REASONS:
         raise FormatError(path, f"unknown reason {reason!r}; expected one of {_REASONS}",
                           key="reason")  # fmt: skip
     if not legal and reason not in ILLEGAL_REASONS:
         raise FormatError(path, f"an illegal bond needs one of {ILLEGAL_REASONS}", key="reason")
-    if graspable and not legal:
-        raise FormatError(path, "an illegal bond cannot be graspable", key="graspable")
+    if not legal and graspable is not False:
+        raise FormatError(path, "an illegal bond is not graspable: expected false",
+                          key="graspable")  # fmt: skip
+    if legal and graspable is False and reason not in UNGRASPABLE_REASONS:
+        raise FormatError(path, f"an ungraspable bond needs one of {UNGRASPABLE_REASONS}",
+                          key="reason")  # fmt: skip
+    if legal and graspable is not False and reason is not None:
+        raise FormatError(path, "a graspable (or unplanned) bond has no reason", key="reason")
     fibers = None
     if doc.get("fibers") is not None:
         raw = doc["fibers"]
@@ -145,10 +150,16 @@ def read_result(path: str | Path) -> DetectResult:
     grasp = doc.get("grasp")
     if grasp is not None:
         grasp = _check_grasp(grasp, path)
+    if legal and bond_point is None:
+        raise FormatError(path, "a legal bond needs its bond point", key="bond_point")
     if graspable and grasp is None:
         raise FormatError(path, "a graspable bond needs its grasp", key="grasp")
+    if not graspable and grasp is not None:
+        raise FormatError(path, "only a graspable bond has a grasp: expected null", key="grasp")
     alpha = doc.get("alpha_rad")
     alpha = None if alpha is None else as_number(alpha, path, "alpha_rad")
+    if graspable and alpha is None:
+        raise FormatError(path, "a graspable bond needs its stage turn", key="alpha_rad")
     params = require(doc, "params", path)
     if not isinstance(params, dict):
         raise FormatError(path, "expected an object", key="params")

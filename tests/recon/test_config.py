@@ -5,7 +5,7 @@ from typing import Literal
 
 import pytest
 
-from recon.config import config_from_toml, config_to_dict, with_overrides
+from recon.config import check_toml_tables, config_from_toml, config_to_dict, with_overrides
 from recon.errors import FormatError
 
 
@@ -51,3 +51,12 @@ def test_missing_section_gives_defaults_and_bad_toml_is_named(tmp_path):
     path.write_text("[grasp\n")
     with pytest.raises(FormatError, match="cfg.toml: not valid TOML"):
         config_from_toml(_Config, path, section="grasp")
+
+
+def test_unknown_table_and_unreadable_file_are_named(tmp_path):
+    path = tmp_path / "cfg.toml"
+    path.write_text("[grsp]\nd_a_um = 3000\n")
+    with pytest.raises(FormatError, match=r"cfg.toml: key 'grsp': unknown table; expected one of"):
+        check_toml_tables(path, ("grasp", "detect"))
+    with pytest.raises(FormatError, match=r"cannot be read"):
+        config_from_toml(_Config, tmp_path, section="grasp")  # a folder, not a file

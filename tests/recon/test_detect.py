@@ -3,8 +3,6 @@
 import numpy as np
 import pytest
 
-pytest.importorskip("recon.analyse")  # the per-view analysis is the skel branch's
-
 from recon.analyse import PreprocessConfig
 from recon.calib import read_calib
 from recon.correspond import CorrespondConfig

@@ -7,8 +7,6 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("recon.analyse")  # the detect stages need the skel branch's analyse
-
 from recon.images import write_png
 from recon.reasons import ILLEGAL_REASONS
 from recon.truth import read_truth

@@ -5,8 +5,6 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("recon.analyse")  # the detect stages need the skel branch's analyse
-
 from recon.errors import FormatError
 from workbench.result import (
     TIMING_KEYS,
@@ -15,12 +13,17 @@ from workbench.result import (
     write_result,
 )
 
+_GRASP = {"primary_fiber": "A", "primary": [[0, 0, 0], [1, 0, 0]], "secondary": [0, 1, 0],
+          "beta_deg": [1, 2, 3], "summed_distance_um": 700.0,
+          "targets": {"N": [1, 2, 3], "W": [4, 5, 6]}}  # fmt: skip
+
 
 def _legal() -> DetectResult:
     a = np.c_[np.arange(4.0), np.zeros(4), np.full(4, 3.0)]
     b = np.c_[np.full(3, 1.0), np.arange(3.0) - 1, np.full(3, 9.0)]
     return DetectResult(
-        frame="N", legal=True, graspable=False, reason=None, fibers_um={"A": a, "B": b},
+        frame="N", legal=True, graspable=False, reason="no-primary-points",
+        fibers_um={"A": a, "B": b},
         bond_point_um=np.array([1.0, 0.0, 6.0]), grasp=None, alpha_rad=None,
         params={"T": 30, "D_px": 100, "W_um": 50.0, "matcher": "epipolar"},
         timing_s=dict.fromkeys(TIMING_KEYS, 0.25),
@@ -42,7 +45,8 @@ def _doc(tmp_path, **changes):
 def test_round_trip_keeps_values_and_extra_keys(tmp_path):
     path = _doc(tmp_path, note="kept")
     got = read_result(path)
-    assert got.legal and not got.graspable and got.reason is None and got.frame == "N"
+    assert got.legal and got.graspable is False and got.reason == "no-primary-points"
+    assert got.frame == "N"
     assert got.fibers_um is not None
     np.testing.assert_array_equal(got.fibers_um["B"], _legal().fibers_um["B"])  # type: ignore[index]
     np.testing.assert_array_equal(got.bond_point_um, [1, 0, 6])
@@ -70,7 +74,16 @@ def test_illegal_results_read_back(tmp_path):
         ({"legal": "yes"}, "legal"),
         ({"reason": "tangled"}, "reason"),
         ({"legal": False}, "reason"),  # illegal without a reason code
-        ({"graspable": True}, "grasp"),  # graspable without a grasp
+        ({"graspable": True, "reason": None}, "grasp"),  # graspable without a grasp
+        ({"graspable": True}, "reason"),  # graspable with a reason
+        ({"reason": "pairing"}, "reason"),  # legal but ungraspable for an illegal reason
+        ({"reason": None}, "reason"),  # ungraspable without a reason
+        ({"legal": False, "reason": "pairing", "graspable": None}, "graspable"),
+        ({"grasp": _GRASP}, "grasp"),  # a grasp on an ungraspable bond
+        ({"graspable": True, "reason": None, "grasp": _GRASP}, "alpha_rad"),
+        ({"bond_point": None}, "bond_point"),  # a legal bond without its bond point
+        ({"bond_point": ["1", "2", "3"]}, "bond_point"),  # numbers as strings
+        ({"image_size_like": [True]}, None),  # an extra key is kept, not checked
         ({"fibers": {"A": [[0, 0, 0], [1, 1, 1]], "B": [[0, 0], [1, 1]]}}, "fibers.B"),
         ({"fibers": {"A": [[0, 0, 0], [1, 1, 1]]}}, "fibers.B"),
         ({"fibers": None}, "fibers"),  # a legal bond without fibres
@@ -84,6 +97,9 @@ def test_illegal_results_read_back(tmp_path):
 )
 def test_malformed_results_name_the_key(tmp_path, changes, key):
     path = _doc(tmp_path, **changes)
+    if key is None:
+        assert read_result(path).extra == {k: v for k, v in changes.items()}
+        return
     with pytest.raises(FormatError) as info:
         read_result(path)
     assert info.value.key == key
@@ -91,10 +107,7 @@ def test_malformed_results_name_the_key(tmp_path, changes, key):
 
 
 def test_a_full_grasp_block_is_validated_and_kept(tmp_path):
-    grasp = {"primary_fiber": "A", "primary": [[0, 0, 0], [1, 0, 0]], "secondary": [0, 1, 0],
-             "beta_deg": [1, 2, 3], "summed_distance_um": 700.0,
-             "targets": {"N": [1, 2, 3], "W": [4, 5, 6]}}  # fmt: skip
-    got = read_result(_doc(tmp_path, graspable=True, grasp=grasp, alpha_rad=0.3))
+    got = read_result(_doc(tmp_path, graspable=True, reason=None, grasp=_GRASP, alpha_rad=0.3))
     assert got.grasp is not None and got.alpha_rad == 0.3
     np.testing.assert_array_equal(got.grasp["targets"]["W"], [4, 5, 6])
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from recon.calib import FRAMES, read_calib
-from recon.config import config_from_toml, with_overrides
+from recon.config import check_toml_tables, config_from_toml, with_overrides
 from workbench.cli import HelpFormatter
 
 
@@ -64,6 +64,8 @@ def _run(args: argparse.Namespace) -> int:
     from workbench.detection import detect_dataset, detect_files
     from workbench.result import write_result
 
+    if args.config is not None:
+        check_toml_tables(args.config, ("preprocess", "detect", "grasp"))
     preprocess = with_overrides(
         config_from_toml(PreprocessConfig, args.config, section="preprocess"),
         {"T": args.T, "D_px": args.D_px, "W_um": args.W_um},

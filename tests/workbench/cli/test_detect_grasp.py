@@ -74,6 +74,7 @@ def test_grasp_table_of_the_config_and_no_grasp(bond, tmp_path, capsys):
     assert _detect(bond, skipped, "--no-grasp") == 0
     plain = read_result(skipped)
     assert plain.legal and plain.grasp is None and "d_a_um" not in plain.params
+    assert plain.graspable is None and plain.reason is None  # not planned, not ungraspable
 
 
 def test_a_misspelt_grasp_key_is_an_error_naming_it(bond, tmp_path, capsys):
