@@ -41,8 +41,9 @@ def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.nda
     m2 = np.asarray(m2_px, dtype=np.float64).reshape(-1, 2)
     if m1.shape != m2.shape:
         raise ValueError(f"pixel arrays differ in shape: {m1.shape} vs {m2.shape}")
-    # Conditioning: shift pixels and scale both P and the unknown so the system is well posed
-    # (the matrices hold µm and pixels of very different magnitudes).
+    # Conditioning: the matrices hold µm and pixels of very different magnitudes, so each row
+    # is normalised by the norm of its 3D part and the unknown is taken relative to a nearby
+    # point (the least-squares point of the mean pixels).
     rows = []
     for P, m in ((P1, m1), (P2, m2)):
         rows.append(m[:, 0:1] * P[2] - P[0])
@@ -51,7 +52,6 @@ def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.nda
     scale = np.linalg.norm(A[:, :, :3], axis=2, keepdims=True)
     A = A / np.where(scale > 0, scale, 1.0)
     centre = _centre_hint(P1, P2, m1, m2)
-    # Express the unknown relative to a nearby point so the homogeneous solve is well scaled.
     T = np.eye(4)
     T[:3, 3] = centre
     A = A @ T
@@ -61,20 +61,6 @@ def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.nda
     MtM = np.einsum("nki,nkj->nij", M, M)
     Mtb = np.einsum("nki,nk->ni", M, b)
     return np.linalg.solve(MtM, Mtb[..., None])[..., 0] + centre
-
-
-def reprojection_error_px(P: np.ndarray, points_um: np.ndarray, m_px: np.ndarray) -> np.ndarray:
-    """Distance in pixels between measured pixels and the projections of 3D points, (N,)."""
-    return np.linalg.norm(project(P, points_um) - np.asarray(m_px).reshape(-1, 2), axis=1)
-
-
-def camera_centre(P: np.ndarray) -> np.ndarray:
-    """Return the camera centre (the null vector of P) as (3,), or the far point for affine P."""
-    _, _, vt = np.linalg.svd(P)
-    c = vt[-1]
-    if abs(c[3]) < 1e-12 * np.linalg.norm(c[:3]):
-        return c[:3] * 1e12
-    return c[:3] / c[3]
 
 
 def pixel_size_um(P: np.ndarray, point_um: np.ndarray, normal: np.ndarray | None = None) -> float:

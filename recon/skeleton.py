@@ -315,8 +315,8 @@ class _Graph:
         a, b = self.edge_ends[e]
         return b if a == node else a
 
-    def dissolve(self, node: int) -> bool:
-        """Join the two edges of a degree-2 node into one; False if it is a bare loop."""
+    def dissolve(self, node: int) -> None:
+        """Join the two edges of a degree-2 node (two distinct edges, not a loop) into one."""
         e1, e2 = sorted(self.adj[node])
         p1 = self.edge_path[e1] if self.edge_ends[e1][1] == node else self.edge_path[e1][::-1]
         p2 = self.edge_path[e2] if self.edge_ends[e2][0] == node else self.edge_path[e2][::-1]
@@ -325,7 +325,6 @@ class _Graph:
         self.remove_edge(e2)
         self.add_edge(a, b, p1 + _bridge(p1[-1], p2[0]) + (p2[1:] if p2[0] == p1[-1] else p2))
         del self.adj[node], self.node_rc[node]
-        return True
 
     def prune(self, spur_px: float) -> None:
         changed = True
@@ -359,7 +358,8 @@ class _Graph:
         done = False
         for node in list(self.adj):
             if node in self.adj and len(self.adj[node]) == 2 and self.degree(node) == 2:
-                done |= self.dissolve(node)
+                self.dissolve(node)
+                done = True
         return done
 
     def freeze(self, offset_uv: tuple[float, float] = (0.0, 0.0)) -> SkeletonGraph:

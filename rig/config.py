@@ -183,6 +183,17 @@ def _validate(config: RigConfig, path: Path) -> None:
                         "the 3x3 part must be a rotation",
                         key=f"manipulators.{name}.common_from_sensor",
                     )
+        det = (
+            R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1])
+            - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0])
+            + R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0])
+        )
+        if det <= 0:  # a mirror would put the keep-out boxes on the wrong side
+            raise RigConfigError(
+                path,
+                "the 3x3 part must be a rotation, not a reflection (determinant +1)",
+                key=f"manipulators.{name}.common_from_sensor",
+            )
         if any(h < 0 for h in m.keep_out_half_um):
             raise RigConfigError(
                 path, "half extents must be >= 0", key=f"manipulators.{name}.keep_out_half_um"

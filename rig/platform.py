@@ -240,9 +240,15 @@ class Rig:
                 self.manipulators[name].gripper.open()
 
     def rotate_stage(self, alpha_rad: float) -> float:
-        """Turn the rotary stage to ``alpha_rad``; return the angle read back."""
+        """Turn the rotary stage to the absolute angle ``alpha_rad``; return the angle read back."""
         with self.guard():
             return self.rotary.move_to(alpha_rad)
+
+    def turn_stage_by(self, delta_rad: float) -> float:
+        """Turn the rotary stage by ``delta_rad`` from where it is (the alpha of Eq. 9 is such a
+        relative turn, counter-clockwise seen from above); return the angle read back."""
+        with self.guard():
+            return self.rotary.move_by(delta_rad)
 
     def move_xy(self, x_um: float, y_um: float) -> tuple[float, float]:
         """Move the xy stage, x then y; return the positions read back."""

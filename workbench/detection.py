@@ -1,4 +1,4 @@
-"""Detection stages: one image pair to ``result.json``, and every bond of a dataset."""
+"""Detection stages: one image pair to a result, and every bond of a dataset to result files."""
 
 from __future__ import annotations
 
@@ -62,30 +62,6 @@ def detect_files(
     plan = plan_grasp(detection.fibers, grasp, calib)
     grasp_s = time.perf_counter() - start
     return result_from_detection(detection, {**params, **config_to_dict(grasp)}, plan, grasp_s)
-
-
-def detect_pair(
-    c1_path: str | Path,
-    c2_path: str | Path,
-    calib: Calibration,
-    out_path: str | Path,
-    *,
-    config: DetectConfig,
-    preprocess: PreprocessConfig,
-    lineset_path: str | Path | None = None,
-    grasp: GraspParams | None = None,
-) -> Path:
-    """Detect one bond and write ``out_path``; nothing is written when an input is bad."""
-    result = detect_files(
-        c1_path,
-        c2_path,
-        calib,
-        config=config,
-        preprocess=preprocess,
-        lineset_path=lineset_path,
-        grasp=grasp,
-    )
-    return write_result(out_path, result)
 
 
 @dataclass(frozen=True)

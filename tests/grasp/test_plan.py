@@ -32,7 +32,9 @@ def test_plan_predicts_the_turn_and_targets_match_the_rigid_transforms():
     calib = RIG.calibration()
     rng = np.random.default_rng(8)
     planned = 0
-    while planned < 5:
+    for _ in range(100):
+        if planned == 5:
+            break
         result = plan_grasp(_in_n(random_fibers(rng)), GraspParams(), calib)
         if not result.graspable:
             continue
@@ -54,6 +56,7 @@ def test_plan_predicts_the_turn_and_targets_match_the_rigid_transforms():
             target = result.targets[frame] + RIG.tool_offsets_um[frame]
             assert np.linalg.norm(target - jaw) < 1.0
             np.testing.assert_allclose(target, jaw, atol=1e-6)
+    assert planned == 5
 
 
 def test_a_bond_the_turn_would_carry_out_of_view_is_centred_first():

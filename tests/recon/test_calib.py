@@ -20,6 +20,7 @@ def calib_doc(tmp_path):
 def test_round_trip_keeps_every_field_and_extra_keys(calib_doc, tmp_path):
     path, doc = calib_doc
     doc["operator"] = "kept"
+    doc["reprojection_rms_px"] = {"C1": {"N": 0.12}}
     path.write_text(json.dumps(doc))
     calib = read_calib(path)
     again = read_calib(write_calib(tmp_path / "again.json", calib))
@@ -28,7 +29,15 @@ def test_round_trip_keeps_every_field_and_extra_keys(calib_doc, tmp_path):
     for cam in ("C1", "C2"):
         for frame in again.frames:
             np.testing.assert_array_equal(again.P[cam][frame], calib.P[cam][frame])
-    np.testing.assert_allclose(again.stage.direction @ again.stage.direction, 1.0)
+    np.testing.assert_array_equal(again.t_c_px, calib.t_c_px)
+    assert again.stage is not None and calib.stage is not None
+    assert again.stage.frame == calib.stage.frame
+    np.testing.assert_array_equal(again.stage.point_um, calib.stage.point_um)
+    np.testing.assert_allclose(again.stage.direction, calib.stage.direction, atol=1e-15)
+    assert set(again.tool_offsets_um) == {"N", "S", "W"}
+    for frame, offset in calib.tool_offsets_um.items():
+        np.testing.assert_array_equal(again.tool_offsets_um[frame], offset)
+    assert again.reprojection_rms_px == {"C1": {"N": 0.12}}
     assert again.extra == {"operator": "kept"}
     assert again.zoom == calib.zoom
     assert 4.5 < again.pixel_size_um() < 5.3  # half-resolution pixels of a ~6 mm field

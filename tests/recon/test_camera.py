@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from recon.camera import camera_centre, pixel_size_um, project, reprojection_error_px, triangulate
+from recon.camera import pixel_size_um, project, triangulate
 from workbench.synth.rig import FIELD_OF_VIEW_UM, FULL_SIZE_PX, random_rig
 
 
@@ -39,7 +39,8 @@ def test_triangulation_error_is_within_the_stereo_geometry(rig):
     err = np.linalg.norm(triangulate(P1, P2, m1, m2) - points, axis=1)
     pixel_um = FIELD_OF_VIEW_UM / FULL_SIZE_PX[0]
     assert np.median(err) < 12 * pixel_um
-    assert np.median(reprojection_error_px(P1, triangulate(P1, P2, m1, m2), m1)) < 0.5
+    reprojected = project(P1, triangulate(P1, P2, m1, m2))
+    assert np.median(np.linalg.norm(reprojected - m1, axis=1)) < 0.5
 
 
 def test_triangulate_refuses_mismatched_shapes(rig):
@@ -48,8 +49,9 @@ def test_triangulate_refuses_mismatched_shapes(rig):
         triangulate(P, P, np.zeros((3, 2)), np.zeros((2, 2)))
 
 
-def test_pixel_size_and_camera_centre(rig):
+def test_pixel_size_on_the_sample_plane(rig):
     size = pixel_size_um(rig.P_stage["C1"], np.zeros(3))
     assert size == pytest.approx(FIELD_OF_VIEW_UM / FULL_SIZE_PX[0], rel=0.05)
-    centre = camera_centre(rig.P_stage["C1"])
-    assert 95_000 < centre[2] < 101_000  # about 100 mm above the sample plane
+    # Seen 10 degrees off the plane's normal the footprint grows by 1 / cos.
+    tilted = pixel_size_um(rig.P_stage["C1"], np.zeros(3), np.array([np.sin(0.1745), 0, 1]))
+    assert tilted > size

@@ -26,7 +26,6 @@ def check_pairs(port: serial.SerialBase, pairs: Sequence[tuple[bytes, bytes]]) -
         got = port.read_until(b"\n") if expected.endswith(b"\n") else port.read(len(expected))
         assert got == expected, f"{request!r}: expected {expected!r}, got {got!r}"
         remaining.popleft()
-    assert not remaining
     time.sleep(0.05)
     waiting = port.in_waiting  # type: ignore[attr-defined]
     assert waiting == 0, f"unexpected extra bytes {port.read(waiting)!r}"

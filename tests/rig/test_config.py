@@ -51,6 +51,7 @@ def test_values_are_checked(tmp_path):
         (speed, "speed_um_s = 0.0", r"'xy_x': speed 0\.0"),
         ("min_um = 1000.0", "min_um = 11000.0", r"'xy_x': soft limits"),
         ("[1.0, 0.0, 0.0, -6000.0]", "[2.0, 0.0, 0.0, -6000.0]", "rotation"),
+        ("[0.0, 0.0, 1.0, -6000.0]]", "[0.0, 0.0, -1.0, -6000.0]]", "not a reflection"),
         ("channel = 14", "channel = 13", "channels used twice"),
     ]
     for old, new, message in cases:

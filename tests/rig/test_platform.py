@@ -45,6 +45,8 @@ def test_rehearsal_moves_grippers_stages_and_zoom(sim):
     rig.open_grippers(["W"])
     assert sim.mcs_emulator.channels[11].p == 0.0
     assert rig.rotate_stage(0.31) == pytest.approx(0.31, abs=1e-5)
+    assert rig.turn_stage_by(-0.11) == pytest.approx(0.20, abs=1e-5)
+    assert rig.turn_stage_by(0.11) == pytest.approx(0.31, abs=1e-5)
     assert math.radians(sim.mcs_emulator.channels[12].reading() / 1e6) == pytest.approx(0.31, 1e-5)
     assert rig.move_xy(5000.0, 7000.0) == pytest.approx((5000.0, 7000.0), abs=0.05)
     assert rig.zoom_to(2.0) == pytest.approx(2.0, abs=1e-3)

@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from recon.jsonio import load_json
 from workbench.cli import HelpFormatter
 from workbench.pipeline import calibration_summary, detection_summary, run_pipeline
 
@@ -44,4 +45,5 @@ def _run(args: argparse.Namespace) -> int:
     if outputs.evaluation is not None:
         print(f"evaluation:           {outputs.evaluation}")
     print(f"done in {time.perf_counter() - start:.1f} s")
-    return 0
+    errors = load_json(outputs.detections / "summary.json")["errors"]
+    return 1 if errors else 0
