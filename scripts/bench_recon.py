@@ -1,48 +1,71 @@
-"""Benchmark the reconstruction stages on full-resolution frames; print a table, write JSON.
+"""Benchmark detection and grasp planning on full-resolution bonds; print tables, write JSON.
 
-Run from the repository root (it imports the test-image generator from ``tests``)::
+Run from the repository root (the drawn mode imports the test-image generator from ``tests``)::
 
-    NUMBA_CACHE_DIR=.numba_cache .venv/bin/python -m scripts.bench_recon [--dataset DIR]
-        [--n 6] [--seed 2024] [--scale 1.0] [--json bench.json]
+    python -m workbench synth D --n 40 --seed 7301
+    PYTHONPATH=. .venv/bin/python -m scripts.bench_recon --dataset D [--literal-bonds 10]
+        [--drawn 6] [--no-cli] [--json bench.json]
 
-Without ``--dataset`` it draws ``--n`` legal bonds with ``tests/recon/_images.py``; with it,
-it reads every C1 and C2 image of a ``dataset.json`` (FORMATS.md) and takes the pixel size from
-its calibration. Each stage in `IMAGE_STAGES` is timed on every image and adds its columns to
-the image's row; stages that work on a stereo pair can be added to `PAIR_STAGES` (they get
-both views' analyses) and their columns join the pair's row.
+With ``--dataset`` every bond of a ``dataset.json`` (FORMATS.md) is timed stage by stage, the
+pixel size taken from its calibration: decoding both PNGs, the analysis of each view
+(``preprocess``), `pair_fibers` (``pair``), `match_fibers` (``correspond``),
+`reconstruct_fibers` (``reconstruct``), `plan_grasp` (``grasp``) and `detect_bond` plus
+`plan_grasp` end to end (``total``, a second run). Each stage's tracemalloc peak is measured on
+a further, untimed run (tracing slows Python code several-fold). Baselines measured in the same
+run: the literal iterative threshold beside the fast one (on the first ``--literal-bonds``
+bonds, both views, plus ``--drawn`` bonds of the test generator, which walk more levels), and
+the brute-force grasp search beside the pruned one at ``--brute-spacing-um`` on every
+reconstructed bond. Then, unless ``--no-cli``, ``python -m workbench detect --dataset D`` runs
+as a subprocess with an empty numba cache (cold), again with that cache filled (warm), beside
+a subprocess that only decodes the dataset's PNGs (the floor).
 
-Where the truth is known (drawn strokes, or a dataset's ``truth.json`` projected through its
-calibration), `stage_accuracy` scores the analysis: legal/illegal agreement, the symmetric
-mean distance between F, F' and the true fibres (px), and how far the true fibre ends are from
-the skeleton's end points (px). ``--variants paper,ignore-small`` repeats everything per
-threshold variant and prints one summary line each; ``--skip-literal`` leaves out the slow
-literal loop when only accuracy is wanted.
+The script exits 1 if the fast and literal thresholds, or the pruned and brute-force searches,
+disagree on any input. Without ``--dataset`` only the per-image stages run, on ``--drawn``
+bonds (6 by default). Where the truth is known (drawn strokes, or a dataset's ``truth.json``
+projected through its calibration), `stage_accuracy` scores each view's analysis; ``--variants
+paper,ignore-small`` repeats the per-image stages per threshold variant.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from scipy.spatial import KDTree
 
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
+from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.calib import read_calib
+from recon.calib import Calibration, read_calib
 from recon.camera import project
+from recon.correspond import match_fibers
 from recon.dataset import read_dataset
+from recon.detect import DetectConfig, detect_bond
 from recon.images import read_image
 from recon.jsonio import write_json
+from recon.pairing import pair_fibers
 from recon.preprocess import threshold_fast, threshold_literal
+from recon.reconstruct import reconstruct_fibers
 from recon.truth import read_truth
+from recon.types import Fibers3D
+
+T = TypeVar("T")
+REPO = Path(__file__).resolve().parent.parent
+LEVEL_BINS = ((0, 9), (10, 49), (50, 255))  # levels walked by the literal loop, inclusive
 
 
 @dataclass
@@ -58,54 +81,59 @@ class Frame:
     row: dict[str, Any] = field(default_factory=dict)
 
 
-ImageStage = Callable[[Frame, PreprocessConfig], dict[str, Any]]
-PairStage = Callable[[Frame, Frame, PreprocessConfig], dict[str, Any]]
+def _timed(fn: Callable[..., T], *args: Any, **kwargs: Any) -> tuple[float, T]:
+    """Seconds one call takes, and its result."""
+    start = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return time.perf_counter() - start, out
+
+
+def _peak_mb(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> float:
+    """Tracemalloc peak (MB) of one untimed call."""
+    tracemalloc.start()
+    try:
+        fn(*args, **kwargs)
+        return tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
 
 
 def stage_threshold(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     """Literal loop vs one-pass flood: times, levels walked, speed-up, identical output."""
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         low_dn=config.T,
         diameter_px=config.D_px,
         variant=config.variant,
         arm_px=max(1, round(config.arm_um / frame.pixel_size_um)),
         margin_dn=config.margin_dn,
     )
-    t0 = time.perf_counter()
-    literal = threshold_literal(frame.image, **kwargs)  # type: ignore[arg-type]
-    t1 = time.perf_counter()
-    fast = threshold_fast(frame.image, **kwargs)  # type: ignore[arg-type]
-    t2 = time.perf_counter()
+    literal_s, literal = _timed(threshold_literal, frame.image, **kwargs)
+    fast_s, fast = _timed(threshold_fast, frame.image, **kwargs)
     same = literal.threshold_dn == fast.threshold_dn and np.array_equal(literal.binary, fast.binary)
     return {
         "levels": literal.levels_walked,
         "thr_dn": fast.threshold_dn,
-        "literal_s": t1 - t0,
-        "fast_s": t2 - t1,
-        "speedup": (t1 - t0) / (t2 - t1),
+        "literal_s": literal_s,
+        "fast_s": fast_s,
+        "speedup": literal_s / fast_s,
         "same": same,
     }
 
 
 def stage_analyse(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
-    """The whole per-image analysis with its step timings, and its traced peak memory."""
-    t0 = time.perf_counter()
-    frame.analysis = analyse_image(frame.image, config, pixel_size_um=frame.pixel_size_um)
-    wall = time.perf_counter() - t0
-    # Tracing slows Python code several-fold: measure memory on a second, untimed run.
-    tracemalloc.start()
-    analyse_image(frame.image, config, pixel_size_um=frame.pixel_size_um)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    """The whole per-image analysis (steps 1-3a) with its step timings and traced peak."""
+    wall, frame.analysis = _timed(
+        analyse_image, frame.image, config, pixel_size_um=frame.pixel_size_um
+    )
     t = frame.analysis.timings_s
     return {
         "reason": frame.analysis.reason or "legal",
-        "clean_s": t.get("clean", 0.0),
-        "thin_s": t.get("thin", 0.0),
-        "graph_s": t.get("graph", 0.0),
+        "threshold_s": t.get("threshold", 0.0),
         "skel+graph_s": t.get("thin", 0.0) + t.get("graph", 0.0) + t.get("sort", 0.0),
-        "analyse_s": wall,
-        "peak_MB": peak / 1e6,
+        "preprocess_s": wall,
+        "preprocess_MB": _peak_mb(
+            analyse_image, frame.image, config, pixel_size_um=frame.pixel_size_um
+        ),
     }
 
 
@@ -131,8 +159,76 @@ def stage_accuracy(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     return row
 
 
-IMAGE_STAGES: list[ImageStage] = [stage_threshold, stage_analyse, stage_accuracy]
-PAIR_STAGES: list[PairStage] = []
+def stage_stereo(
+    c1: ImageAnalysis, c2: ImageAnalysis, calib: Calibration, config: DetectConfig
+) -> tuple[dict[str, Any], Fibers3D | None]:
+    """Seconds and traced peaks of pairing, correspondences and triangulation; the fibres."""
+    if c1.bond is None or c2.bond is None:
+        return {"stereo": "illegal view"}, None
+    b1, b2 = c1.bond, c2.bond
+    P1, P2 = calib.camera_pair(config.frame)
+    pixel_um = calib.pixel_size_um(config.frame)
+    pair_args = (b1, b2, calib.t_c_px, config.pairing)
+    row: dict[str, Any] = {}
+    row["pair_s"], pairing = _timed(pair_fibers, *pair_args, pixel_size_um=pixel_um)
+    row["pair_MB"] = _peak_mb(pair_fibers, *pair_args, pixel_size_um=pixel_um)
+    if pairing.fibers_c2_px is None:
+        return {**row, "stereo": "pairing"}, None
+    corr_args = (b1.fibers_px, pairing.fibers_c2_px, P1, P2, config.correspond)
+    corr_kw = dict(pixel_size_um=pixel_um, t_c_px=calib.t_c_px)
+    row["correspond_s"], corr = _timed(match_fibers, *corr_args, **corr_kw)
+    row["correspond_MB"] = _peak_mb(match_fibers, *corr_args, **corr_kw)
+    if corr[0] is None or corr[1] is None:
+        return {**row, "stereo": "correspondence"}, None
+    rec_args = (corr[0], corr[1], P1, P2, config.reconstruct)
+    rec_kw = dict(frame=config.frame, pixel_size_um=pixel_um)
+    row["reconstruct_s"], fibers = _timed(reconstruct_fibers, *rec_args, **rec_kw)
+    row["reconstruct_MB"] = _peak_mb(reconstruct_fibers, *rec_args, **rec_kw)
+    return {**row, "stereo": "ok"}, fibers
+
+
+def stage_grasp(
+    fibers: Fibers3D, calib: Calibration, params: GraspParams, brute_spacing_um: float
+) -> dict[str, Any]:
+    """`plan_grasp`, the pruned search at 1 µm and, like for like, pruned vs brute force coarse.
+
+    ``brute_agree`` is False when the pruned and brute-force searches differ in reason or optimum.
+    """
+    a, b, bond = fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um
+    row: dict[str, Any] = {}
+    row["grasp_s"], plan = _timed(plan_grasp, fibers, params, calib)
+    row["grasp_MB"] = _peak_mb(plan_grasp, fibers, params, calib)
+    row["search_s"], _ = _timed(search_grasp, a, b, bond, params)
+    coarse = brute_spacing_um
+    row["search_coarse_s"], fast = _timed(search_grasp, a, b, bond, params, spacing_um=coarse)
+    row["brute_coarse_s"], slow = _timed(
+        search_grasp_brute_force, a, b, bond, params, spacing_um=coarse
+    )
+    totals = [o.choice.summed_distance_um if o.choice else np.nan for o in (fast, slow)]
+    row["brute_agree"] = fast.reason == slow.reason and (
+        fast.choice is None or abs(totals[0] - totals[1]) <= 1e-6
+    )
+    # Only bonds that get as far as Condition 5 make the brute force try triples.
+    row["condition5"] = fast.reason in (None, "no-straight-combination")
+    row["grasp"] = plan.reason or "graspable"
+    return row
+
+
+def stage_total(
+    images: tuple[np.ndarray, np.ndarray],
+    calib: Calibration,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+    params: GraspParams,
+) -> dict[str, Any]:
+    """`detect_bond` and, for a legal bond, `plan_grasp`, end to end: seconds and traced peak."""
+
+    def run() -> None:
+        detection = detect_bond(images[0], images[1], calib, config, preprocess)
+        if detection.fibers is not None:
+            plan_grasp(detection.fibers, params, calib)
+
+    return {"total_s": _timed(run)[0], "total_MB": _peak_mb(run)}
 
 
 def drawn_frames(n: int, seed: int, scale: float) -> list[Frame]:
@@ -153,23 +249,53 @@ def drawn_frames(n: int, seed: int, scale: float) -> list[Frame]:
     return frames
 
 
-def dataset_frames(folder: Path) -> list[Frame]:
-    """Every C1 and C2 image of a dataset, in pairs (C1 then C2)."""
+def dataset_frames(folder: Path, calib: Calibration) -> tuple[list[Frame], list[float]]:
+    """Every C1 and C2 image of a dataset, in pairs (C1 then C2); seconds decoding each pair."""
     dataset = read_dataset(folder / "dataset.json")
-    calib = read_calib(dataset.calib)
     pixel_um = calib.pixel_size_um()
-    frames = []
+    frames, decode_s = [], []
     for bond in dataset.bonds:
         truth = read_truth(bond.truth) if bond.truth is not None else None
-        for camera in ("C1", "C2"):
-            image = read_image(bond.images[camera], size=calib.image_size)
+        start = time.perf_counter()
+        images = [read_image(bond.images[c], size=calib.image_size) for c in ("C1", "C2")]
+        decode_s.append(time.perf_counter() - start)
+        for camera, image in zip(("C1", "C2"), images, strict=True):
             fibres = None
             if truth is not None and truth.frame in calib.P[camera]:
                 P = calib.P[camera][truth.frame]
                 fibres = tuple(project(P, f.centerline_um) for f in truth.fibers.values())
             legal = None if truth is None else truth.legal
             frames.append(Frame(f"{bond.id}/{camera}", image, pixel_um, fibres, legal))
-    return frames
+    return frames, decode_s
+
+
+def bench_cli(dataset: Path) -> dict[str, Any]:
+    """Wall seconds of ``detect --dataset`` in fresh interpreters (cold, then warm numba cache).
+
+    Beside them, a fresh interpreter that only reads the index and decodes every PNG.
+    """
+    n_bonds = len(read_dataset(dataset / "dataset.json").bonds)
+    floor_code = (
+        "import sys\nfrom recon.dataset import read_dataset\nfrom recon.images import read_image\n"
+        "for b in read_dataset(sys.argv[1]).bonds:\n"
+        "    read_image(b.images['C1']); read_image(b.images['C2'])\n"
+    )
+    out: dict[str, Any] = {"bonds": n_bonds}
+    with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
+        env = {**os.environ, "PYTHONPATH": str(REPO), "NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        detect = [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out"]
+        # The cold run fills the empty cache directory that the warm run then loads from.
+        runs = {
+            "decode floor": [sys.executable, "-c", floor_code, str(dataset / "dataset.json")],
+            "detect, cold cache": [*detect, f"{tmp}/cold"],
+            "detect, warm cache": [*detect, f"{tmp}/warm"],
+        }
+        for name, cmd in runs.items():
+            seconds, done = _timed(subprocess.run, cmd, env=env, capture_output=True, text=True)
+            if done.returncode != 0:
+                print(f"{name}: exit {done.returncode}: {done.stderr.strip()[-500:]}")
+            out[name] = {"s": seconds, "s_per_bond": seconds / n_bonds, "rc": done.returncode}
+    return out
 
 
 PRESETS: dict[str, PreprocessConfig] = {
@@ -184,82 +310,229 @@ PRESETS: dict[str, PreprocessConfig] = {
 
 def main() -> int:
     parser = argparse.ArgumentParser(
-        description="Benchmark the reconstruction stages on full-resolution frames.",
+        description="Benchmark detection and grasp planning on full-resolution bonds.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--dataset", type=Path, default=None, help="dataset folder to read")
-    parser.add_argument("--n", type=int, default=6, help="drawn frames without --dataset")
-    parser.add_argument("--seed", type=int, default=2024, help="seed of the drawn frames")
-    parser.add_argument("--scale", type=float, default=1.0, help="scale of the drawn frames")
+    parser.add_argument(
+        "--literal-bonds", type=int, default=10, help="dataset bonds timed with the literal loop"
+    )
+    parser.add_argument(
+        "--drawn", type=int, default=None, help="drawn bonds (default: 6 alone, 0 with --dataset)"
+    )
+    parser.add_argument("--seed", type=int, default=2024, help="seed of the drawn bonds")
+    parser.add_argument("--scale", type=float, default=1.0, help="scale of the drawn bonds")
+    parser.add_argument(
+        "--brute-spacing-um", type=float, default=5.0, help="resampling of pruned vs brute force"
+    )
     parser.add_argument(
         "--variants", default="paper", help=f"comma-separated presets of: {', '.join(PRESETS)}"
     )
-    parser.add_argument("--skip-literal", action="store_true", help="leave out the literal loop")
+    parser.add_argument("--no-cli", action="store_true", help="skip the detect subprocess runs")
     parser.add_argument("--quiet", action="store_true", help="print the summaries only")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args()
-    frames = (
-        dataset_frames(args.dataset)
-        if args.dataset
-        else drawn_frames(args.n, args.seed, args.scale)
-    )
+    load_start = os.getloadavg()
+    print(f"load average at start (1, 5, 15 min): {_load(load_start)}; {os.cpu_count()} CPUs")
+    calib = read_calib(read_dataset(args.dataset / "dataset.json").calib) if args.dataset else None
+    frames, decode_s = dataset_frames(args.dataset, calib) if args.dataset and calib else ([], [])
+    n_drawn = args.drawn if args.drawn is not None else (0 if args.dataset else 6)
+    drawn = drawn_frames(n_drawn, args.seed, args.scale) if n_drawn else []
+    everything = frames + drawn
+    if not everything:
+        print("nothing to benchmark: give --dataset or --drawn N > 0")
+        return 2
     # The first flood in a process loads numba's cache (or compiles): time it apart.
-    t0 = time.perf_counter()
-    threshold_fast(frames[0].image)
-    cold_s = time.perf_counter() - t0
-    stages = [s for s in IMAGE_STAGES if not (args.skip_literal and s is stage_threshold)]
-    report: dict[str, Any] = {"first_flood_in_process_s": cold_s}
+    first_s, _ = _timed(threshold_fast, everything[0].image)
+    report: dict[str, Any] = {"first_flood_in_process_s": first_s, "load_start": load_start}
+    literal_names = {f.name for f in frames[: 2 * args.literal_bonds]} | {f.name for f in drawn}
+    config, params = DetectConfig(), GraspParams()
+    failed = False
     for name in args.variants.split(","):
-        config = PRESETS[name]
-        for frame in frames:
+        preprocess = PRESETS[name]
+        for frame in everything:
             frame.row = {"image": frame.name}
-            for stage in stages:
-                frame.row.update(stage(frame, config))
+            if frame.name in literal_names:
+                frame.row.update(stage_threshold(frame, preprocess))
+            frame.row.update(stage_analyse(frame, preprocess))
+            frame.row.update(stage_accuracy(frame, preprocess))
         pairs = []
-        if PAIR_STAGES and args.dataset:
-            for c1, c2 in zip(frames[::2], frames[1::2], strict=True):
-                row: dict[str, Any] = {"pair": c1.name.split("/")[0]}
-                for stage in PAIR_STAGES:
-                    row.update(stage(c1, c2, config))
+        if calib is not None:
+            for k, (c1, c2) in enumerate(zip(frames[::2], frames[1::2], strict=True)):
+                row: dict[str, Any] = {"bond": c1.name.split("/")[0], "decode_s": decode_s[k]}
+                for cam, view in (("C1", c1), ("C2", c2)):
+                    row[f"{cam}_s"] = view.row["preprocess_s"]
+                row["preprocess_MB"] = max(c1.row["preprocess_MB"], c2.row["preprocess_MB"])
+                if c1.analysis is not None and c2.analysis is not None:
+                    columns, fibers = stage_stereo(c1.analysis, c2.analysis, calib, config)
+                    row.update(columns)
+                    if fibers is not None:
+                        row.update(stage_grasp(fibers, calib, params, args.brute_spacing_um))
+                row.update(stage_total((c1.image, c2.image), calib, config, preprocess, params))
                 pairs.append(row)
         if not args.quiet:
-            _print_table([f.row for f in frames])
+            _print_rows([f.row for f in everything])
             if pairs:
-                _print_table(pairs)
-        summary = _summary([f.row for f in frames])
-        print(name, json.dumps(summary))
-        report[name] = {"summary": summary, "images": [f.row for f in frames], "pairs": pairs}
+                _print_rows(pairs)
+        print(f"\n## variant {name}")
+        summary = _threshold_table([f.row for f in everything])
+        failed |= not summary.get("all_same", True)
+        if pairs:
+            summary.update(_stage_table(pairs, [f.row for f in frames]))
+            summary.update(_grasp_table(pairs, args.brute_spacing_um))
+            failed |= not summary["grasp_all_agree"]
+        summary.update(_accuracy([f.row for f in everything]))
+        print(json.dumps(summary))
+        report[name] = {"summary": summary, "images": [f.row for f in everything], "pairs": pairs}
+    if args.dataset and not args.no_cli:
+        report["cli"] = bench_cli(args.dataset)
+        _print_cli(report["cli"])
     report["max_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    report["image_size"] = list(frames[0].image.shape[::-1])
-    print(json.dumps({k: report[k] for k in ("first_flood_in_process_s", "max_rss_MB")}))
+    report["load_end"] = os.getloadavg()
+    print(f"\nfirst flood in the process (numba cache load or compile): {first_s:.3f} s")
+    print(f"max RSS of the benchmark process: {report['max_rss_MB']:.0f} MB")
+    print(f"load average at end (1, 5, 15 min): {_load(report['load_end'])}")
     if args.json:
         write_json(args.json, report)
-    return 0
+    if failed:
+        print("FAILED: a fast path disagrees with its baseline (see above)")
+    return 1 if failed else 0
 
 
-def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {"images": len(rows)}
-    for key in ("literal_s", "fast_s", "speedup", "skel+graph_s", "analyse_s", "peak_MB"):
+def _stats_ms(values: list[float]) -> str:
+    """``| n | median | p90 | max |`` of seconds, in ms."""
+    v = 1e3 * np.asarray(values)
+    return f"| {len(v)} | {np.median(v):.1f} | {np.percentile(v, 90):.1f} | {v.max():.1f} |"
+
+
+def _stage_table(pairs: list[dict[str, Any]], views: list[dict[str, Any]]) -> dict[str, Any]:
+    """Print the per-stage table (ms over bonds that reached the stage, peak MB); the medians."""
+    print("\n| stage | n | median ms | p90 ms | max ms | median peak MB | max peak MB |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    stages = {
+        "decode both PNGs": ("decode_s", None, pairs),
+        "preprocess per view": ("preprocess_s", "preprocess_MB", views),
+        "pair": ("pair_s", "pair_MB", pairs),
+        "correspond": ("correspond_s", "correspond_MB", pairs),
+        "reconstruct": ("reconstruct_s", "reconstruct_MB", pairs),
+        "grasp (plan_grasp, 1 µm)": ("grasp_s", "grasp_MB", pairs),
+        "total (detect_bond + plan_grasp)": ("total_s", "total_MB", pairs),
+    }
+    out: dict[str, Any] = {}
+    for label, (key, mem, rows) in stages.items():
         values = [r[key] for r in rows if key in r]
-        if values:
-            out[f"median_{key}"] = round(statistics.median(values), 4)
-            out[f"max_{key}"] = round(max(values), 4)
-    if any("speedup" in r for r in rows):
-        out["min_speedup"] = round(min(r["speedup"] for r in rows), 1)
-        walked = [r["speedup"] for r in rows if r["levels"] >= 50]
-        out["min_speedup_levels_ge_50"] = round(min(walked), 1) if walked else None
-        out["all_same"] = all(r["same"] for r in rows)
-    agree = [r["agree"] for r in rows if "agree" in r]
+        peaks = [r[mem] for r in rows if mem in r] if mem else []
+        memory = f" {np.median(peaks):.1f} | {max(peaks):.1f} |" if peaks else " | |"
+        print(f"| {label} {_stats_ms(values)}{memory}")
+        out[f"median_{key}"] = round(statistics.median(values), 4)
+        out[f"p90_{key}"] = round(float(np.percentile(values, 90)), 4)
+    median_total = out["median_total_s"]
+    verdict = "met" if median_total < 1.0 else "MISSED"
+    print(f"\ntarget under 1 s per pair end to end: median {median_total:.3f} s, {verdict}")
+    return out
+
+
+def _threshold_table(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Print the literal vs fast threshold by levels walked; the speed-ups and agreement."""
+    timed = [r for r in rows if "speedup" in r]
+    if not timed:
+        return {}
+    print("\n| levels walked | views | median literal ms | median fast ms | median speed-up "
+          "| min speed-up |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- |")
+    out: dict[str, Any] = {}
+    for low, high in LEVEL_BINS:
+        group = [r for r in timed if low <= r["levels"] <= high]
+        if not group:
+            print(f"| {low}-{high} | 0 | | | | |")
+            continue
+        lit = 1e3 * statistics.median(r["literal_s"] for r in group)
+        fast = 1e3 * statistics.median(r["fast_s"] for r in group)
+        speed = [r["speedup"] for r in group]
+        print(f"| {low}-{high} | {len(group)} | {lit:.1f} | {fast:.1f} | "
+              f"{statistics.median(speed):.1f}x | {min(speed):.1f}x |")  # fmt: skip
+        out[f"min_speedup_levels_{low}_{high}"] = round(min(speed), 2)
+    out["min_speedup"] = round(min(r["speedup"] for r in timed), 2)
+    deep = [r["speedup"] for r in timed if r["levels"] >= 50]
+    out["all_same"] = all(r["same"] for r in timed)
+    never_slower = "met" if out["min_speedup"] >= 1 else "MISSED"
+    print(f"\nnever slower: min speed-up {out['min_speedup']:.1f}x, {never_slower}")
+    if deep:
+        print(f"at least 20x where the loop walks >= 50 levels: min {min(deep):.1f}x over "
+              f"{len(deep)} views, {'met' if min(deep) >= 20 else 'MISSED'}")  # fmt: skip
+    else:
+        print("no view walked 50 levels or more: the 20x target is untested (add --drawn)")
+    print(f"fast and literal give the same level and mask on every view: {out['all_same']}")
+    return out
+
+
+def _grasp_table(pairs: list[dict[str, Any]], coarse_um: float) -> dict[str, Any]:
+    """Print pruned vs brute-force grasp search on the reconstructed bonds; medians, agreement."""
+    rows = [r for r in pairs if "grasp_s" in r]
+    if not rows:
+        print("\nno bond was reconstructed: no grasp figures")
+        return {"grasp_all_agree": True}
+    reached = [r for r in rows if r["condition5"]]
+    graspable = sum(r["grasp"] == "graspable" for r in rows)
+    print(f"\ngrasp search on {len(rows)} reconstructed bonds ({graspable} graspable, "
+          f"{len(reached)} reach Condition 5)")  # fmt: skip
+    print("\n| method | resampling | n | median ms | p90 ms | max ms |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    methods = {
+        "plan_grasp (search, turn, targets)": ("grasp_s", DEFAULT_SPACING_UM),
+        "pruned search": ("search_s", DEFAULT_SPACING_UM),
+        "pruned search ": ("search_coarse_s", coarse_um),
+        "brute force, every triple": ("brute_coarse_s", coarse_um),
+    }
+    for label, (key, spacing) in methods.items():
+        print(f"| {label.strip()} | {spacing:g} µm {_stats_ms([r[key] for r in rows])}")
+    out: dict[str, Any] = {
+        "median_search_s": round(statistics.median(r["search_s"] for r in rows), 4),
+        "grasp_all_agree": all(r["brute_agree"] for r in rows),
+    }
+    if reached:
+        ratio = [r["brute_coarse_s"] / r["search_coarse_s"] for r in reached]
+        out["median_brute_speedup"] = round(statistics.median(ratio), 1)
+        print(f"\nspeed-up of the pruned search over brute force at {coarse_um:g} µm where "
+              f"Condition 5 is reached: median {statistics.median(ratio):.0f}x, "
+              f"min {min(ratio):.0f}x")  # fmt: skip
+    verdict = "met" if out["median_search_s"] < 0.05 else "MISSED"
+    print(f"target under 50 ms per bond median (pruned, 1 µm): "
+          f"{1e3 * out['median_search_s']:.1f} ms, {verdict}")  # fmt: skip
+    print(f"pruned and brute force agree on every bond: {out['grasp_all_agree']}")
+    return out
+
+
+def _accuracy(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Agreement with the truth's legality and the centreline and end errors (px)."""
+    out: dict[str, Any] = {}
+    agree = [r["agree"] for r in rows if "agree" in r and isinstance(r["agree"], bool)]
     if agree:
         out["agreement"] = round(float(np.mean(agree)), 3)
     errors = [r["err_px"] for r in rows if "err_px" in r]
     if errors:
+        ends = [r["end_px"] for r in rows if "end_px" in r]
         out["median_err_px"] = round(float(np.median(errors)), 3)
         out["p90_err_px"] = round(float(np.percentile(errors, 90)), 3)
-        ends = [r["end_px"] for r in rows if "end_px" in r]
         out["median_end_px"] = round(float(np.median(ends)), 2)
         out["p90_end_px"] = round(float(np.percentile(ends, 90)), 2)
     return out
+
+
+def _print_cli(cli: dict[str, Any]) -> None:
+    n = cli["bonds"]
+    print(f"\n| fresh interpreter, {n} bonds | wall s | s per bond | exit |")
+    print("| --- | --- | --- | --- |")
+    for name in ("decode floor", "detect, cold cache", "detect, warm cache"):
+        run = cli[name]
+        print(f"| {name} | {run['s']:.1f} | {run['s_per_bond']:.3f} | {run['rc']} |")
+    for name in ("detect, cold cache", "detect, warm cache"):
+        verdict = "met" if cli[name]["s_per_bond"] < 1.0 else "MISSED"
+        print(f"target under 1 s per bond with start-up ({name}): {verdict}")
+
+
+def _load(load: tuple[float, float, float]) -> str:
+    return ", ".join(f"{x:.2f}" for x in load)
 
 
 def _dense(polyline: np.ndarray, step_px: float = 0.5) -> np.ndarray:
@@ -270,10 +543,11 @@ def _dense(polyline: np.ndarray, step_px: float = 0.5) -> np.ndarray:
     return np.c_[np.interp(s, arc, polyline[:, 0]), np.interp(s, arc, polyline[:, 1])]
 
 
-def _print_table(rows: list[dict[str, Any]]) -> None:
-    keys = list(rows[0])
+def _print_rows(rows: list[dict[str, Any]]) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
     cells = [[_fmt(r.get(k, "")) for k in keys] for r in rows]
     widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
+    print()
     print("  ".join(k.rjust(w) for k, w in zip(keys, widths, strict=True)))
     for c in cells:
         print("  ".join(v.rjust(w) for v, w in zip(c, widths, strict=True)))
