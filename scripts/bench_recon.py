@@ -3,8 +3,8 @@
 Run from the repository root (the drawn mode imports the test-image generator from ``tests``)::
 
     python -m workbench synth D --n 40 --seed 7301
-    PYTHONPATH=. .venv/bin/python -m scripts.bench_recon --dataset D [--literal-bonds 10]
-        [--drawn 6] [--no-cli] [--json bench.json]
+    PYTHONPATH=. .venv/bin/python -m scripts.bench_recon --dataset D [--literal-bonds N]
+        [--drawn 10] [--no-cli] [--json bench.json]
 
 With ``--dataset`` every bond of a ``dataset.json`` (FORMATS.md) is timed stage by stage, the
 pixel size taken from its calibration: decoding both PNGs, the analysis of each view
@@ -13,15 +13,16 @@ pixel size taken from its calibration: decoding both PNGs, the analysis of each 
 `plan_grasp` end to end (``total``, a second run). Each stage's tracemalloc peak is measured on
 a further, untimed run (tracing slows Python code several-fold). Baselines measured in the same
 run: the literal iterative threshold beside the fast one (on the first ``--literal-bonds``
-bonds, both views, plus ``--drawn`` bonds of the test generator, which walk more levels), and
+bonds, all by default, both views, plus ``--drawn`` bonds of the test generator, which walk
+more levels than the synthetic renderer's), and
 the brute-force grasp search beside the pruned one at ``--brute-spacing-um`` on every
 reconstructed bond. Then, unless ``--no-cli``, ``python -m workbench detect --dataset D`` runs
 as a subprocess with an empty numba cache (cold), again with that cache filled (warm), beside
 a subprocess that only decodes the dataset's PNGs (the floor).
 
 The script exits 1 if the fast and literal thresholds, or the pruned and brute-force searches,
-disagree on any input. Without ``--dataset`` only the per-image stages run, on ``--drawn``
-bonds (6 by default). Where the truth is known (drawn strokes, or a dataset's ``truth.json``
+disagree on any input. Without ``--dataset`` only the per-image stages run, on the drawn
+bonds. Where the truth is known (drawn strokes, or a dataset's ``truth.json``
 projected through its calibration), `stage_accuracy` scores each view's analysis; ``--variants
 paper,ignore-small`` repeats the per-image stages per threshold variant.
 """
@@ -65,7 +66,7 @@ from recon.types import Fibers3D
 
 T = TypeVar("T")
 REPO = Path(__file__).resolve().parent.parent
-LEVEL_BINS = ((0, 9), (10, 49), (50, 255))  # levels walked by the literal loop, inclusive
+LEVEL_BINS = ((0, 9), (10, 24), (25, 49), (50, 255))  # levels walked by the literal loop, inclusive
 
 
 @dataclass
@@ -269,6 +270,17 @@ def dataset_frames(folder: Path, calib: Calibration) -> tuple[list[Frame], list[
     return frames, decode_s
 
 
+# Runs the command from a small interpreter: Linux carries a parent's peak RSS over fork and
+# exec into the child's, so a child of this large process would report at least its size.
+_CHILD_CODE = """
+import resource, subprocess, sys, time
+start = time.perf_counter()
+done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL)
+seconds = time.perf_counter() - start
+print(done.returncode, seconds, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+"""
+
+
 def bench_cli(dataset: Path) -> dict[str, Any]:
     """Wall seconds of ``detect --dataset`` in fresh interpreters (cold, then warm numba cache).
 
@@ -291,10 +303,18 @@ def bench_cli(dataset: Path) -> dict[str, Any]:
             "detect, warm cache": [*detect, f"{tmp}/warm"],
         }
         for name, cmd in runs.items():
-            seconds, done = _timed(subprocess.run, cmd, env=env, capture_output=True, text=True)
-            if done.returncode != 0:
-                print(f"{name}: exit {done.returncode}: {done.stderr.strip()[-500:]}")
-            out[name] = {"s": seconds, "s_per_bond": seconds / n_bonds, "rc": done.returncode}
+            done = subprocess.run(
+                [sys.executable, "-c", _CHILD_CODE, *cmd], env=env, capture_output=True, text=True
+            )
+            rc, seconds, rss_kb = done.stdout.split()[-3:]
+            if int(rc) != 0:
+                print(f"{name}: exit {rc}: {done.stderr.strip()[-500:]}")
+            out[name] = {
+                "s": float(seconds),
+                "s_per_bond": float(seconds) / n_bonds,
+                "rc": int(rc),
+                "max_rss_MB": int(rss_kb) / 1024,
+            }
     return out
 
 
@@ -315,10 +335,16 @@ def main() -> int:
     )
     parser.add_argument("--dataset", type=Path, default=None, help="dataset folder to read")
     parser.add_argument(
-        "--literal-bonds", type=int, default=10, help="dataset bonds timed with the literal loop"
+        "--literal-bonds",
+        type=int,
+        default=None,
+        help="dataset bonds timed with the literal loop (default: all)",
     )
     parser.add_argument(
-        "--drawn", type=int, default=None, help="drawn bonds (default: 6 alone, 0 with --dataset)"
+        "--drawn",
+        type=int,
+        default=10,
+        help="drawn bonds (per-image stages; they walk more levels than the synthetic dataset's)",
     )
     parser.add_argument("--seed", type=int, default=2024, help="seed of the drawn bonds")
     parser.add_argument("--scale", type=float, default=1.0, help="scale of the drawn bonds")
@@ -336,8 +362,7 @@ def main() -> int:
     print(f"load average at start (1, 5, 15 min): {_load(load_start)}; {os.cpu_count()} CPUs")
     calib = read_calib(read_dataset(args.dataset / "dataset.json").calib) if args.dataset else None
     frames, decode_s = dataset_frames(args.dataset, calib) if args.dataset and calib else ([], [])
-    n_drawn = args.drawn if args.drawn is not None else (0 if args.dataset else 6)
-    drawn = drawn_frames(n_drawn, args.seed, args.scale) if n_drawn else []
+    drawn = drawn_frames(args.drawn, args.seed, args.scale) if args.drawn > 0 else []
     everything = frames + drawn
     if not everything:
         print("nothing to benchmark: give --dataset or --drawn N > 0")
@@ -345,7 +370,11 @@ def main() -> int:
     # The first flood in a process loads numba's cache (or compiles): time it apart.
     first_s, _ = _timed(threshold_fast, everything[0].image)
     report: dict[str, Any] = {"first_flood_in_process_s": first_s, "load_start": load_start}
-    literal_names = {f.name for f in frames[: 2 * args.literal_bonds]} | {f.name for f in drawn}
+    n_literal = len(frames) // 2 if args.literal_bonds is None else args.literal_bonds
+    literal_names = {f.name for f in frames[: 2 * n_literal]} | {f.name for f in drawn}
+    size = "x".join(str(x) for x in everything[0].image.shape[::-1])
+    print(f"{len(frames) // 2} dataset bonds, {len(drawn)} drawn bonds, {size} px; literal loop "
+          f"on {n_literal} dataset bonds (both views) and every drawn bond")  # fmt: skip
     config, params = DetectConfig(), GraspParams()
     failed = False
     for name in args.variants.split(","):
@@ -381,7 +410,7 @@ def main() -> int:
             summary.update(_stage_table(pairs, [f.row for f in frames]))
             summary.update(_grasp_table(pairs, args.brute_spacing_um))
             failed |= not summary["grasp_all_agree"]
-        summary.update(_accuracy([f.row for f in everything]))
+        summary.update(_accuracy([f.row for f in (frames or drawn)]))
         print(json.dumps(summary))
         report[name] = {"summary": summary, "images": [f.row for f in everything], "pairs": pairs}
     if args.dataset and not args.no_cli:
@@ -521,11 +550,12 @@ def _accuracy(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _print_cli(cli: dict[str, Any]) -> None:
     n = cli["bonds"]
-    print(f"\n| fresh interpreter, {n} bonds | wall s | s per bond | exit |")
-    print("| --- | --- | --- | --- |")
+    print(f"\n| fresh interpreter, {n} bonds | wall s | s per bond | max RSS MB | exit |")
+    print("| --- | --- | --- | --- | --- |")
     for name in ("decode floor", "detect, cold cache", "detect, warm cache"):
         run = cli[name]
-        print(f"| {name} | {run['s']:.1f} | {run['s_per_bond']:.3f} | {run['rc']} |")
+        print(f"| {name} | {run['s']:.1f} | {run['s_per_bond']:.3f} | {run['max_rss_MB']:.0f} "
+              f"| {run['rc']} |")  # fmt: skip
     for name in ("detect, cold cache", "detect, warm cache"):
         verdict = "met" if cli[name]["s_per_bond"] < 1.0 else "MISSED"
         print(f"target under 1 s per bond with start-up ({name}): {verdict}")
