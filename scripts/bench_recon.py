@@ -466,19 +466,21 @@ def _threshold_table(rows: list[dict[str, Any]]) -> dict[str, Any]:
     timed = [r for r in rows if "speedup" in r]
     if not timed:
         return {}
-    print("\n| levels walked | views | median literal ms | median fast ms | median speed-up "
-          "| min speed-up |")  # fmt: skip
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("\n| levels walked | views | median literal ms | literal ms per level | median fast ms "
+          "| median speed-up | min speed-up |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     out: dict[str, Any] = {}
     for low, high in LEVEL_BINS:
         group = [r for r in timed if low <= r["levels"] <= high]
         if not group:
-            print(f"| {low}-{high} | 0 | | | | |")
+            print(f"| {low}-{high} | 0 | | | | | |")
             continue
         lit = 1e3 * statistics.median(r["literal_s"] for r in group)
         fast = 1e3 * statistics.median(r["fast_s"] for r in group)
         speed = [r["speedup"] for r in group]
-        print(f"| {low}-{high} | {len(group)} | {lit:.1f} | {fast:.1f} | "
+        # The loop labels once per level: its cost per level is the slope the speed-up rides.
+        per = 1e3 * statistics.median(r["literal_s"] / (r["levels"] + 1) for r in group)
+        print(f"| {low}-{high} | {len(group)} | {lit:.1f} | {per:.1f} | {fast:.1f} | "
               f"{statistics.median(speed):.1f}x | {min(speed):.1f}x |")  # fmt: skip
         out[f"min_speedup_levels_{low}_{high}"] = round(min(speed), 2)
     out["min_speedup"] = round(min(r["speedup"] for r in timed), 2)
