@@ -450,6 +450,9 @@ def _stage_table(pairs: list[dict[str, Any]], views: list[dict[str, Any]]) -> di
     out: dict[str, Any] = {}
     for label, (key, mem, rows) in stages.items():
         values = [r[key] for r in rows if key in r]
+        if not values:
+            print(f"| {label} | 0 | | | | | |")
+            continue
         peaks = [r[mem] for r in rows if mem in r] if mem else []
         memory = f" {np.median(peaks):.1f} | {max(peaks):.1f} |" if peaks else " | |"
         print(f"| {label} {_stats_ms(values)}{memory}")
