@@ -1,34 +1,11 @@
-"""Polyline geometry for the grasp search: resampling, arc length, chords, distances."""
+"""Polyline geometry for the grasp search: points at arc lengths, chords, distances."""
 
 from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
 
-
-def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
-    """Return the cumulative arc length at each vertex of an (N, 3) polyline, (N,) µm."""
-    steps = np.linalg.norm(np.diff(polyline_um, axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(steps)])
-
-
-def resample(polyline_um: np.ndarray, spacing_um: float) -> np.ndarray:
-    """Resample a polyline at equal arc-length steps of at most ``spacing_um``, ends kept.
-
-    Parameters
-    ----------
-    polyline_um : (N, 3) vertices, N >= 2.
-    spacing_um : largest distance along the polyline between consecutive output vertices.
-
-    Returns
-    -------
-    (K, 3) vertices on the input polyline, the first and last equal to the input's.
-    """
-    points = np.asarray(polyline_um, dtype=np.float64)
-    s = arc_length_um(points)
-    count = max(int(np.ceil(s[-1] / spacing_um)), 1) + 1
-    targets = np.linspace(0.0, s[-1], count)
-    return np.stack([np.interp(targets, s, points[:, c]) for c in range(3)], axis=1)
+from recon.polyline import arc_length_um
 
 
 def point_at(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from scipy.signal import correlate
 from scipy.spatial import KDTree
 
 from recon.camera import project, triangulate
+from recon.polyline import arc_length_um
 
 logger = logging.getLogger("fiberbond.correspond")
 
@@ -84,17 +85,12 @@ def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0
     -------
     (K, D) points, the first and last at the polyline's ends.
     """
-    s = arc_length(points_px)
+    s = arc_length_um(points_px)
     n = max(int(np.ceil(s[-1] / step_px)), 1) + 1
     s_out = np.linspace(0.0, s[-1], n)
     if sigma_px <= 0:
         return np.stack([np.interp(s_out, s, c) for c in points_px.T], axis=1)
     return local_linear(s, points_px, s_out, sigma_px)
-
-
-def arc_length(points: np.ndarray) -> np.ndarray:
-    """Cumulative arc length of an ordered polyline, (N,), starting at 0."""
-    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
 
 
 def local_linear(
@@ -431,7 +427,7 @@ def _pairs(
     *,
     pixel_size_um: float,
 ) -> FiberCorrespondence | None:
-    s1 = arc_length(p.c1)
+    s1 = arc_length_um(p.c1)
     if config.matcher == "epipolar" and config.fallback == "depth" and plane is not None:
         if len(p.c1) < config.min_pairs:
             return None

@@ -18,8 +18,9 @@ import numpy as np
 from scipy.spatial import KDTree
 
 from recon.camera import triangulate
-from recon.correspond import FiberCorrespondence, arc_length, local_linear
+from recon.correspond import FiberCorrespondence, local_linear
 from recon.fileio import replace_atomically
+from recon.polyline import resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
@@ -65,14 +66,6 @@ def smooth_fiber(
     else:
         out[:, 2:] = points_um[:, 2:]
     return out
-
-
-def resample(points_um: np.ndarray, spacing_um: float) -> np.ndarray:
-    """Resample an ordered polyline evenly, end to end, at most ``spacing_um`` apart."""
-    s = arc_length(points_um)
-    n = max(int(np.ceil(s[-1] / spacing_um)), 1) + 1
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, c) for c in points_um.T], axis=1)
 
 
 def closest_approach(a_um: np.ndarray, b_um: np.ndarray) -> tuple[np.ndarray, float]:

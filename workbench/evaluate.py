@@ -23,7 +23,7 @@ from grasp.params import GraspParams
 from grasp.validate import check_on_truth, match_fibers
 from recon.dataset import read_dataset
 from recon.errors import InputError
-from recon.reconstruct import resample
+from recon.polyline import resample
 from recon.truth import Truth, read_truth
 from workbench.result import DetectResult, read_result
 

@@ -4,14 +4,13 @@ import numpy as np
 import pytest
 
 from grasp.geometry import (
-    arc_length_um,
     chord_angle_rad,
     line_angle_between_rad,
     nearest_distance_um,
     polyline_distance_um,
     project_arc_length_um,
-    resample,
 )
+from recon.polyline import arc_length_um, resample
 
 
 def _arc(radius_um: float, count: int) -> np.ndarray:

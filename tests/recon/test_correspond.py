@@ -16,7 +16,7 @@ from recon.correspond import (
     pairs_from_anchors,
     smooth_resample,
 )
-from recon.reconstruct import resample
+from recon.polyline import resample
 from tests.recon._scenes import make_scene
 
 
