@@ -61,18 +61,16 @@ class Calibration:
         """Vector from the dot-grid origin to the closed-jaw centre in ``frame`` (zero if unset)."""
         return self.tool_offsets_um.get(frame, np.zeros(3))
 
-    def pixel_size_um(self, frame: str = "N", camera: str = "C1") -> float:
-        """µm per pixel on the sample plane (through the stage axis point, else near the origin)."""
-        P = (
-            self.P[camera][frame]
-            if frame in self.P[camera]
-            else next(iter(self.P[camera].values()))
-        )
-        point = np.zeros(3)
+    def pixel_size_um(self, camera: str = "C1") -> float:
+        """µm per pixel of ``camera`` on the sample plane, where the stage axis meets it.
+
+        The size is the same in every frame (they differ by rigid motions). Without a stage
+        axis it is taken at the origin of the first frame, which may lie mm from the field: at
+        a working distance of about 100 mm that can be off by a few per cent.
+        """
         if self.stage is not None and self.stage.frame in self.P[camera]:
-            P = self.P[camera][self.stage.frame]
-            point = self.stage.point_um
-        return pixel_size_um(P, point)
+            return pixel_size_um(self.P[camera][self.stage.frame], self.stage.point_um)
+        return pixel_size_um(next(iter(self.P[camera].values())), np.zeros(3))
 
 
 def read_calib(path: str | Path) -> Calibration:

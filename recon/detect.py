@@ -147,7 +147,7 @@ def detect_bond(
                 f"image_size is {width}x{height}",
             )
     P1, P2 = calib.camera_pair(config.frame)
-    pixel_um = calib.pixel_size_um(config.frame)
+    pixel_um = calib.pixel_size_um()
     timing = {"preprocess": 0.0, "pair": 0.0, "reconstruct": 0.0}
     views: list[ImageAnalysis] = []
 

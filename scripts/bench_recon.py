@@ -168,7 +168,7 @@ def stage_stereo(
         return {"stereo": "illegal view"}, None
     b1, b2 = c1.bond, c2.bond
     P1, P2 = calib.camera_pair(config.frame)
-    pixel_um = calib.pixel_size_um(config.frame)
+    pixel_um = calib.pixel_size_um()
     pair_args = (b1, b2, calib.t_c_px, config.pairing)
     row: dict[str, Any] = {}
     row["pair_s"], pairing = _timed(pair_fibers, *pair_args, pixel_size_um=pixel_um)

@@ -139,7 +139,7 @@ def plan_calibration(
     a, d = stage.point_um, stage.direction
     e1 = _unit(np.array([1.0, 0.0, 0.0]) - d[0] * d)
     e2 = np.cross(d, e1)
-    pix_um = calibration.pixel_size_um(stage.frame, "C1")
+    pix_um = calibration.pixel_size_um("C1")
     width, height = calibration.image_size
     half = 0.3 * np.array([width, height]) * pix_um
     grids, readings = {}, {}
@@ -309,7 +309,7 @@ def _in_view(calib: Calibration, frame: str, pattern: DotPattern, style: ImageSt
     width, height = calib.image_size
     for cam in CAMERAS:
         m = project(calib.P[cam][frame], pattern.dots_um)
-        pix_um = calib.pixel_size_um(frame, cam)
+        pix_um = calib.pixel_size_um(cam)
         margin = pattern.layout.origin_diameter_um / 2 / pix_um + 4 * style.blur_px + 3
         if np.any(m < margin) or np.any(m > np.array([width, height]) - 1 - margin):
             return False
