@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import KDTree
 
 
 def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
@@ -28,3 +29,39 @@ def resample(polyline_um: np.ndarray, spacing_um: float) -> np.ndarray:
     count = max(int(np.ceil(s[-1] / spacing_um)), 1) + 1
     targets = np.linspace(0.0, s[-1], count)
     return np.stack([np.interp(targets, s, column) for column in points.T], axis=1)
+
+
+def closest_approach(a_um: np.ndarray, b_um: np.ndarray) -> tuple[np.ndarray, float]:
+    """Midpoint and distance of the closest approach of polylines ``a`` (N, 3) and ``b`` (M, 3).
+
+    The nearest pair of vertices is refined on the segments around it (exact for polylines
+    whose vertices are closer together than their distance of approach varies). This is the
+    bond point: where two fibres touch, the contact lies midway between their centrelines.
+    """
+    a = np.asarray(a_um, dtype=np.float64)
+    b = np.asarray(b_um, dtype=np.float64)
+    d, nearest = KDTree(b).query(a)
+    i = int(np.argmin(d))
+    j = int(np.asarray(nearest)[i])
+    best = (float(np.min(d)), a[i], b[j])
+    for ia in (i - 1, i):
+        for jb in (j - 1, j):
+            if 0 <= ia < len(a) - 1 and 0 <= jb < len(b) - 1:
+                p, q = _segment_closest(a[ia], a[ia + 1], b[jb], b[jb + 1])
+                dist = float(np.linalg.norm(p - q))
+                if dist < best[0]:
+                    best = (dist, p, q)
+    return (best[1] + best[2]) / 2, best[0]
+
+
+def _segment_closest(
+    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments p0-p1 and q0-q1 (clamped least squares)."""
+    u, v, w = p1 - p0, q1 - q0, p0 - q0
+    a, b, c, d, e = u @ u, u @ v, v @ v, u @ w, v @ w
+    den = a * c - b * b
+    s = np.clip((b * e - c * d) / den, 0.0, 1.0) if den > 1e-12 else 0.0
+    t = np.clip((b * s + e) / c, 0.0, 1.0) if c > 1e-12 else 0.0
+    s = np.clip((b * t - d) / a, 0.0, 1.0) if a > 1e-12 else 0.0
+    return p0 + s * u, q0 + t * v

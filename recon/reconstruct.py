@@ -15,12 +15,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import KDTree
 
 from recon.camera import triangulate
 from recon.correspond import FiberCorrespondence, local_linear
 from recon.fileio import replace_atomically
-from recon.polyline import resample
+from recon.polyline import closest_approach, resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
@@ -66,20 +65,6 @@ def smooth_fiber(
     else:
         out[:, 2:] = points_um[:, 2:]
     return out
-
-
-def closest_approach(a_um: np.ndarray, b_um: np.ndarray) -> tuple[np.ndarray, float]:
-    """Midpoint and distance of the closest approach of two polylines (sampled at 0.5 µm).
-
-    This is the bond point: where the fibres touch, the contact lies midway between the
-    centrelines, which is how the ground truth defines it.
-    """
-    a = resample(a_um, 0.5)
-    b = resample(b_um, 0.5)
-    dist, nearest = KDTree(b).query(a)
-    dist = np.asarray(dist)
-    i = int(np.argmin(dist))
-    return (a[i] + b[int(np.asarray(nearest)[i])]) / 2, float(dist[i])
 
 
 def build_fiber(

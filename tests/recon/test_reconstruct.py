@@ -5,12 +5,11 @@ import open3d as o3d
 import pytest
 
 from recon.correspond import CorrespondConfig, match_fibers
+from recon.polyline import closest_approach, resample
 from recon.reconstruct import (
     ReconstructConfig,
-    closest_approach,
     end_points,
     reconstruct_fibers,
-    resample,
     smooth_fiber,
     to_lineset,
     write_lineset_ply,

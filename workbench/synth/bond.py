@@ -21,6 +21,7 @@ from scipy.spatial import KDTree
 
 from grasp.plan import reference_graspable
 from recon.camera import pixel_size_um, project
+from recon.polyline import closest_approach
 from recon.truth import FiberTruth, Truth
 from workbench.synth.rig import SyntheticRig
 
@@ -212,7 +213,7 @@ def bond_truth(bond: SyntheticBond, rig: SyntheticRig, *, frame: str = "N") -> T
     """
     a = bond.fiber("A").centerline_um
     b = bond.fiber("B").centerline_um
-    bond_point = rig.to_frame(frame, _closest_midpoint(a, b)[None])[0]
+    bond_point = rig.to_frame(frame, closest_approach(a, b)[0][None])[0]
     in_view = all(outside_px(rig, _outline(f)) < 0 for f in bond.fibers)
     fibers = {
         f.name: FiberTruth(rig.to_frame(frame, f.centerline_um), float(f.width_um))
@@ -594,32 +595,3 @@ def _look(rng: np.random.Generator) -> Look:
         transmission=0.3,
         polarizer_rad=0.0,
     )
-
-
-def _closest_midpoint(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Midpoint of the closest pair of points of polylines ``a`` (N, 3) and ``b`` (M, 3)."""
-    d, nearest = KDTree(b).query(a)
-    i = int(np.argmin(d))
-    j = int(np.asarray(nearest)[i])
-    best = (np.inf, a[i], b[j])
-    for ia in (i - 1, i):
-        for jb in (j - 1, j):
-            if 0 <= ia < len(a) - 1 and 0 <= jb < len(b) - 1:
-                p, q = _segment_closest(a[ia], a[ia + 1], b[jb], b[jb + 1])
-                dist = float(np.linalg.norm(p - q))
-                if dist < best[0]:
-                    best = (dist, p, q)
-    return (best[1] + best[2]) / 2
-
-
-def _segment_closest(
-    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Closest points of segments p0-p1 and q0-q1 (clamped least squares)."""
-    u, v, w = p1 - p0, q1 - q0, p0 - q0
-    a, b, c, d, e = u @ u, u @ v, v @ v, u @ w, v @ w
-    den = a * c - b * b
-    s = np.clip((b * e - c * d) / den, 0.0, 1.0) if den > 1e-12 else 0.0
-    t = np.clip((b * s + e) / c, 0.0, 1.0) if c > 1e-12 else 0.0
-    s = np.clip((b * t - d) / a, 0.0, 1.0) if a > 1e-12 else 0.0
-    return p0 + s * u, q0 + t * v
