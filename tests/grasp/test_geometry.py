@@ -10,23 +10,12 @@ from grasp.geometry import (
     polyline_distance_um,
     project_arc_length_um,
 )
-from recon.polyline import arc_length_um, resample
+from recon.polyline import arc_length_um
 
 
 def _arc(radius_um: float, count: int) -> np.ndarray:
     t = np.linspace(0, np.pi / 2, count)
     return np.c_[radius_um * np.cos(t), radius_um * np.sin(t), np.zeros(count)]
-
-
-def test_resample_keeps_ends_and_spacing_and_stays_on_the_polyline():
-    arc = _arc(1000.0, 40)
-    out = resample(arc, 2.0)
-    np.testing.assert_allclose(out[[0, -1]], arc[[0, -1]])
-    steps = np.linalg.norm(np.diff(out, axis=0), axis=1)
-    assert steps.max() <= 2.0 + 1e-9
-    assert polyline_distance_um(out[::50], arc).max() < 1e-9
-    # Same length as the input polyline (resampled vertices lie on it, in order).
-    assert arc_length_um(out)[-1] == pytest.approx(arc_length_um(arc)[-1], rel=1e-4)
 
 
 def test_chord_of_a_straight_fibre_is_its_direction_and_is_cut_short_at_the_ends():

@@ -5,7 +5,7 @@ import open3d as o3d
 import pytest
 
 from recon.correspond import CorrespondConfig, match_fibers
-from recon.polyline import closest_approach, resample
+from recon.polyline import resample
 from recon.reconstruct import (
     ReconstructConfig,
     end_points,
@@ -44,15 +44,6 @@ def test_smoothing_keeps_a_sloped_line_and_shrinks_z_noise():
     smoothed = smooth_fiber(noisy, s, config, um_per_s=2.0)
     # sigma 20 µm = 10 samples: the noise std drops by about sqrt(2 sqrt(pi) 10) ~ 6.
     assert np.std(smoothed[:, 2] - line[:, 2]) < 5.0 / 3
-
-
-def test_closest_approach_of_two_skew_lines():
-    t = np.linspace(-100, 100, 41)
-    a = np.c_[t, np.zeros_like(t), np.zeros_like(t)]
-    b = np.c_[np.full_like(t, 30.0), t, np.full_like(t, 12.0)]
-    point, dist = closest_approach(a, b)
-    np.testing.assert_allclose(point, [30, 0, 6], atol=0.3)
-    assert dist == pytest.approx(12.0, abs=0.01)
 
 
 @pytest.mark.parametrize("seed", [0, 4])

@@ -1,0 +1,40 @@
+"""Polylines: arc length, resampling and closest approach, on hand-checkable shapes."""
+
+import numpy as np
+import pytest
+
+from recon.polyline import arc_length_um, closest_approach, resample
+
+
+def _arc(radius_um: float, count: int) -> np.ndarray:
+    t = np.linspace(0, np.pi / 2, count)
+    return np.c_[radius_um * np.cos(t), radius_um * np.sin(t), np.zeros(count)]
+
+
+def test_arc_length_of_a_right_angle():
+    corner = np.array([[0.0, 0, 0], [3, 0, 0], [3, 4, 0]])
+    np.testing.assert_allclose(arc_length_um(corner), [0, 3, 7])
+
+
+def test_resample_keeps_ends_and_spacing_and_stays_on_the_polyline():
+    arc = _arc(1000.0, 40)
+    out = resample(arc, 2.0)
+    np.testing.assert_allclose(out[[0, -1]], arc[[0, -1]])
+    steps = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    assert steps.max() <= 2.0 + 1e-9
+    # Resampled vertices lie on the input polyline, in order: about its length (corners at input
+    # vertices are cut), and within the chord sag of the true circle.
+    assert arc_length_um(out)[-1] == pytest.approx(arc_length_um(arc)[-1], rel=1e-4)
+    radius = np.linalg.norm(out[:, :2], axis=1)
+    chord_sag = 1000.0 * (1 - np.cos(np.pi / 2 / 39 / 2))
+    assert radius.max() <= 1000.0 + 1e-9 and radius.min() >= 1000.0 - chord_sag - 1e-9
+
+
+def test_closest_approach_of_two_skew_lines_is_exact_between_vertices():
+    # Vertices 5 µm apart, the true closest points (30, 0, 0) and (30, 0, 12) lie between them.
+    t = np.linspace(-102.5, 97.5, 41)
+    a = np.c_[t, np.zeros_like(t), np.zeros_like(t)]
+    b = np.c_[np.full_like(t, 30.0), t, np.full_like(t, 12.0)]
+    point, dist = closest_approach(a, b)
+    np.testing.assert_allclose(point, [30, 0, 6], atol=1e-9)
+    assert dist == pytest.approx(12.0, abs=1e-9)
