@@ -15,7 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.config import MANIPULATORS, LinearAxisConfig, ManipulatorConfig, RigConfig
+from rig.config import (
+    MANIPULATORS,
+    LinearAxisConfig,
+    LinkConfig,
+    ManipulatorConfig,
+    RigConfig,
+)
 from rig.errors import RigConfigError, RigError, ZoomMismatchError
 from rig.mcs import Gripper, LinearAxis, McsController, RotaryAxis
 from rig.navitar import NavitarController, NavitarZoom, ZoomTable, check_calibration_zoom
@@ -123,27 +129,11 @@ class Rig:
     ) -> Rig:
         """Open the links of ``config`` (ports may be overridden) and build the rig."""
         traffic = TrafficLog() if traffic is None else traffic
-        link = config.mcs
-        mcs_t = Transport(
-            mcs_port or link.port,
-            name="mcs",
-            baudrate=link.baudrate,
-            read_timeout_s=link.read_timeout_s,
-            deadline_s=link.deadline_s,
-            traffic=traffic,
-        )
+        mcs_t = _transport(config.mcs, "mcs", mcs_port, traffic)
         transports = [mcs_t]
         zoom = None
         if config.navitar is not None:
-            nav = config.navitar
-            nav_t = Transport(
-                navitar_port or nav.port,
-                name="navitar",
-                baudrate=nav.baudrate,
-                read_timeout_s=nav.read_timeout_s,
-                deadline_s=nav.deadline_s,
-                traffic=traffic,
-            )
+            nav_t = _transport(config.navitar, "navitar", navitar_port, traffic)
             transports.append(nav_t)
             table = ZoomTable(config.zoom.counts, config.zoom.magnification)
             controller = NavitarController(
@@ -293,6 +283,18 @@ class Rig:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _transport(link: LinkConfig, name: str, port: str | None, traffic: TrafficLog) -> Transport:
+    """Open the transport of one controller link, at ``port`` if given instead of its own."""
+    return Transport(
+        port or link.port,
+        name=name,
+        baudrate=link.baudrate,
+        read_timeout_s=link.read_timeout_s,
+        deadline_s=link.deadline_s,
+        traffic=traffic,
+    )
 
 
 def _linear(
