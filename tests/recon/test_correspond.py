@@ -5,18 +5,15 @@ import pytest
 from scipy.spatial import KDTree
 
 from recon.camera import project, triangulate
-from recon.correspond import (
-    CorrespondConfig,
-    extrema,
+from recon.correspond import CorrespondConfig, match_fiber
+from recon.correspond.chain import monotone
+from recon.correspond.curvature import extrema, k_curvature, pairs_from_anchors
+from recon.correspond.epipolar import (
+    epipolar_crossings,
+    epipolar_crossings_dense,
     fundamental_matrix,
-    k_curvature,
-    local_linear,
-    match_fiber,
-    monotone,
-    pairs_from_anchors,
-    smooth_resample,
 )
-from recon.polyline import resample
+from recon.polyline import local_linear, point_at, resample, smooth_resample
 from tests.recon._scenes import make_scene
 
 
@@ -144,3 +141,50 @@ def test_too_short_a_fibre_has_no_correspondence():
         t_c_px=scene.calib.t_c_px,
     )
     assert got is None
+
+
+# Lines x = u in C2 for a C1 point (u, v): F @ [u, v, 1] = (1, 0, -u).
+_VERTICAL_LINES = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("crossings", [epipolar_crossings, epipolar_crossings_dense])
+def test_crossing_nearest_the_guess_wins_and_ties_go_to_the_lower_index(crossings):
+    # A zigzag between x = 0 and x = 10: the line x = 5 crosses segment k at index k + 0.5.
+    zigzag = np.c_[np.tile([0.0, 10.0], 4), np.arange(8.0)]
+    c1 = np.array([[5.0, 0.0], [5.0, 1.0], [5.0, 2.0], [2.5, 3.0]])
+    guess = np.array([2.0, 2.0, 6.9, 0.0])
+    j, sin_angle = crossings(c1, zigzag, _VERTICAL_LINES, guess, max_jump=0.5)
+    # 1.5 and 2.5 are both 0.5 from 2.0 (the lower wins); 6.5 is 0.4 from 6.9; x = 2.5 crosses
+    # at k + 0.25 (even k) or k + 0.75 (odd k): 0.25 is 0.25 from 0.
+    np.testing.assert_allclose(j, [1.5, 1.5, 6.5, 0.25], atol=1e-12)
+    # Segments run at 1 px up per 10 px across: the vertical line meets them at sin = 10/sqrt(101).
+    np.testing.assert_allclose(sin_angle, 10 / np.sqrt(101), atol=1e-12)
+    j, sin_angle = crossings(c1, zigzag, _VERTICAL_LINES, guess, max_jump=0.45)
+    np.testing.assert_allclose(j, [np.nan, np.nan, 6.5, 0.25], atol=1e-12)
+    assert sin_angle[0] == sin_angle[1] == 0.0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_band_crossings_equal_the_dense_reference_on_wiggly_fibres(seed):
+    rng = np.random.default_rng(seed)
+    scene = make_scene(seed, scale=0.5, noise_px=0.3)
+    P1, P2 = scene.calib.camera_pair("N")
+    F = fundamental_matrix(P1, P2)
+    for k in range(2):
+        c1 = smooth_resample(np.asarray(scene.bond1.fibers_px[k], float), 1.5)
+        c2 = smooth_resample(np.asarray(scene.bond2.fibers_px[k], float), 1.5)
+        # A C2 fibre wiggling across the lines gives many crossings per line; guesses scattered
+        # beyond both ends test the band's clipping.
+        c2 = c2 + rng.normal(0, 3.0, c2.shape)
+        guess = rng.uniform(-30, len(c2) + 30, len(c1))
+        for max_jump in (0.5, 7.0, 40.0, 1e4):
+            j_band, sin_band = epipolar_crossings(c1, c2, F, guess, max_jump=max_jump)
+            j_dense, sin_dense = epipolar_crossings_dense(c1, c2, F, guess, max_jump=max_jump)
+            np.testing.assert_array_equal(np.isnan(j_band), np.isnan(j_dense))
+            assert np.count_nonzero(~np.isnan(j_band)) > 0
+            np.testing.assert_allclose(j_band, j_dense, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(sin_band, sin_dense, rtol=0, atol=1e-9)
+            has = ~np.isnan(j_band)
+            X_band = triangulate(P1, P2, c1[has], point_at(c2, j_band[has]))
+            X_dense = triangulate(P1, P2, c1[has], point_at(c2, j_dense[has]))
+            np.testing.assert_allclose(X_band, X_dense, rtol=0, atol=1e-9)

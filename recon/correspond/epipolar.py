@@ -1,0 +1,325 @@
+"""The epipolar matcher (default): each C1 point where its epipolar line crosses the C2 fibre.
+
+Both fibres are smoothed and resampled at one pixel of arc length. Where the fibre runs along
+the epipolar lines the crossings are unreliable, and the matcher falls back (``fallback``) to
+the curvature pairing, or (default, more accurate) to a height profile fitted to the crossings
+it has. With the curvature pairing alone the equal sections between extremes err by pixels
+along the fibre: where that is along the epipolar lines, every pixel is about 10-14 µm of
+height, which is why this matcher is the default.
+
+Only crossings within ``max_jump`` samples of the first guess can win, so they are looked for
+in that band of the C2 fibre (`epipolar_crossings`), not among all n1 x n2 line-segment pairs
+(`epipolar_crossings_dense`, the reference it is tested against).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import KDTree
+
+from recon.camera import project, triangulate
+from recon.correspond.chain import monotone_index
+from recon.correspond.config import CorrespondConfig, FiberCorrespondence
+from recon.correspond.curvature import curvature_anchors, from_anchors
+from recon.polyline import arc_length_um, local_linear_support, point_at, smooth_resample
+
+
+def fundamental_matrix(P1: np.ndarray, P2: np.ndarray) -> np.ndarray:
+    """Fundamental matrix F with m2^T F m1 = 0, from two camera matrices (F = [e2]x P2 P1^+)."""
+    _, _, vt = np.linalg.svd(P1)
+    centre1 = vt[-1]
+    e2 = P2 @ centre1
+    ex = np.array([[0, -e2[2], e2[1]], [e2[2], 0, -e2[0]], [-e2[1], e2[0], 0]])
+    F = ex @ P2 @ np.linalg.pinv(P1)
+    return F / np.linalg.norm(F)
+
+
+def epipolar_crossings(
+    c1: np.ndarray,
+    c2: np.ndarray,
+    F: np.ndarray,
+    guess_j: np.ndarray,
+    *,
+    max_jump: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each C1 sample, where its epipolar line crosses the C2 polyline (sub-pixel).
+
+    Of several crossings the one nearest ``guess_j`` (a fractional C2 index) wins, if within
+    ``max_jump`` samples (ties: the lower index). A crossing at ``j + t`` (0 <= t <= 1) on
+    segment j is within reach only if ``guess - max_jump - 1 <= j <= guess + max_jump``, so
+    only that band of segments is looked at: O(n1 max_jump) instead of O(n1 n2).
+
+    Returns
+    -------
+    j : (n1,) fractional C2 sample index, NaN where no crossing.
+    sin_angle : (n1,) sine of the angle between fibre and line there (0 where no crossing).
+    """
+    lines = _epipolar_lines(c1, F)
+    n1, n2 = len(c1), len(c2)
+    # One more segment on each side than needed, so rounding cannot lose a candidate.
+    lo = np.clip(np.floor(guess_j - max_jump).astype(np.int64) - 2, 0, n2 - 2)
+    hi = np.clip(np.ceil(guess_j + max_jump).astype(np.int64) + 1, 0, n2 - 2)
+    width = int(np.max(hi - lo)) + 1 if n1 else 1
+    seg = lo[:, None] + np.arange(width)[None, :]  # (n1, width) segment indices
+    inside = seg <= hi[:, None]
+    vert = np.minimum(np.c_[seg, seg[:, -1:] + 1], n2 - 1)  # (n1, width + 1) vertices
+    d = lines[:, :1] * c2[vert, 0] + lines[:, 1:2] * c2[vert, 1] + lines[:, 2:3]
+    d0, d1 = d[:, :-1], d[:, 1:]
+    cross = inside & (d0 * d1 <= 0) & (d0 != d1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        jf = seg + d0 / (d0 - d1)
+    gap = np.where(cross, np.abs(jf - guess_j[:, None]), np.inf)
+    best = np.argmin(gap, axis=1)  # the first (lowest index) of equal gaps, as the reference
+    rows = np.arange(n1)
+    ok = gap[rows, best] <= max_jump
+    j = np.where(ok, jf[rows, best], np.nan)
+    return j, _sin_angle(j, c2, lines)
+
+
+def epipolar_crossings_dense(
+    c1: np.ndarray,
+    c2: np.ndarray,
+    F: np.ndarray,
+    guess_j: np.ndarray,
+    *,
+    max_jump: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reference for `epipolar_crossings`: every line against every segment, (n1, n2) at once."""
+    lines = _epipolar_lines(c1, F)
+    d = lines[:, :2] @ c2.T + lines[:, 2:3]  # (n1, n2) signed distances, px
+    cross = (d[:, :-1] * d[:, 1:] <= 0) & (d[:, :-1] != d[:, 1:])
+    rows, cols = np.nonzero(cross)
+    t = d[rows, cols] / (d[rows, cols] - d[rows, cols + 1])
+    jf = cols + t
+    gap = np.abs(jf - guess_j[rows])
+    j = np.full(len(c1), np.nan)
+    if rows.size:
+        order = np.lexsort((gap, rows))
+        first = np.r_[True, rows[order][1:] != rows[order][:-1]]
+        pick = order[first]
+        ok = gap[pick] <= max_jump
+        j[rows[pick][ok]] = jf[pick][ok]
+    return j, _sin_angle(j, c2, lines)
+
+
+def _epipolar_lines(c1: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(n1, 3) epipolar lines a u + b v + c = 0 in C2 of the C1 points, with a^2 + b^2 = 1."""
+    lines = np.c_[c1, np.ones(len(c1))] @ F.T
+    return lines / np.hypot(lines[:, 0], lines[:, 1])[:, None]
+
+
+def _sin_angle(j: np.ndarray, c2: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """(n1,) sine of the angle between the C2 fibre at ``j`` and the line (0 where j is NaN)."""
+    sin_angle = np.zeros(len(j))
+    has = ~np.isnan(j)
+    seg = np.minimum(np.floor(j[has]).astype(np.int64), len(c2) - 2)
+    tangent = c2[seg + 1] - c2[seg]
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    sin_angle[has] = np.abs(np.einsum("ij,ij->i", tangent, lines[has, :2]))
+    return sin_angle
+
+
+@dataclass(frozen=True)
+class _Crossings:
+    """One fibre's resampled skeletons and its reliable epipolar crossings."""
+
+    c1: np.ndarray  # (n1, 2) smoothed C1 fibre, 1 px apart
+    c2: np.ndarray  # (n2, 2) smoothed C2 fibre
+    epi: np.ndarray  # (E, 2) monotone reliable crossings (C1 index, fractional C2 index)
+    sin_angle: np.ndarray  # (E,) sine of the crossing angle of each
+    points_um: np.ndarray  # (E, 3) the crossings triangulated
+
+
+def match_fibers(
+    fibers1_px: tuple[np.ndarray, ...],
+    fibers2_px: tuple[np.ndarray, ...],
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    *,
+    pixel_size_um: float,
+    t_c_px: np.ndarray,
+) -> tuple[FiberCorrespondence | None, ...]:
+    """Pair the points of each fibre by epipolar crossings; see `recon.correspond.match_fibers`.
+
+    The fibres of one bond share the sample plane, so the "depth" fallback fits that plane
+    to the reliable crossings of all of them: a fibre running along the epipolar lines then
+    still gets the plane's tilt.
+    """
+    F = fundamental_matrix(P1, P2)
+    prepared = [
+        _prepare(
+            np.asarray(f1, float),
+            np.asarray(f2, float),
+            P1,
+            P2,
+            F,
+            config,
+            pixel_size_um=pixel_size_um,
+            t_c_px=t_c_px,
+        )
+        for f1, f2 in zip(fibers1_px, fibers2_px, strict=True)
+    ]
+    plane = None
+    if config.fallback == "depth":
+        usable = [p for p in prepared if p is not None and len(p.epi)]
+        if usable:
+            plane = _fit_plane(
+                np.concatenate([p.points_um for p in usable]),
+                np.concatenate([p.sin_angle**2 for p in usable]),
+                config.depth_max_dev_um,
+            )
+    return tuple(
+        None if p is None else _pairs(p, P1, P2, config, plane, pixel_size_um=pixel_size_um)
+        for p in prepared
+    )
+
+
+def _prepare(
+    fiber1_px: np.ndarray,
+    fiber2_px: np.ndarray,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    F: np.ndarray,
+    config: CorrespondConfig,
+    *,
+    pixel_size_um: float,
+    t_c_px: np.ndarray,
+) -> _Crossings | None:
+    c1 = smooth_resample(fiber1_px, config.smooth_2d_px)
+    c2 = smooth_resample(fiber2_px, config.smooth_2d_px)
+    if min(len(c1), len(c2)) < 3:
+        return None
+    _, guess = KDTree(c2).query(c1 - np.asarray(t_c_px, float).reshape(2))
+    window = max(round(config.window_um / pixel_size_um), 3)
+    j, sin_angle = epipolar_crossings(c1, c2, F, np.asarray(guess, float), max_jump=2.0 * window)
+    good = np.nonzero(sin_angle >= np.sin(np.deg2rad(config.epipolar_min_angle_deg)))[0]
+    good = good[monotone_index(np.c_[good, j[good]])]
+    epi = np.c_[good, j[good]]
+    points = triangulate(P1, P2, c1[good], point_at(c2, j[good])) if len(good) else np.zeros((0, 3))
+    return _Crossings(c1, c2, epi, sin_angle[good], points)
+
+
+def _pairs(
+    p: _Crossings,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: CorrespondConfig,
+    plane: np.ndarray | None,
+    *,
+    pixel_size_um: float,
+) -> FiberCorrespondence | None:
+    if config.fallback == "depth" and plane is not None:
+        if len(p.c1) < config.min_pairs:
+            return None
+        m2 = _depth_fill(
+            p,
+            P1,
+            P2,
+            plane,
+            sigma_px=config.depth_sigma_um / pixel_size_um,
+            min_support=config.depth_min_support,
+            max_dev_um=config.depth_max_dev_um,
+        )
+        return FiberCorrespondence(p.c1, m2, arc_length_um(p.c1), p.epi, len(p.epi) / len(p.c1))
+    # The curvature anchors fill the stretches the epipolar lines cannot resolve (also for
+    # the "depth" fallback when no fibre of the bond has a reliable crossing to fit a plane).
+    curv = curvature_anchors(p.c1, p.c2, config, pixel_size_um=pixel_size_um)
+    near = np.zeros(len(curv), dtype=bool)
+    if len(p.epi):
+        near = np.min(np.abs(curv[:, :1] - p.epi[None, :, 0]), axis=1) <= 3
+    merged = np.concatenate([p.epi, curv[~near]])
+    keep = monotone_index(merged)
+    return from_anchors(
+        p.c1,
+        p.c2,
+        merged[keep],
+        n_epipolar=int(np.sum(keep < len(p.epi))),
+        min_pairs=config.min_pairs,
+    )
+
+
+def _fit_plane(points_um: np.ndarray, weights: np.ndarray, max_dev_um: float) -> np.ndarray:
+    """Trimmed weighted fit of z = c0 + c1 x + c2 y; returns (c0, c1, c2).
+
+    The bond lies on the sample plane but for its drape, so points further than
+    ``max_dev_um`` from the plane of the others are wrong crossings (e.g. where the two
+    views' skeletons differ at the junction); a few rounds drop them.
+    """
+    design = np.c_[np.ones(len(points_um)), points_um[:, :2]]
+    inlier = np.ones(len(points_um), dtype=bool)
+    coef = np.zeros(3)
+    for _ in range(4):
+        sw = np.sqrt(weights * inlier)
+        # A straight fibre alone leaves the tilt across it undetermined: lstsq's least-norm
+        # answer then keeps that tilt at zero.
+        coef = np.linalg.lstsq(design * sw[:, None], points_um[:, 2] * sw, rcond=1e-9)[0]
+        new = np.abs(points_um[:, 2] - design @ coef) <= max_dev_um
+        if not np.any(new) or np.array_equal(new, inlier):
+            break
+        inlier = new
+    return coef
+
+
+def _depth_fill(
+    p: _Crossings,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    plane: np.ndarray,
+    *,
+    sigma_px: float,
+    min_support: float,
+    max_dev_um: float,
+) -> np.ndarray:
+    """C2 partners of every C1 sample from a height profile fitted to the epipolar crossings.
+
+    Each crossing triangulates to a height z whose error grows as 1 / sin(angle between fibre
+    and epipolar line). The height above the sample ``plane`` along the fibre is a local
+    linear fit weighted by sin^2, at the narrowest of the scales sigma, 4 sigma and 16 sigma
+    with a support of ``min_support`` crossings at right angles (where the fibre runs along
+    the epipolar lines the scale widens); it is interpolated where no scale has the support
+    (held beyond the outermost), and zero where none has. Crossings further than
+    ``max_dev_um`` from the plane are ignored. Each C1 ray is cut at its height and projected
+    into C2, so every pair lies on its epipolar line.
+    """
+    c1 = p.c1
+    i_rel = p.epi[:, 0].astype(np.int64)
+    X = p.points_um
+    above = X[:, 2] - (plane[0] + X[:, :2] @ plane[1:])
+    w = p.sin_angle**2 * (np.abs(above) <= max_dev_um)
+    s_all = np.arange(len(c1), dtype=np.float64)
+    s_rel = i_rel.astype(np.float64)
+    h = np.full(len(c1), np.nan)
+    # Adaptive bandwidth: each sample takes the narrowest scale with enough support.
+    for scale in (1.0, 4.0, 16.0):
+        todo = np.isnan(h)
+        if not np.any(todo) or not len(s_rel):
+            break
+        fit, support = local_linear_support(
+            s_rel, above[:, None], s_all[todo], sigma_px * scale, weights=w
+        )
+        h[np.nonzero(todo)[0][support >= min_support]] = fit[support >= min_support, 0]
+    ok = ~np.isnan(h)
+    if np.any(ok) and not np.all(ok):
+        h = np.interp(s_all, s_all[ok], h[ok])
+    elif not np.any(ok):
+        h = np.zeros(len(c1))
+    # The plane height depends on x, y, which depend on the height: two rounds converge for
+    # planes tilted by a few degrees.
+    z = plane[0] + h
+    for _ in range(3):
+        xy = _ray_at_height(P1, c1, z)[:, :2]
+        z = plane[0] + xy @ plane[1:] + h
+    return project(P2, _ray_at_height(P1, c1, z))
+
+
+def _ray_at_height(P: np.ndarray, m_px: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Points (N, 3) where the rays of pixels ``m_px`` through P reach height ``z_um``."""
+    r1 = m_px[:, :1] * P[2] - P[0]  # (N, 4): r . [X, Y, Z, 1] = 0
+    r2 = m_px[:, 1:2] * P[2] - P[1]
+    A = np.stack([r1[:, :2], r2[:, :2]], axis=1)  # (N, 2, 2) in X, Y
+    b = -np.stack([r1[:, 2] * z_um + r1[:, 3], r2[:, 2] * z_um + r2[:, 3]], axis=1)
+    xy = np.linalg.solve(A, b[:, :, None])[:, :, 0]
+    return np.c_[xy, z_um]
