@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 
 from recon.polyline import arc_length_um
 
@@ -44,6 +43,9 @@ def line_angle_between_rad(a_rad: np.ndarray, b_rad: np.ndarray) -> np.ndarray:
 
 def nearest_distance_um(query_um: np.ndarray, vertices_um: np.ndarray) -> np.ndarray:
     """Distance from each query point to the nearest vertex, by Open3D's KD-tree, (N,) µm."""
+    # Imported here: Open3D takes most of a second to load and only this query needs it.
+    import open3d as o3d
+
     nns = o3d.core.nns.NearestNeighborSearch(
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices_um))
     )

@@ -1,7 +1,10 @@
 """The ``fiberbond`` command line (also ``python -m workbench``): parsing only.
 
 Each subcommand lives in ``workbench/cli/<name>.py`` with ``register(subparsers)``, which adds
-its parser and sets ``run(args) -> int``. Exit codes: 0 success, 1 failed run, 2 bad usage.
+its parser and sets ``run(args) -> int``, and is listed in `COMMANDS` with its one-line help.
+Only the module of the command that runs is imported (the others' vision stacks would cost
+seconds of start-up); ``--help`` lists every command from `COMMANDS`. Exit codes: 0 success,
+1 failed run, 2 bad usage.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ import argparse
 import importlib
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from recon.errors import InputError
 
@@ -25,11 +28,19 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
+COMMANDS: dict[str, str] = {
+    # module in workbench/cli/ (the command is its name with "-" for "_"): its one-line help
+    "synth": "write a dataset of synthetic bonds with exact calibration and truth",
+    "synth_calibration": "render dot-grid and test-target images with sensor readings "
+    "(sequence.json)",
+    "calibrate": "solve camera matrices, t_c and the stage axis from a dot-grid sequence",
+    "pipeline": "calibrate a dataset's rig, detect and plan every bond, score against truth",
+    "detect": "detect a bond in an image pair and reconstruct its two fibres",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the parser with every subcommand registered."""
+def build_parser(commands: Collection[str] | None = None) -> argparse.ArgumentParser:
+    """Build the parser; the full parsers of ``commands`` (names as typed; None: all)."""
     parser = argparse.ArgumentParser(
         prog="fiberbond",
         description="Fibre-bond workbench: synthetic bonds, calibration, detection, rig runs.",
@@ -37,14 +48,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        importlib.import_module(f"workbench.cli.{name}").register(subparsers)
+    for module, help_text in COMMANDS.items():
+        name = module.replace("_", "-")
+        if commands is None or name in commands:
+            importlib.import_module(f"workbench.cli.{module}").register(subparsers)
+        else:
+            subparsers.add_parser(name, help=help_text)
     return parser
+
+
+def named_command(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word that is not an option), or None."""
+    return next((word for word in argv if not word.startswith("-")), None)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = named_command(argv)
+    parser = build_parser(() if command is None else (command,))
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),

@@ -1,0 +1,60 @@
+"""The command table: every command listed with its help, only the running one imported."""
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from workbench.cli import COMMANDS, build_parser, named_command
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def _subcommand_helps(parser: argparse.ArgumentParser) -> dict[str, str | None]:
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return {a.dest: a.help for a in action._choices_actions}
+
+
+def _loaded_after(code: str) -> set[str]:
+    """Modules loaded by a fresh interpreter after running ``code``."""
+    probe = f"import sys\n{code}\nprint(' '.join(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True,
+                         text=True, check=True)  # fmt: skip
+    return set(out.stdout.split())
+
+
+def test_the_table_gives_each_command_the_help_its_module_registers():
+    table = {module.replace("_", "-"): text for module, text in COMMANDS.items()}
+    assert _subcommand_helps(build_parser()) == table
+    assert _subcommand_helps(build_parser(())) == table
+
+
+def test_help_lists_every_command_without_importing_any():
+    out = subprocess.run([sys.executable, "-m", "workbench", "--help"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    flat = "".join(out.split())  # argparse wraps lines, also after a hyphen
+    for module, text in COMMANDS.items():
+        assert module.replace("_", "-") in out and "".join(text.split()) in flat
+    code = (
+        "from workbench.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass"
+    )
+    loaded = _loaded_after(code)
+    assert {m for m in loaded if m.startswith("workbench.cli.")} == set()
+
+
+def test_only_the_running_command_is_imported_and_detect_starts_without_open3d():
+    code = (
+        "from workbench.cli import main\ntry:\n    main(['-v', 'detect', '--help'])\n"
+        "except SystemExit:\n    pass\nimport workbench.detection"
+    )
+    loaded = _loaded_after(code)
+    assert {m for m in loaded if m.startswith("workbench.cli.")} == {"workbench.cli.detect"}
+    # Everything detect imports before reading its first image: Open3D waits for the first
+    # grasp search, scipy.signal is not used at all.
+    assert "open3d" not in loaded and "scipy.signal" not in loaded
+    assert "recon.detect" in loaded
+
+
+def test_the_command_is_the_first_word_that_is_not_an_option():
+    assert named_command(["-v", "-v", "detect", "--out", "x"]) == "detect"
+    assert named_command(["--help"]) is None
