@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from recon.camera import project
+from recon.errors import InputError
 
 
 def alpha0_rad(primary_xy_um: np.ndarray) -> float:
@@ -66,17 +67,41 @@ def turn_points(
 def centring_shift_um(
     points_um: np.ndarray, axis_point_um: np.ndarray, axis_dir: np.ndarray
 ) -> np.ndarray:
-    """Return the move, perpendicular to the stage axis, putting the bond's centre on the axis.
+    """Return the xy-stage move (dx, dy, 0) putting the bond's centre on the stage axis, (3,) µm.
 
-    The centre is the middle of the points' xy bounding box; a bond centred on the axis stays
-    within its own radius of the axis whatever the turn, (3,) µm.
+    The centre is the middle of the points' xy bounding box at their mean height; the move is
+    in the points' xy plane (the xy stage's, frame N of ``stage_move``) and ends on the axis
+    where it crosses that height, so the bond then stays within its own radius of the axis
+    whatever the turn.
     """
     points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
     centre = np.r_[(points[:, :2].min(axis=0) + points[:, :2].max(axis=0)) / 2, points[:, 2].mean()]
     u = np.asarray(axis_dir, dtype=np.float64)
     u = u / np.linalg.norm(u)
-    shift = axis_point_um - centre
-    return shift - np.dot(shift, u) * u
+    if abs(u[2]) < 0.5:
+        raise InputError(
+            None, f"expected an axis near vertical to centre in xy, got {u.tolist()}",
+            key="stage.axis_dir",
+        )  # fmt: skip
+    on_axis = axis_point_um + u * (centre[2] - axis_point_um[2]) / u[2]
+    return np.r_[on_axis[:2] - centre[:2], 0.0]
+
+
+def apply_stage_move(
+    points_um: np.ndarray,
+    xy_shift_um: np.ndarray,
+    alpha_rad: float,
+    axis_point_um: np.ndarray,
+    axis_dir: np.ndarray,
+) -> np.ndarray:
+    """Return where ``stage_move`` carries frame-N points: X -> R(X + s), s = (dx, dy, 0), (N, 3).
+
+    The xy stage carries the sample by ``xy_shift_um`` first; the rotary axis stays fixed in
+    frame N, and R turns by ``alpha_rad`` about it (FORMATS.md, ``stage_move``).
+    """
+    s = np.r_[np.asarray(xy_shift_um, dtype=np.float64).reshape(2), 0.0]
+    points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3) + s
+    return turn_points(points, alpha_rad, axis_point_um, axis_dir)
 
 
 def in_view(

@@ -8,11 +8,18 @@ from typing import Any, Literal
 
 import numpy as np
 
-from grasp.align import alignment_angle_rad, centring_shift_um, in_view, rotation_z, turn_points
+from grasp.align import (
+    alignment_angle_rad,
+    apply_stage_move,
+    centring_shift_um,
+    in_view,
+    rotation_z,
+    turn_points,
+)
 from grasp.conditions import beta_deg
 from grasp.params import GraspParams
 from grasp.search import DEFAULT_SPACING_UM, search_grasp
-from grasp.transfer import gripper_targets, transfer_points
+from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.calib import Calibration
 from recon.errors import InputError
 from recon.reasons import Reason
@@ -43,7 +50,7 @@ class GraspResult:
     beta_deg: np.ndarray | None  # (3,) β of primary[0], primary[1] and the secondary
     summed_distance_um: float | None  # Condition 1
     alpha_rad: float | None  # stage turn of Eq. (9), counter-clockwise seen from above
-    centring_shift_um: np.ndarray | None  # (3,) µm, xy-stage move before the turn, frame N
+    centring_shift_um: np.ndarray | None  # (3,) µm, xy-stage move (dx, dy, 0) before the turn, N
     primary_after: np.ndarray | None  # (2, 3) µm, primary predicted after shift and turn
     secondary_after: np.ndarray | None  # (3,) µm, secondary predicted after shift and turn
     bond_point_after: np.ndarray | None  # (3,) µm, bond point predicted after shift and turn
@@ -111,36 +118,30 @@ def plan_grasp(
     shift_n = primary_after = secondary_after = bond_after = None
     targets: dict[str, np.ndarray] = {}
     if calib is not None and calib.stage is not None:
-        axis = _to_frame(
-            calib,
-            np.vstack(
-                [calib.stage.point_um, calib.stage.point_um + 1000.0 * calib.stage.direction]
-            ),
-            calib.stage.frame,
-            fibers.frame,
+        # The stage move is defined in frame N (FORMATS.md, stage_move): predict there.
+        point, direction = stage_axis_um(calib, "N")
+        bond = _to_frame(
+            calib, np.vstack([fibers.fiber_a_um, fibers.fiber_b_um]), fibers.frame, "N"
         )
-        point, direction = axis[0], axis[1] - axis[0]
-        bond = np.vstack([fibers.fiber_a_um, fibers.fiber_b_um])
-        cameras = calib.camera_pair(fibers.frame)
+        cameras = calib.camera_pair("N")
         margin_px = view_margin_um / calib.pixel_size_um()
 
         def visible(points_um: np.ndarray) -> bool:
             turned = turn_points(points_um, alpha, point, direction)
             return in_view(cameras, calib.image_size, turned, margin_px=margin_px)
 
-        shift = np.zeros(3)
+        shift_n = np.zeros(3)
         if not visible(bond):
-            shift = centring_shift_um(bond, point, direction)
-            if not visible(bond + shift):
+            shift_n = centring_shift_um(bond, point, direction)
+            if not visible(bond + shift_n):
                 logger.warning("the bond leaves the view when turned even after centring")
-        moved = np.vstack([primary, choice.secondary_um, fibers.bond_point_um]) + shift
-        after = turn_points(moved, alpha, point, direction)
-        primary_after, secondary_after, bond_after = after[:2], after[2], after[3]
-        ends = _to_frame(
-            calib, fibers.bond_point_um + np.vstack([np.zeros(3), shift]), fibers.frame, "N"
+        bond_point_n = _to_frame(calib, fibers.bond_point_um[None], fibers.frame, "N")
+        after_n = apply_stage_move(
+            np.vstack([in_n[order], in_n[2], bond_point_n]), shift_n[:2], alpha, point, direction
         )
-        shift_n = ends[1] - ends[0]
-        targets = gripper_targets(calib, fibers.frame, primary_after, secondary_after)
+        after = _to_frame(calib, after_n, "N", fibers.frame)
+        primary_after, secondary_after, bond_after = after[:2], after[2], after[3]
+        targets = gripper_targets(calib, "N", after_n[:2], after_n[2])
     return GraspResult(
         frame=fibers.frame,
         graspable=True,
@@ -180,13 +181,35 @@ def grasp_to_json(result: GraspResult) -> dict[str, Any] | None:
     """Return result.json's ``grasp`` object for a plan (None when ungraspable)."""
     if not result.graspable or result.primary is None or result.secondary is None:
         return None
+    after_turn = {}
+    if (
+        result.primary_after is not None
+        and result.secondary_after is not None
+        and result.bond_point_after is not None
+    ):
+        after_turn["after_turn"] = {
+            "primary": result.primary_after.tolist(),
+            "secondary": result.secondary_after.tolist(),
+            "bond_point": result.bond_point_after.tolist(),
+        }
     return {
         "primary_fiber": result.primary_fiber,
         "primary": result.primary.tolist(),
         "secondary": result.secondary.tolist(),
         "beta_deg": np.asarray(result.beta_deg).tolist(),
         "summed_distance_um": result.summed_distance_um,
+        **after_turn,
         "targets": {f: v.tolist() for f, v in result.targets.items()},
+    }
+
+
+def stage_move_to_json(result: GraspResult) -> dict[str, Any] | None:
+    """Return result.json's ``stage_move`` for a plan (None without a turn prediction)."""
+    if result.centring_shift_um is None or result.alpha_rad is None:
+        return None
+    return {
+        "xy_shift_um": result.centring_shift_um[:2].tolist(),
+        "alpha_rad": result.alpha_rad,
     }
 
 

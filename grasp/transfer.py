@@ -58,3 +58,13 @@ def gripper_targets(
         moved = transfer_points(calib, point[None, :], frame, gripper)[0]
         targets[gripper] = moved - calib.tool_offset_um(gripper)
     return targets
+
+
+def stage_axis_um(calib: Calibration, frame: str = "N") -> tuple[np.ndarray, np.ndarray]:
+    """Return the calibrated rotary-stage axis in ``frame``: (a point (3,) µm, unit direction)."""
+    if calib.stage is None:
+        raise ValueError("the calibration has no stage axis")
+    ends = np.vstack([calib.stage.point_um, calib.stage.point_um + 1000.0 * calib.stage.direction])
+    ends = transfer_points(calib, ends, calib.stage.frame, frame)
+    direction = ends[1] - ends[0]
+    return ends[0], direction / np.linalg.norm(direction)

@@ -8,7 +8,11 @@ assignments), averaged over the two fibres, and the bond point error. Coverage i
 truly legal bonds with both fibres reconstructed. Where the truth has ``graspable``: graspable
 agreement, and for every plan called graspable its validity on the true centrelines
 (`grasp.validate.check_on_truth`: points within 15 µm of the fibre they claim, primaries on
-opposite sides of the true bond point, every condition within 10 µm / 2 degrees).
+opposite sides of the true bond point, every condition within 10 µm / 2 degrees). Where a
+plan has its stage move and gripper targets, the move is applied to the true fibres
+(`grasp.align.apply_stage_move`, about the dataset calibration's stage axis) and each target's
+jaw centre (target plus tool offset, in its gripper's frame) is measured against the true fibre
+it should close on: ``target_on_fiber_um``, the largest of the three distances.
 """
 
 from __future__ import annotations
@@ -19,8 +23,12 @@ from typing import Any
 import numpy as np
 from scipy.spatial import KDTree
 
+from grasp.align import apply_stage_move
+from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
+from grasp.transfer import stage_axis_um, transfer_points
 from grasp.validate import check_on_truth, match_fibers
+from recon.calib import Calibration, read_calib
 from recon.dataset import read_dataset
 from recon.errors import InputError
 from recon.polyline import resample
@@ -71,16 +79,47 @@ def grasp_valid_on_truth(result: DetectResult, truth: Truth) -> bool:
     return check.valid
 
 
+def targets_on_truth_um(result: DetectResult, truth: Truth, calib: Calibration) -> float | None:
+    """Largest distance of a target's jaw centre to its true fibre after the stage move, µm.
+
+    None when the plan has no stage move or targets, or the calibration has no stage axis.
+    """
+    if result.grasp is None or result.fibers_um is None or result.stage_move is None:
+        return None
+    targets = result.grasp.get("targets") or {}
+    if not targets or calib.stage is None:
+        return None
+    true = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
+    primary = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    secondary = "B" if primary == "A" else "A"
+    point, direction = stage_axis_um(calib, "N")
+    worst = 0.0
+    for frame, target in targets.items():
+        fibre = true[secondary if frame == "W" else primary]
+        moved = apply_stage_move(
+            transfer_points(calib, fibre, truth.frame, "N"),
+            result.stage_move["xy_shift_um"],
+            result.stage_move["alpha_rad"],
+            point,
+            direction,
+        )
+        jaw = np.asarray(target) + calib.tool_offset_um(frame)
+        on_fibre = polyline_distance_um(jaw, transfer_points(calib, moved, "N", frame))[0]
+        worst = max(worst, float(on_fibre))
+    return worst
+
+
 def evaluate_results(dataset_path: str | Path, results_dir: str | Path) -> dict[str, Any]:
     """Score every bond of the dataset that has a truth file; return the summary and rows."""
     dataset = read_dataset(dataset_path)
+    calib = read_calib(dataset.calib)
     results_dir = Path(results_dir)
     rows = []
     for entry in dataset.bonds:
         if entry.truth is None:
             continue
         truth = read_truth(entry.truth)
-        rows.append(_score_entry(entry.id, truth, results_dir / f"{entry.id}.json"))
+        rows.append(_score_entry(entry.id, truth, results_dir / f"{entry.id}.json", calib))
     return {
         "dataset": str(dataset_path),
         "results": str(results_dir),
@@ -89,7 +128,7 @@ def evaluate_results(dataset_path: str | Path, results_dir: str | Path) -> dict[
     }
 
 
-def _score_entry(bond_id: str, truth: Truth, path: Path) -> dict[str, Any]:
+def _score_entry(bond_id: str, truth: Truth, path: Path, calib: Calibration) -> dict[str, Any]:
     row: dict[str, Any] = {
         "id": bond_id,
         "case": truth.case,
@@ -119,6 +158,9 @@ def _score_entry(bond_id: str, truth: Truth, path: Path) -> dict[str, Any]:
             )
     if result.graspable and truth.legal:
         row["grasp_valid"] = grasp_valid_on_truth(result, truth)
+        on_fibre = targets_on_truth_um(result, truth, calib)
+        if on_fibre is not None:
+            row["target_on_fiber_um"] = on_fibre
     return row
 
 
@@ -133,6 +175,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         r for r in legal_truth if r["truth_graspable"] is not None and r["graspable"] is not None
     ]
     planned = [r for r in rows if "grasp_valid" in r]
+    jaws = np.array([r["target_on_fiber_um"] for r in rows if "target_on_fiber_um" in r])
 
     def q(values: np.ndarray, p: float) -> float | None:
         return float(np.percentile(values, p)) if values.size else None
@@ -155,6 +198,9 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             sum(r["graspable"] == r["truth_graspable"] for r in graded), len(graded)
         ),
         "grasp_validity": share(sum(r["grasp_valid"] for r in planned), len(planned)),
+        "targets_checked": int(jaws.size),
+        "target_on_fiber_um_median": q(jaws, 50),
+        "target_on_fiber_um_p90": q(jaws, 90),
         "yield_truth": share(sum(bool(r["truth_graspable"]) for r in rows), n),
         "yield_detected": share(sum(bool(r["graspable"]) for r in rows), n),
         "seconds_median": q(secs, 50),

@@ -14,7 +14,7 @@ from typing import Any, get_args
 
 import numpy as np
 
-from grasp.plan import GraspResult, grasp_to_json
+from grasp.plan import GraspResult, grasp_to_json, stage_move_to_json
 from recon.calib import FRAMES
 from recon.detect import Detection
 from recon.errors import FormatError
@@ -36,7 +36,7 @@ TIMING_KEYS = ("preprocess", "pair", "reconstruct", "grasp", "total")
 _REASONS: tuple[str, ...] = get_args(Reason)
 _KNOWN = {
     "format", "frame", "legal", "graspable", "reason", "fibers", "bond_point", "grasp",
-    "alpha_rad", "params", "timing_s",
+    "alpha_rad", "params", "timing_s", "stage_move",
 }  # fmt: skip
 
 
@@ -54,6 +54,7 @@ class DetectResult:
     alpha_rad: float | None
     params: dict[str, Any]
     timing_s: dict[str, float]  # TIMING_KEYS -> seconds
+    stage_move: dict[str, Any] | None = None  # xy_shift_um (2,), alpha_rad; None without an axis
     extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
     source: Path | None = None
 
@@ -80,6 +81,7 @@ def result_from_detection(
         alpha_rad=None if plan is None else plan.alpha_rad,
         params=dict(params),
         timing_s=timing,
+        stage_move=None if plan is None else stage_move_to_json(plan),
     )
 
 
@@ -96,11 +98,14 @@ def write_result(path: str | Path, result: DetectResult) -> Path:
         "bond_point": result.bond_point_um,
         "grasp": result.grasp,
         "alpha_rad": result.alpha_rad,
+        "stage_move": result.stage_move,
         "params": result.params,
         "timing_s": result.timing_s,
     }
     if result.fibers_um is None:
         del doc["fibers"]
+    if result.stage_move is None:
+        del doc["stage_move"]
     return write_json(path, doc)
 
 
@@ -160,6 +165,15 @@ def read_result(path: str | Path) -> DetectResult:
     alpha = None if alpha is None else as_number(alpha, path, "alpha_rad")
     if graspable and alpha is None:
         raise FormatError(path, "a graspable bond needs its stage turn", key="alpha_rad")
+    stage_move = doc.get("stage_move")
+    if stage_move is not None and grasp is None:
+        raise FormatError(path, "only a planned grasp has a stage move: expected none",
+                          key="stage_move")  # fmt: skip
+    if stage_move is not None:
+        stage_move = _check_stage_move(stage_move, alpha, path)
+    if grasp is not None and (stage_move is None) != ("after_turn" not in grasp):
+        missing = "stage_move" if stage_move is None else "grasp.after_turn"
+        raise FormatError(path, "stage_move and grasp.after_turn come together", key=missing)
     params = require(doc, "params", path)
     if not isinstance(params, dict):
         raise FormatError(path, "expected an object", key="params")
@@ -179,6 +193,7 @@ def read_result(path: str | Path) -> DetectResult:
         alpha_rad=alpha,
         params=params,
         timing_s=timing,
+        stage_move=stage_move,
         extra={k: v for k, v in doc.items() if k not in _KNOWN},
         source=path,
     )
@@ -202,7 +217,25 @@ def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
         require(grasp, "summed_distance_um", path, prefix="grasp."), path,
         "grasp.summed_distance_um",
     )  # fmt: skip
+    after = grasp.get("after_turn")
+    if after is not None:
+        if not isinstance(after, dict):
+            raise FormatError(path, "expected an object", key="grasp.after_turn")
+        prefix = "grasp.after_turn."
+        out["after_turn"] = {
+            "primary": as_array(require(after, "primary", path, prefix=prefix), (2, 3), path,
+                                prefix + "primary"),
+            "secondary": as_array(require(after, "secondary", path, prefix=prefix), (3,), path,
+                                  prefix + "secondary"),
+            "bond_point": as_array(require(after, "bond_point", path, prefix=prefix), (3,), path,
+                                   prefix + "bond_point"),
+        }  # fmt: skip
+    else:
+        out.pop("after_turn", None)
     targets = grasp.get("targets") or {}
+    if targets and after is None:
+        raise FormatError(path, "targets are computed from grasp.after_turn, which is missing",
+                          key="grasp.targets")  # fmt: skip
     if not isinstance(targets, dict):
         raise FormatError(path, "expected an object of frames", key="grasp.targets")
     for frame in targets:
@@ -211,3 +244,17 @@ def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
                               key=f"grasp.targets.{frame}")  # fmt: skip
     out["targets"] = {f: as_array(v, (3,), path, f"grasp.targets.{f}") for f, v in targets.items()}
     return out
+
+
+def _check_stage_move(move: Any, alpha_rad: float | None, path: Path) -> dict[str, Any]:
+    """Validate ``stage_move``; its turn must be the result's ``alpha_rad``."""
+    if not isinstance(move, dict):
+        raise FormatError(path, "expected an object or null", key="stage_move")
+    shift = as_array(require(move, "xy_shift_um", path, prefix="stage_move."), (2,), path,
+                     "stage_move.xy_shift_um")  # fmt: skip
+    alpha = as_number(require(move, "alpha_rad", path, prefix="stage_move."), path,
+                      "stage_move.alpha_rad")  # fmt: skip
+    if alpha_rad is None or alpha != alpha_rad:
+        raise FormatError(path, f"expected the result's alpha_rad {alpha_rad}, got {alpha}",
+                          key="stage_move.alpha_rad")  # fmt: skip
+    return {**move, "xy_shift_um": shift, "alpha_rad": alpha}

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from grasp._testdata import crossing_fibers, moved, random_fibers
 from grasp.align import in_view, rotation_z, turn_points
 from grasp.params import GraspParams
-from grasp.plan import grasp_to_json, plan_grasp, reference_graspable
+from grasp.plan import grasp_to_json, plan_grasp, reference_graspable, stage_move_to_json
 from recon.errors import InputError
 from workbench.synth.rig import random_rig
 
@@ -83,7 +83,7 @@ def test_a_bond_the_turn_would_carry_out_of_view_is_centred_first():
     )
     shift = result.centring_shift_um
     assert np.linalg.norm(shift) > 1000.0
-    assert abs(np.dot(shift, up)) < 1e-9
+    assert shift[2] == 0.0  # the xy stage moves in frame N's xy plane
     turned = turn_points(bond + shift, result.alpha_rad, axis, up)
     assert in_view(cameras, calib.image_size, turned, margin_px=margin)
     after = _turned_truth(np.vstack([result.primary, result.secondary]), result.alpha_rad, shift)
@@ -131,9 +131,15 @@ def test_json_of_a_plan_and_of_an_ungraspable_bond():
         "secondary",
         "beta_deg",
         "summed_distance_um",
+        "after_turn",
         "targets",
     }
     assert np.shape(doc["primary"]) == (2, 3) and set(doc["targets"]) == {"N", "S", "W"}
+    assert set(doc["after_turn"]) == {"primary", "secondary", "bond_point"}
+    np.testing.assert_allclose(doc["after_turn"]["primary"], result.primary_after)
+    move = stage_move_to_json(result)
+    assert move is not None and list(move) == ["xy_shift_um", "alpha_rad"]
+    assert move["alpha_rad"] == result.alpha_rad and len(move["xy_shift_um"]) == 2
     short = plan_grasp(
         _in_n(crossing_fibers(extent_a_um=(400.0, 400.0), extent_b_um=(400.0, 400.0))),
         GraspParams(),
@@ -141,7 +147,7 @@ def test_json_of_a_plan_and_of_an_ungraspable_bond():
     )
     assert not short.graspable and short.reason == "no-primary-points"
     assert short.primary is None and short.targets == {} and short.alpha_rad is None
-    assert grasp_to_json(short) is None
+    assert grasp_to_json(short) is None and stage_move_to_json(short) is None
 
 
 def test_reference_graspable_answers_truth_from_centrelines():

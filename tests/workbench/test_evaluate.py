@@ -1,14 +1,21 @@
 """Scoring results against truth, on hand-made results of known error."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
+from recon.calib import read_calib
+from recon.config import config_to_dict
 from recon.dataset import read_dataset
+from recon.detect import Detection
 from recon.truth import read_truth
-from workbench.evaluate import evaluate_results, symmetric_mean_distance_um
-from workbench.result import TIMING_KEYS, DetectResult, write_result
+from recon.types import Fibers3D
+from workbench.evaluate import evaluate_results, symmetric_mean_distance_um, targets_on_truth_um
+from workbench.result import TIMING_KEYS, DetectResult, result_from_detection, write_result
 
 SAMPLE = Path(__file__).resolve().parents[2] / "datasets" / "sample"
 
@@ -68,3 +75,26 @@ def test_evaluation_of_known_errors_on_the_sample(tmp_path):
     agree = sum(g is False for g in graded)  # every hand-made or missing result is ungraspable
     assert summary["graspable_agreement"] == pytest.approx(agree / n_legal)
     assert summary["grasp_validity"] is None  # no plan called graspable
+
+
+def test_targets_are_scored_on_the_true_fibres_after_the_stage_move(tmp_path):
+    dataset = read_dataset(SAMPLE / "dataset.json")
+    calib = read_calib(dataset.calib)
+    entry = next(e for e in dataset.bonds if read_truth(e.truth).graspable)
+    truth = read_truth(entry.truth)
+    fibers = Fibers3D(truth.frame, truth.fibers["A"].centerline_um,
+                      truth.fibers["B"].centerline_um, truth.bond_point_um)  # fmt: skip
+    plan = plan_grasp(fibers, GraspParams(), calib)
+    result = result_from_detection(
+        Detection(True, None, truth.frame, fibers, (), None, None, {}),
+        config_to_dict(GraspParams()),
+        plan,
+    )
+    assert result.stage_move is not None
+    write_result(tmp_path / f"{entry.id}.json", result)
+    row = next(r for r in evaluate_results(SAMPLE / "dataset.json", tmp_path)["bonds"]
+               if r["id"] == entry.id)  # fmt: skip
+    assert row["grasp_valid"] and row["target_on_fiber_um"] < 0.1
+    # A turn the plan did not predict leaves the jaws off the fibres.
+    wrong = replace(result, stage_move={**result.stage_move, "alpha_rad": plan.alpha_rad + 0.2})
+    assert targets_on_truth_um(wrong, truth, calib) > 50.0

@@ -15,7 +15,13 @@ from workbench.result import (
 
 _GRASP = {"primary_fiber": "A", "primary": [[0, 0, 0], [1, 0, 0]], "secondary": [0, 1, 0],
           "beta_deg": [1, 2, 3], "summed_distance_um": 700.0,
+          "after_turn": {"primary": [[0, 1, 0], [0, 0, 0]], "secondary": [-1, 0, 0],
+                         "bond_point": [0, 0.5, 0]},
           "targets": {"N": [1, 2, 3], "W": [4, 5, 6]}}  # fmt: skip
+_MOVE = {"xy_shift_um": [10.0, -20.0], "alpha_rad": 0.3}
+_PLANNED = {"graspable": True, "reason": None, "grasp": _GRASP, "alpha_rad": 0.3}
+_SHORT_AFTER = {**_GRASP, "after_turn": {**_GRASP["after_turn"], "primary": [[0, 0, 0]]}}
+_NO_AXIS = {k: v for k, v in _GRASP.items() if k not in ("after_turn", "targets")}
 
 
 def _legal() -> DetectResult:
@@ -93,6 +99,15 @@ def test_illegal_results_read_back(tmp_path):
         ({"grasp": {"primary_fiber": "C"}}, "grasp.primary_fiber"),
         ({"grasp": {"primary_fiber": "A", "primary": [[0, 0, 0]]}}, "grasp.primary"),
         ({"alpha_rad": "0.3"}, "alpha_rad"),
+        (_PLANNED, "stage_move"),  # after_turn without the move that predicts it
+        ({**_PLANNED, "grasp": _NO_AXIS, "stage_move": _MOVE}, "grasp.after_turn"),
+        ({**_PLANNED, "stage_move": {**_MOVE, "alpha_rad": 0.2}}, "stage_move.alpha_rad"),
+        ({**_PLANNED, "stage_move": {"alpha_rad": 0.3}}, "stage_move.xy_shift_um"),
+        ({**_PLANNED, "stage_move": {**_MOVE, "xy_shift_um": [1, 2, 0]}}, "stage_move.xy_shift_um"),
+        ({**_PLANNED, "stage_move": [0, 0]}, "stage_move"),
+        ({"stage_move": _MOVE}, "stage_move"),  # a move without a plan
+        ({**_PLANNED, "grasp": {**_NO_AXIS, "targets": {"N": [1, 2, 3]}}}, "grasp.targets"),
+        ({**_PLANNED, "stage_move": _MOVE, "grasp": _SHORT_AFTER}, "grasp.after_turn.primary"),
     ],
 )
 def test_malformed_results_name_the_key(tmp_path, changes, key):
@@ -107,9 +122,24 @@ def test_malformed_results_name_the_key(tmp_path, changes, key):
 
 
 def test_a_full_grasp_block_is_validated_and_kept(tmp_path):
-    got = read_result(_doc(tmp_path, graspable=True, reason=None, grasp=_GRASP, alpha_rad=0.3))
+    got = read_result(_doc(tmp_path, **_PLANNED, stage_move=_MOVE))
     assert got.grasp is not None and got.alpha_rad == 0.3
     np.testing.assert_array_equal(got.grasp["targets"]["W"], [4, 5, 6])
+    np.testing.assert_array_equal(got.grasp["after_turn"]["secondary"], [-1, 0, 0])
+    assert got.stage_move is not None
+    np.testing.assert_array_equal(got.stage_move["xy_shift_um"], [10, -20])
+    again = read_result(write_result(tmp_path / "again.json", got))
+    assert again.stage_move is not None and again.stage_move["alpha_rad"] == 0.3
+    doc = json.loads((tmp_path / "again.json").read_text())
+    assert list(doc["stage_move"]) == ["xy_shift_um", "alpha_rad"]
+
+
+def test_a_plan_without_a_stage_axis_has_no_move_nor_targets(tmp_path):
+    got = read_result(_doc(tmp_path, **{**_PLANNED, "grasp": _NO_AXIS}))
+    assert got.stage_move is None and got.grasp is not None
+    assert "after_turn" not in got.grasp and got.grasp["targets"] == {}
+    write_result(tmp_path / "again.json", got)
+    assert "stage_move" not in json.loads((tmp_path / "again.json").read_text())
 
 
 def test_not_json_is_one_clear_error(tmp_path):

@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
+from grasp.align import rotation_z
+from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.validate import check_on_truth, match_fibers
 from recon.truth import read_truth
 from workbench.cli import main
 from workbench.result import read_result
-from workbench.synth.dataset import synth_dataset
+from workbench.synth.dataset import synth_dataset, synth_rig
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +86,37 @@ def test_a_misspelt_grasp_key_is_an_error_naming_it(bond, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "d_a" in err and "config.toml" in err
     assert not (tmp_path / "r.json").exists()
+
+
+def test_the_stage_move_of_the_result_puts_each_jaw_on_its_true_fibre(bond, tmp_path):
+    """Executed from result.json alone on the true bond: shift, turn, then the targets."""
+    out = tmp_path / "result.json"
+    assert _detect(bond, out) == 0
+    result = read_result(out)
+    assert result.grasp is not None and result.stage_move is not None
+    rig = synth_rig(0, scale=0.5)
+    truth = read_truth(bond / "b0001" / "truth.json")
+    true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
+    assert result.fibers_um is not None
+    primary = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    secondary = "B" if primary == "A" else "A"
+    # The rig's own motion, not the planner's model: the xy stage carries the sample by
+    # (dx, dy, 0) of frame N, then the rotary stage turns it about the stage frame's z.
+    shift_n = np.r_[result.stage_move["xy_shift_um"], 0.0]
+    shift_stage = rig.to_stage("N", shift_n[None]) - rig.to_stage("N", np.zeros((1, 3)))
+    turn = rotation_z(result.stage_move["alpha_rad"])
+
+    def moved(points_n: np.ndarray) -> np.ndarray:
+        return (rig.to_stage("N", points_n) + shift_stage) @ turn.T
+
+    points = {"N": result.grasp["primary"][0], "S": result.grasp["primary"][1],
+              "W": result.grasp["secondary"]}  # fmt: skip
+    for frame, fibre in (("N", primary), ("S", primary), ("W", secondary)):
+        reconstruction_err = polyline_distance_um(points[frame], true[fibre])[0]
+        jaw = result.grasp["targets"][frame] + rig.tool_offsets_um[frame]
+        on_fibre = polyline_distance_um(jaw, rig.to_frame(frame, moved(true[fibre])))[0]
+        assert on_fibre <= 2.0 + reconstruction_err, (frame, on_fibre, reconstruction_err)
+    # after_turn is the move applied to the planned points, in the result's frame.
+    after = moved(np.vstack([result.grasp["primary"], result.grasp["secondary"]]))
+    np.testing.assert_allclose(result.grasp["after_turn"]["primary"], rig.to_frame("N", after[:2]),
+                               atol=1e-6)  # fmt: skip
