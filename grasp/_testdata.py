@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from recon.calib import Calibration
 from recon.camera import project, triangulate
+from recon.io.calib import Calibration
 from recon.types import Fibers3D
 
 LIFT_UM = 25.0  # how far the top fibre rises over the bottom one at the crossing

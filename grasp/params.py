@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from recon.config import config_from_toml
 from recon.errors import InputError
+from recon.io.config import config_from_toml
 
 SECTION = "grasp"
 

@@ -13,8 +13,8 @@ from grasp.conditions import beta_deg
 from grasp.params import GraspParams
 from grasp.search import DEFAULT_SPACING_UM, search_grasp
 from grasp.transfer import gripper_targets, transfer_points
-from recon.calib import Calibration
 from recon.errors import InputError
+from recon.io.calib import Calibration
 from recon.reasons import Reason
 from recon.types import Fibers3D
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from recon.calib import Calibration
 from recon.camera import project, triangulate
+from recon.io.calib import Calibration
 
 GRIPPER_OF = {"N": 0, "S": 1}  # frame -> index of the primary point that gripper takes
 """North takes ``primary[0]``, south ``primary[1]``; west takes the secondary point."""

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.calib import FRAMES, Calibration
-from recon.config import config_from_mapping, config_to_dict, read_toml_table
 from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
+from recon.io.calib import FRAMES, Calibration
+from recon.io.config import config_from_mapping, config_to_dict, read_toml_table
 from recon.pairing import Pairing, PairingConfig, pair_fibers
 from recon.reasons import Reason
 from recon.reconstruct import ReconstructConfig, reconstruct_fibers

@@ -18,7 +18,7 @@ import numpy as np
 
 from recon.camera import triangulate
 from recon.correspond import FiberCorrespondence, local_linear
-from recon.fileio import replace_atomically
+from recon.io.atomic import replace_atomically
 from recon.polyline import closest_approach, resample
 from recon.types import Fibers3D
 

@@ -51,17 +51,17 @@ from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.calib import Calibration, read_calib
 from recon.camera import project
 from recon.correspond import match_fibers
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig, detect_bond
-from recon.images import read_image
-from recon.jsonio import write_json
+from recon.io.calib import Calibration, read_calib
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.jsonfile import write_json
+from recon.io.truth import read_truth
 from recon.pairing import pair_fibers
 from recon.preprocess import threshold_fast, threshold_literal
 from recon.reconstruct import reconstruct_fibers
-from recon.truth import read_truth
 from recon.types import Fibers3D
 
 T = TypeVar("T")
@@ -288,7 +288,8 @@ def bench_cli(dataset: Path) -> dict[str, Any]:
     """
     n_bonds = len(read_dataset(dataset / "dataset.json").bonds)
     floor_code = (
-        "import sys\nfrom recon.dataset import read_dataset\nfrom recon.images import read_image\n"
+        "import sys\nfrom recon.io.dataset import read_dataset\n"
+        "from recon.io.images import read_image\n"
         "for b in read_dataset(sys.argv[1]).bonds:\n"
         "    read_image(b.images['C1']); read_image(b.images['C2'])\n"
     )

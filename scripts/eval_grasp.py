@@ -33,8 +33,8 @@ from grasp.params import GraspParams
 from grasp.plan import GraspResult, plan_grasp, reference_graspable
 from grasp.validate import check_on_truth, match_fibers
 from recon.analyse import PreprocessConfig
-from recon.calib import Calibration
 from recon.detect import DetectConfig, detect_bond
+from recon.io.calib import Calibration
 from recon.types import Fibers3D
 from workbench.synth.bond import SyntheticBond, bond_truth, make_bond
 from workbench.synth.dataset import bond_generators, synth_rig

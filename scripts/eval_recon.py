@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from recon.errors import InputError
-from recon.jsonio import write_json
+from recon.io.jsonfile import write_json
 from workbench.evaluate import evaluate_results, format_report
 
 

@@ -10,15 +10,16 @@ from pathlib import Path
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
-from recon.calib import Calibration, read_calib
-from recon.config import config_to_dict
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig, detect_bond, detect_params
 from recon.errors import InputError
-from recon.images import read_image
-from recon.jsonio import write_json
+from recon.io.calib import Calibration, read_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.jsonfile import write_json
+from recon.io.result import DetectResult, write_result
 from recon.reconstruct import write_lineset_ply
-from workbench.result import DetectResult, result_from_detection, write_result
+from workbench.result import result_from_detection
 
 logger = logging.getLogger("fiberbond.detection")
 

@@ -21,11 +21,11 @@ from scipy.spatial import KDTree
 
 from grasp.params import GraspParams
 from grasp.validate import check_on_truth, match_fibers
-from recon.dataset import read_dataset
 from recon.errors import InputError
+from recon.io.dataset import read_dataset
+from recon.io.result import DetectResult, read_result
+from recon.io.truth import Truth, read_truth
 from recon.polyline import resample
-from recon.truth import Truth, read_truth
-from workbench.result import DetectResult, read_result
 
 GRASP_PARAM_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
 

@@ -12,12 +12,12 @@ from pathlib import Path
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.calib import read_calib
 from recon.calibration.compare import compare_calibrations
 from recon.calibration.run import calibrate
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig
-from recon.jsonio import load_json, write_json
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.jsonfile import load_json, write_json
 from workbench.detection import detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.synth.calibration_scene import synth_calibration

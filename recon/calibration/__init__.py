@@ -18,7 +18,6 @@ from recon.calibration.run import (
     calibrate_sequence,
     solve_calibration,
 )
-from recon.calibration.sequence import CalibrationSequence, read_sequence, write_sequence
 from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
 
 __all__ = [
@@ -26,7 +25,6 @@ __all__ = [
     "TARGET_LAYOUT",
     "CalibrateConfig",
     "CalibrationReport",
-    "CalibrationSequence",
     "CameraFit",
     "DegenerateError",
     "DetectorConfig",
@@ -41,8 +39,6 @@ __all__ = [
     "fit_camera_matrix",
     "fit_stage_axis",
     "measure_t_c",
-    "read_sequence",
     "solve_calibration",
     "solve_dlt",
-    "write_sequence",
 ]

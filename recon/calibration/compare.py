@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from recon.calib import CAMERAS, Calibration
 from recon.camera import project, triangulate
+from recon.io.calib import CAMERAS, Calibration
 
 
 @dataclass(frozen=True)

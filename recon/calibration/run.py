@@ -9,19 +9,19 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.calib import CAMERAS, Calibration, StageAxis, write_calib
 from recon.calibration.dlt import DegenerateError, fit_camera_matrix
 from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, detect_grid
-from recon.calibration.sequence import (
+from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
+from recon.camera import pixel_size_um, project, triangulate
+from recon.errors import InputError
+from recon.io.calib import CAMERAS, Calibration, StageAxis, write_calib
+from recon.io.config import config_to_dict
+from recon.io.images import read_image
+from recon.io.sequence import (
     CalibrationSequence,
     StageTurn,
     read_sequence,
 )
-from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
-from recon.camera import pixel_size_um, project, triangulate
-from recon.config import config_to_dict
-from recon.errors import InputError
-from recon.images import read_image
 
 log = logging.getLogger("fiberbond.calibration")
 

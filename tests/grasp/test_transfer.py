@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from grasp.transfer import gripper_targets, transfer_points
-from recon.calib import CAMERAS, FRAMES
 from recon.camera import project, triangulate
 from recon.errors import FormatError
+from recon.io.calib import CAMERAS, FRAMES
 from workbench.synth.rig import random_rig
 
 

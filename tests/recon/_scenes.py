@@ -14,8 +14,8 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import KDTree
 
-from recon.calib import Calibration
 from recon.camera import project
+from recon.io.calib import Calibration
 from recon.types import BondSkeleton2D
 from workbench.synth.rig import SyntheticRig, random_rig
 

@@ -5,8 +5,8 @@ import pytest
 from scipy.spatial import KDTree
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.config import config_from_mapping
 from recon.errors import FormatError, ImageError, InputError
+from recon.io.config import config_from_mapping
 from tests.recon._images import FULL_PIXEL_UM, BondImage, make_case
 
 EXPECTED = {

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from recon.analyse import PreprocessConfig
-from recon.calib import read_calib
 from recon.correspond import CorrespondConfig
 from recon.detect import (
     DetectConfig,
@@ -14,8 +13,9 @@ from recon.detect import (
     load_detect_config,
 )
 from recon.errors import FormatError, InputError
-from recon.images import read_image
-from recon.truth import read_truth
+from recon.io.calib import read_calib
+from recon.io.images import read_image
+from recon.io.truth import read_truth
 from workbench.synth.dataset import synth_dataset
 
 

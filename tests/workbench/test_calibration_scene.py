@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.calib import CAMERAS, read_calib, write_calib
 from recon.calibration.grid import GRIPPER_LAYOUTS
-from recon.calibration.sequence import read_sequence
 from recon.camera import pixel_size_um, project
+from recon.io.calib import CAMERAS, read_calib, write_calib
+from recon.io.sequence import read_sequence
 from workbench.synth.calibration_scene import (
     SENSOR_NOISE_UM,
     DotPattern,

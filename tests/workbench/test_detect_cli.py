@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from recon.images import write_png
+from recon.io.images import write_png
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from recon.reasons import ILLEGAL_REASONS
-from recon.truth import read_truth
 from workbench.cli import main
-from workbench.result import read_result
 from workbench.synth.dataset import synth_dataset
 
 CASES = ("legal", "legal", "triple", "border")

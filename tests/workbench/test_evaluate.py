@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from recon.dataset import read_dataset
-from recon.truth import read_truth
+from recon.io.dataset import read_dataset
+from recon.io.result import TIMING_KEYS, DetectResult, write_result
+from recon.io.truth import read_truth
 from workbench.evaluate import evaluate_results, symmetric_mean_distance_um
-from workbench.result import TIMING_KEYS, DetectResult, write_result
 
 SAMPLE = Path(__file__).resolve().parents[2] / "datasets" / "sample"
 

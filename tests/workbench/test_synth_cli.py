@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from recon.calib import read_calib
-from recon.dataset import read_dataset
-from recon.images import read_image
-from recon.truth import read_truth
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.truth import read_truth
 from workbench.cli import main
 from workbench.synth.bond import DEFAULT_MIX
 from workbench.synth.dataset import bond_generators, choose_case, parse_cases, synth_rig

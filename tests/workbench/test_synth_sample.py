@@ -4,10 +4,10 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.calib import read_calib
-from recon.dataset import read_dataset
-from recon.images import read_image
-from recon.truth import read_truth, write_truth
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.truth import read_truth, write_truth
 from workbench.synth.bond import DEFAULT_MIX, bond_truth, make_bond
 from workbench.synth.dataset import bond_generators, choose_case, synth_rig
 

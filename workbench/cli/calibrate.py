@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from recon.calibration import CalibrateConfig, CalibrationReport, calibrate
-from recon.config import config_from_toml
+from recon.io.config import config_from_toml
 from workbench.cli import HelpFormatter
 
 

@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from recon.calib import FRAMES, read_calib
-from recon.config import check_toml_tables, config_from_toml, with_overrides
+from recon.io.calib import FRAMES, read_calib
+from recon.io.config import check_toml_tables, config_from_toml, with_overrides
 from workbench.cli import HelpFormatter
 
 
@@ -61,8 +61,8 @@ def _run(args: argparse.Namespace) -> int:
     from grasp.params import load_grasp_params
     from recon.analyse import PreprocessConfig
     from recon.detect import detect_config_from_mapping, load_detect_config
+    from recon.io.result import write_result
     from workbench.detection import detect_dataset, detect_files
-    from workbench.result import write_result
 
     if args.config is not None:
         check_toml_tables(args.config, ("preprocess", "detect", "grasp"))

@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from recon.jsonio import load_json
+from recon.io.jsonfile import load_json
 from workbench.cli import HelpFormatter
 from workbench.pipeline import calibration_summary, detection_summary, run_pipeline
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from recon.config import config_from_toml
 from recon.errors import InputError
+from recon.io.config import config_from_toml
 from workbench.cli import HelpFormatter
 from workbench.synth.bond import CASES, SynthConfig
 from workbench.synth.dataset import parse_cases, synth_dataset

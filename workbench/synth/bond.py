@@ -21,8 +21,8 @@ from scipy.spatial import KDTree
 
 from grasp.plan import reference_graspable
 from recon.camera import pixel_size_um, project
+from recon.io.truth import FiberTruth, Truth
 from recon.polyline import closest_approach
-from recon.truth import FiberTruth, Truth
 from workbench.synth.rig import SyntheticRig
 
 CASES = ("legal", "t-junction", "separate", "triple", "border")

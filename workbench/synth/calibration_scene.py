@@ -18,9 +18,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from recon.calib import CAMERAS, Calibration, read_calib, write_calib
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, GridLayout
-from recon.calibration.sequence import (
+from recon.camera import project, triangulate
+from recon.errors import InputError
+from recon.io.calib import CAMERAS, Calibration, read_calib, write_calib
+from recon.io.images import write_png
+from recon.io.sequence import (
     CalibrationSequence,
     GridPosition,
     ManipulatorSequence,
@@ -28,9 +31,6 @@ from recon.calibration.sequence import (
     TargetSequence,
     write_sequence,
 )
-from recon.camera import project, triangulate
-from recon.errors import InputError
-from recon.images import write_png
 from workbench.synth.rig import random_rig
 
 N_POSITIONS = 32

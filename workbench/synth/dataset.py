@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.calib import write_calib
-from recon.config import config_to_dict
-from recon.dataset import BondEntry, Dataset, write_dataset
-from recon.images import write_png
-from recon.jsonio import write_json
-from recon.truth import write_truth
+from recon.io.calib import write_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import BondEntry, Dataset, write_dataset
+from recon.io.images import write_png
+from recon.io.jsonfile import write_json
+from recon.io.truth import write_truth
 from workbench.synth.bond import CASES, DEFAULT_MIX, SynthConfig, bond_truth, make_bond
 from workbench.synth.render import render_pair
 from workbench.synth.rig import SyntheticRig, random_rig

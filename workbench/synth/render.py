@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 from scipy.spatial import KDTree
 
-from recon.calib import CAMERAS
 from recon.camera import pixel_size_um, project
-from recon.truth import Truth
+from recon.io.calib import CAMERAS
+from recon.io.truth import Truth
 from workbench.synth.bond import Speck, SyntheticBond, SyntheticFiber, bond_truth, rotate_bond
 from workbench.synth.rig import SyntheticRig
 

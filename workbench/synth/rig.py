@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from recon.calib import CAMERAS, FRAMES, Calibration, StageAxis
 from recon.camera import project
+from recon.io.calib import CAMERAS, FRAMES, Calibration, StageAxis
 
 FULL_SIZE_PX = (2452, 2056)
 FIELD_OF_VIEW_UM = 6000.0

@@ -7,19 +7,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from recon.calib import CAMERAS
 from recon.calibration.dlt import fit_camera_matrix
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, detect_grid
 from recon.calibration.run import solve_calibration
-from recon.calibration.sequence import (
+from recon.camera import project, triangulate
+from recon.errors import InputError
+from recon.io.calib import CAMERAS
+from recon.io.sequence import (
     CalibrationSequence,
     GridPosition,
     ManipulatorSequence,
     StageTurn,
     TargetSequence,
 )
-from recon.camera import project, triangulate
-from recon.errors import InputError
 from workbench.synth.calibration_scene import ImageStyle, plan_calibration, render_image
 from workbench.synth.rig import random_rig
 

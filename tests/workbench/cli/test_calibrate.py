@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.calib import CAMERAS, read_calib
 from recon.camera import project
+from recon.io.calib import CAMERAS, read_calib
 from workbench.cli import main
 from workbench.synth.calibration_scene import transfer_points
 

@@ -5,9 +5,9 @@ import pytest
 
 from grasp.params import GraspParams
 from grasp.validate import check_on_truth, match_fibers
-from recon.truth import read_truth
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from workbench.cli import main
-from workbench.result import read_result
 from workbench.synth.dataset import synth_dataset
 
 

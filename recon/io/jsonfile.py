@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from recon.errors import FormatError
-from recon.fileio import write_bytes_atomically
+from recon.io.atomic import write_bytes_atomically
 
 
 def load_json(path: str | Path) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""recon.images: 8-bit greyscale PNG/TIFF round trip and one clear ImageError per fault."""
+"""recon.io.images: 8-bit greyscale PNG/TIFF round trip and one clear ImageError per fault."""
 
 import os
 
@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 from recon.errors import ImageError
-from recon.images import read_image, write_png
+from recon.io.images import read_image, write_png
 
 
 @pytest.fixture()

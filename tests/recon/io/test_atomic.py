@@ -2,7 +2,7 @@
 
 import pytest
 
-from recon.fileio import replace_atomically, write_bytes_atomically
+from recon.io.atomic import replace_atomically, write_bytes_atomically
 
 
 def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):

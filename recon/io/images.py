@@ -10,7 +10,7 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 
 from recon.errors import ImageError
-from recon.fileio import write_bytes_atomically
+from recon.io.atomic import write_bytes_atomically
 
 _FORMATS = {"PNG", "TIFF"}
 

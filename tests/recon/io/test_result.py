@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from recon.errors import FormatError
-from workbench.result import (
+from recon.io.result import (
     TIMING_KEYS,
     DetectResult,
     read_result,

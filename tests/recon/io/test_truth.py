@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from recon.errors import FormatError
-from recon.truth import FiberTruth, Truth, read_truth, write_truth
+from recon.io.truth import FiberTruth, Truth, read_truth, write_truth
 
 
 def _line(start, direction, length_um, step_um=4.0):

@@ -7,14 +7,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from recon.calib import CAMERAS, FRAMES, read_tool_offsets_and_zoom
-from recon.calibration.grid import GridLayout
 from recon.errors import FormatError
-from recon.jsonio import as_array, as_number, as_str, check_format, load_json, require, write_json
+from recon.io.calib import CAMERAS, FRAMES, read_tool_offsets_and_zoom
+from recon.io.jsonfile import (
+    as_array,
+    as_number,
+    as_str,
+    check_format,
+    load_json,
+    require,
+    write_json,
+)
+
+if TYPE_CHECKING:
+    from recon.calibration.grid import GridLayout
 
 FORMAT = "fiberbond-sequence"
 MAJOR = 1
@@ -194,6 +204,9 @@ def _images(raw: Any, path: Path, key: str, *, direct: bool = False) -> dict[str
 
 
 def _layout(raw: Any, path: Path, key: str) -> GridLayout:
+    # Imported here: recon.calibration reads sequences through this module.
+    from recon.calibration.grid import GridLayout
+
     if not isinstance(raw, dict):
         raise FormatError(path, "expected an object", key=key)
     counts = []

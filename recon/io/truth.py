@@ -8,9 +8,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from recon.calib import FRAMES
 from recon.errors import FormatError
-from recon.jsonio import (
+from recon.io.calib import FRAMES
+from recon.io.jsonfile import (
     as_array,
     as_bool_or_none,
     as_number,

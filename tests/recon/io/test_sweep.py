@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from recon.errors import FormatError
-from recon.sweep import Sweep, read_sweep, write_sweep
+from recon.io.sweep import Sweep, read_sweep, write_sweep
 
 
 @pytest.fixture()

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT
-from recon.calibration.sequence import (
+from recon.errors import FormatError
+from recon.io.sequence import (
     CalibrationSequence,
     GridPosition,
     ManipulatorSequence,
@@ -16,7 +17,6 @@ from recon.calibration.sequence import (
     read_sequence,
     write_sequence,
 )
-from recon.errors import FormatError
 
 
 @pytest.fixture

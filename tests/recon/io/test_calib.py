@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from recon.calib import read_calib, write_calib
 from recon.errors import FormatError
+from recon.io.calib import read_calib, write_calib
 from workbench.synth.rig import random_rig
 
 

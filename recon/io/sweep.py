@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from recon.calib import CAMERAS
 from recon.errors import FormatError
-from recon.jsonio import as_array, as_str, check_format, load_json, require, write_json
+from recon.io.calib import CAMERAS
+from recon.io.jsonfile import as_array, as_str, check_format, load_json, require, write_json
 
 FORMAT = "fiberbond-sweep"
 MAJOR = 1

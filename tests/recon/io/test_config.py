@@ -5,8 +5,8 @@ from typing import Literal
 
 import pytest
 
-from recon.config import check_toml_tables, config_from_toml, config_to_dict, with_overrides
 from recon.errors import FormatError
+from recon.io.config import check_toml_tables, config_from_toml, config_to_dict, with_overrides
 
 
 @dataclass(frozen=True)

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from recon.calib import CAMERAS
 from recon.errors import FormatError
-from recon.jsonio import as_str, check_format, load_json, require, write_json
+from recon.io.calib import CAMERAS
+from recon.io.jsonfile import as_str, check_format, load_json, require, write_json
 
 FORMAT = "fiberbond-dataset"
 MAJOR = 1

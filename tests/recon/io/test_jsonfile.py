@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from recon.errors import FormatError
-from recon.jsonio import as_array, check_format, load_json, write_json
+from recon.io.jsonfile import as_array, check_format, load_json, write_json
 
 
 def test_write_json_converts_numpy_and_replaces_atomically(tmp_path):

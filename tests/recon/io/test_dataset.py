@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from recon.dataset import BondEntry, Dataset, read_dataset, write_dataset
 from recon.errors import FormatError
+from recon.io.dataset import BondEntry, Dataset, read_dataset, write_dataset
 
 
 @pytest.fixture()

@@ -10,7 +10,7 @@ import numpy as np
 
 from recon.camera import pixel_size_um
 from recon.errors import FormatError
-from recon.jsonio import as_array, as_number, check_format, load_json, require, write_json
+from recon.io.jsonfile import as_array, as_number, check_format, load_json, require, write_json
 
 FORMAT = "fiberbond-calib"
 MAJOR = 1

@@ -1,0 +1,1 @@
+"""The file formats of FORMATS.md: readers, writers and the helpers they share."""
