@@ -28,12 +28,12 @@ from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.transfer import stage_axis_um, transfer_points
 from grasp.validate import check_on_truth, match_fibers
-from recon.calib import Calibration, read_calib
-from recon.dataset import read_dataset
 from recon.errors import InputError
+from recon.io.calib import Calibration, read_calib
+from recon.io.dataset import read_dataset
+from recon.io.result import DetectResult, read_result
+from recon.io.truth import Truth, read_truth
 from recon.polyline import resample
-from recon.truth import Truth, read_truth
-from workbench.result import DetectResult, read_result
 
 GRASP_PARAM_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
 

@@ -8,14 +8,15 @@ import pytest
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from recon.calib import read_calib
-from recon.config import config_to_dict
-from recon.dataset import read_dataset
 from recon.detect import Detection
-from recon.truth import read_truth
+from recon.io.calib import read_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import read_dataset
+from recon.io.result import TIMING_KEYS, DetectResult, write_result
+from recon.io.truth import read_truth
 from recon.types import Fibers3D
 from workbench.evaluate import evaluate_results, symmetric_mean_distance_um, targets_on_truth_um
-from workbench.result import TIMING_KEYS, DetectResult, result_from_detection, write_result
+from workbench.result import result_from_detection
 
 SAMPLE = Path(__file__).resolve().parents[2] / "datasets" / "sample"
 

@@ -7,9 +7,9 @@ from grasp.align import rotation_z
 from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.validate import check_on_truth, match_fibers
-from recon.truth import read_truth
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from workbench.cli import main
-from workbench.result import read_result
 from workbench.synth.dataset import synth_dataset, synth_rig
 
 
