@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from recon.calib import Calibration
 from recon.camera import project, triangulate
+from recon.io.calib import Calibration
 
 GRIPPER_OF = {"N": 0, "S": 1}  # frame -> index of the primary point that gripper takes
 """North takes ``primary[0]``, south ``primary[1]``; west takes the secondary point."""
@@ -58,3 +58,13 @@ def gripper_targets(
         moved = transfer_points(calib, point[None, :], frame, gripper)[0]
         targets[gripper] = moved - calib.tool_offset_um(gripper)
     return targets
+
+
+def stage_axis_um(calib: Calibration, frame: str = "N") -> tuple[np.ndarray, np.ndarray]:
+    """Return the calibrated rotary-stage axis in ``frame``: (a point (3,) µm, unit direction)."""
+    if calib.stage is None:
+        raise ValueError("the calibration has no stage axis")
+    ends = np.vstack([calib.stage.point_um, calib.stage.point_um + 1000.0 * calib.stage.direction])
+    ends = transfer_points(calib, ends, calib.stage.frame, frame)
+    direction = ends[1] - ends[0]
+    return ends[0], direction / np.linalg.norm(direction)

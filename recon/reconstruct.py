@@ -18,7 +18,7 @@ import numpy as np
 
 from recon.camera import triangulate
 from recon.correspond import FiberCorrespondence
-from recon.fileio import replace_atomically
+from recon.io.atomic import replace_atomically
 from recon.polyline import closest_approach, local_linear, resample
 from recon.types import Fibers3D
 
