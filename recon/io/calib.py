@@ -10,7 +10,7 @@ import numpy as np
 
 from recon.camera import pixel_size_um
 from recon.errors import FormatError
-from recon.io.jsonfile import as_array, as_number, check_format, load_json, require, write_json
+from recon.io.jsonfile import Doc, write_json
 
 FORMAT = "fiberbond-calib"
 MAJOR = 1
@@ -73,90 +73,102 @@ class Calibration:
         return pixel_size_um(next(iter(self.P[camera].values())), np.zeros(3))
 
 
+#: Largest image side accepted, px: far beyond any camera sensor.
+MAX_IMAGE_SIDE_PX = 65535
+#: Largest coordinate or offset accepted, µm (1 m, beyond any microscope rig's travel).
+MAX_LENGTH_UM = 1e6
+#: Largest camera-matrix entry accepted; files hold P at pixel scale (entries near 1e9).
+MAX_MATRIX_ENTRY = 1e15
+#: Largest magnification accepted (a stereo microscope's zoom optics give well under 100x).
+MAX_ZOOM = 100.0
+_KNOWN = {
+    "format", "image_size", "cameras", "t_c", "reprojection_rms_px", "stage", "tool_offsets",
+    "zoom",
+}  # fmt: skip
+
+
 def read_calib(path: str | Path) -> Calibration:
-    """Read and validate ``calib.json``; raise `FormatError` naming the key on any fault."""
-    path = Path(path)
-    doc = load_json(path)
-    check_format(doc, FORMAT, MAJOR, path)
-    size = as_array(require(doc, "image_size", path), (2,), path, "image_size")
-    if np.any(size < 1) or np.any(size != np.round(size)):
-        raise FormatError(path, "expected two positive whole numbers", key="image_size")
-    cameras = require(doc, "cameras", path)
+    """Read and validate ``calib.json``; raise `FormatError` naming the key on any fault.
+
+    Every field has a type and a range (docs/formats.md): booleans are not numbers, ``t_c``
+    is smaller than the image (the sample plane must be seen by both cameras), lengths are
+    below `MAX_LENGTH_UM`, ``zoom`` is in (0, `MAX_ZOOM`].
+    """
+    doc = Doc.load(path, FORMAT, MAJOR)
+    width, height = read_image_size(doc)
+    cameras = doc.sub("cameras")
     P: dict[str, dict[str, np.ndarray]] = {}
     for cam in CAMERAS:
-        entry = require(cameras, cam, path, prefix="cameras.")
-        mats = require(entry, "P", path, prefix=f"cameras.{cam}.")
-        if not isinstance(mats, dict) or not mats:
-            raise FormatError(path, "expected an object of frames", key=f"cameras.{cam}.P")
+        mats = cameras.sub(cam).sub("P")
+        if not mats.value:
+            raise mats.error("expected an object of frames")
         P[cam] = {}
-        for frame, value in mats.items():
-            key = f"cameras.{cam}.P.{frame}"
-            if frame not in FRAMES:
-                raise FormatError(path, f"unknown frame; expected one of {FRAMES}", key=key)
-            matrix = as_array(value, (3, 4), path, key)
+        for frame in mats.names(FRAMES, what="frame"):
+            matrix = mats.array(frame, (3, 4), max_abs=MAX_MATRIX_ENTRY)
             if np.linalg.matrix_rank(matrix) < 3:
-                raise FormatError(path, "camera matrix is singular (rank < 3)", key=key)
+                raise mats.error("camera matrix is singular (rank < 3)", frame)
             P[cam][frame] = matrix
-    t_c = as_array(require(doc, "t_c", path), (2,), path, "t_c")
-    rms: dict[str, dict[str, float]] = {}
-    for cam, per_frame in (doc.get("reprojection_rms_px") or {}).items():
-        if not isinstance(per_frame, dict):
-            raise FormatError(path, "expected an object", key=f"reprojection_rms_px.{cam}")
-        rms[cam] = {
-            f: as_number(v, path, f"reprojection_rms_px.{cam}.{f}") for f, v in per_frame.items()
-        }
-    stage = None
-    if doc.get("stage") is not None:
-        raw = doc["stage"]
-        frame = require(raw, "frame", path, prefix="stage.")
-        if frame not in FRAMES:
-            raise FormatError(path, f"expected one of {FRAMES}", key="stage.frame")
-        direction = as_array(
-            require(raw, "axis_dir", path, prefix="stage."), (3,), path, "stage.axis_dir"
+    t_c = doc.array("t_c", (2,))
+    if abs(t_c[0]) >= width or abs(t_c[1]) >= height:
+        raise doc.error(
+            f"expected a shift smaller than the image ({width}x{height} px), got {t_c.tolist()}",
+            "t_c",
         )
+    rms: dict[str, dict[str, float]] = {}
+    if doc.has("reprojection_rms_px"):
+        per_camera = doc.sub("reprojection_rms_px")
+        for cam in per_camera.names(CAMERAS, what="camera"):
+            per_frame = per_camera.sub(cam)
+            rms[cam] = {
+                f: per_frame.number(f, min=0, max=max(width, height))
+                for f in per_frame.names(FRAMES, what="frame")
+            }
+    stage = None
+    if doc.has("stage"):
+        raw = doc.sub("stage")
+        direction = raw.array("axis_dir", (3,), max_abs=MAX_LENGTH_UM)
         norm = np.linalg.norm(direction)
         if norm == 0:
-            raise FormatError(path, "axis direction is the zero vector", key="stage.axis_dir")
-        point = as_array(
-            require(raw, "axis_point", path, prefix="stage."), (3,), path, "stage.axis_point"
+            raise raw.error("axis direction is the zero vector", "axis_dir")
+        stage = StageAxis(
+            frame=raw.str("frame", choices=FRAMES),
+            point_um=raw.array("axis_point", (3,), max_abs=MAX_LENGTH_UM),
+            direction=direction / norm,
         )
-        stage = StageAxis(frame=frame, point_um=point, direction=direction / norm)
-    offsets, zoom = read_tool_offsets_and_zoom(doc, path)
-    known = {
-        "format",
-        "image_size",
-        "cameras",
-        "t_c",
-        "reprojection_rms_px",
-        "stage",
-        "tool_offsets",
-        "zoom",
-    }
+    offsets, zoom = read_tool_offsets_and_zoom(doc)
     return Calibration(
-        image_size=(int(size[0]), int(size[1])),
+        image_size=(width, height),
         P=P,
         t_c_px=t_c,
         reprojection_rms_px=rms,
         stage=stage,
         tool_offsets_um=offsets,
         zoom=zoom,
-        extra={k: v for k, v in doc.items() if k not in known},
-        source=path,
+        extra=doc.extra(_KNOWN),
+        source=doc.path,
     )
 
 
-def read_tool_offsets_and_zoom(
-    doc: dict[str, Any], path: Path
-) -> tuple[dict[str, np.ndarray], float | None]:
+def read_image_size(doc: Doc) -> tuple[int, int]:
+    """Read ``image_size``, ``[width, height]`` in whole pixels (1 to `MAX_IMAGE_SIDE_PX`)."""
+    size = doc.array("image_size", (2,))
+    if np.any(size < 1) or np.any(size > MAX_IMAGE_SIDE_PX) or np.any(size != np.round(size)):
+        raise doc.error(
+            f"expected two whole numbers from 1 to {MAX_IMAGE_SIDE_PX}, got {size.tolist()}",
+            "image_size",
+        )
+    return int(size[0]), int(size[1])
+
+
+def read_tool_offsets_and_zoom(doc: Doc) -> tuple[dict[str, np.ndarray], float | None]:
     """Read the optional ``tool_offsets`` (frame -> (3,) µm) and ``zoom`` keys of ``doc``."""
     offsets = {}
-    for frame, value in (doc.get("tool_offsets") or {}).items():
-        if frame not in FRAMES:
-            raise FormatError(
-                path, f"unknown frame; expected one of {FRAMES}", key=f"tool_offsets.{frame}"
-            )
-        offsets[frame] = as_array(value, (3,), path, f"tool_offsets.{frame}")
-    zoom = None if doc.get("zoom") is None else as_number(doc["zoom"], path, "zoom")
+    if doc.has("tool_offsets"):
+        raw = doc.sub("tool_offsets")
+        offsets = {
+            f: raw.array(f, (3,), max_abs=MAX_LENGTH_UM) for f in raw.names(FRAMES, what="frame")
+        }
+    zoom = doc.number("zoom", above=0, max=MAX_ZOOM) if doc.has("zoom") else None
     return offsets, zoom
 
 

@@ -2,17 +2,33 @@
 
 from __future__ import annotations
 
-import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from recon.errors import FormatError
 from recon.io.calib import CAMERAS
-from recon.io.jsonfile import as_str, check_format, load_json, require, write_json
+from recon.io.jsonfile import Doc, relative_path, write_json
 
 FORMAT = "fiberbond-dataset"
 MAJOR = 1
+
+
+#: What a bond id may be (docs/formats.md): a safe file name, since results are
+#: ``OUT/<id>.json``. No separators, so an id cannot leave ``OUT``.
+BOND_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+#: Ids that would alias the files a dataset run writes beside the results.
+RESERVED_IDS = ("summary",)
+_KNOWN = {"format", "name", "calib", "bonds", "flat_field"}
+_KNOWN_BOND = {"id", "images", "truth", "sweep"}
+
+
+@dataclass(frozen=True)
+class FlatFieldFrames:
+    """A camera's dark frame and flat frame, taken with the bonds' optics and exposure."""
+
+    dark: Path
+    flat: Path
 
 
 @dataclass(frozen=True)
@@ -35,6 +51,7 @@ class Dataset:
     bonds: tuple[BondEntry, ...]
     extra: dict[str, Any] = field(default_factory=dict)
     source: Path | None = None
+    flat_field: dict[str, FlatFieldFrames] | None = None  # camera -> frames; None: not given
 
     def bond(self, bond_id: str) -> BondEntry:
         """Return the bond with ``bond_id``; `KeyError` if there is none."""
@@ -47,67 +64,67 @@ class Dataset:
 def read_dataset(path: str | Path) -> Dataset:
     """Read and validate ``dataset.json``; every named file must exist.
 
+    Bond ids must match `BOND_ID`, hold no ``..``, not be one of `RESERVED_IDS`, and be unique
+    ignoring case (results on a case-insensitive file system would overwrite each other).
+
     Raises
     ------
     FormatError
         Naming the file and the key (e.g. ``bonds[2].images.C1``) of the first fault.
     """
-    path = Path(path)
-    doc = load_json(path)
-    check_format(doc, FORMAT, MAJOR, path)
-    folder = path.parent
-    name = as_str(require(doc, "name", path), path, "name")
-    calib = _existing(folder, require(doc, "calib", path), path, "calib")
-    raw_bonds = require(doc, "bonds", path)
-    if not isinstance(raw_bonds, list):
-        raise FormatError(path, "expected a list of bonds", key="bonds")
+    doc = Doc.load(path, FORMAT, MAJOR)
     bonds = []
-    seen: set[str] = set()
-    for i, raw in enumerate(raw_bonds):
-        prefix = f"bonds[{i}]."
-        bond_id = as_str(require(raw, "id", path, prefix=prefix), path, prefix + "id")
-        if bond_id in seen:
-            raise FormatError(path, f"duplicate bond id {bond_id!r}", key=prefix + "id")
-        seen.add(bond_id)
-        raw_images = require(raw, "images", path, prefix=prefix)
-        images = {
-            cam: _existing(
-                folder,
-                require(raw_images, cam, path, prefix=prefix + "images."),
-                path,
-                f"{prefix}images.{cam}",
+    seen: dict[str, str] = {}  # case-folded id -> id
+    for raw in doc.docs("bonds"):
+        bond_id = raw.str("id", pattern=BOND_ID)
+        if ".." in bond_id or bond_id.casefold() in RESERVED_IDS:
+            raise raw.error(
+                f"bond id {bond_id!r} is not allowed (no '..', not {', '.join(RESERVED_IDS)})",
+                "id",
             )
-            for cam in CAMERAS
-        }
-        optional = {
-            key: None if raw.get(key) is None else _existing(folder, raw[key], path, prefix + key)
-            for key in ("truth", "sweep")
-        }
+        folded = bond_id.casefold()
+        if folded in seen:
+            raise raw.error(
+                f"duplicate bond id {bond_id!r} (ignoring case: {seen[folded]!r})", "id"
+            )
+        seen[folded] = bond_id
+        images = raw.sub("images")
         bonds.append(
             BondEntry(
                 id=bond_id,
-                images=images,
-                truth=optional["truth"],
-                sweep=optional["sweep"],
-                extra={k: v for k, v in raw.items() if k not in {"id", "images", "truth", "sweep"}},
+                images={cam: images.file(cam) for cam in CAMERAS},
+                truth=raw.file("truth") if raw.has("truth") else None,
+                sweep=raw.file("sweep") if raw.has("sweep") else None,
+                extra=raw.extra(_KNOWN_BOND),
             )
         )
     return Dataset(
-        name=name,
-        calib=calib,
+        name=doc.str("name"),
+        calib=doc.file("calib"),
         bonds=tuple(bonds),
-        extra={k: v for k, v in doc.items() if k not in {"format", "name", "calib", "bonds"}},
-        source=path,
+        extra=doc.extra(_KNOWN),
+        source=doc.path,
+        flat_field=_flat_field(doc.sub("flat_field")) if doc.has("flat_field") else None,
     )
+
+
+def _flat_field(doc: Doc) -> dict[str, FlatFieldFrames]:
+    cameras = doc.names(CAMERAS, what="camera")
+    if not cameras:
+        raise doc.error("expected frames for at least one camera")
+    return {
+        cam: FlatFieldFrames(dark=doc.sub(cam).file("dark"), flat=doc.sub(cam).file("flat"))
+        for cam in cameras
+    }
 
 
 def write_dataset(path: str | Path, dataset: Dataset) -> Path:
     """Write ``dataset`` as ``dataset.json`` with paths relative to its folder."""
     path = Path(path)
-    folder = path.parent.resolve()
+    folder = path.parent
 
     def rel(p: Path) -> str:
-        return Path(os.path.relpath(Path(p).resolve(), folder)).as_posix()
+        return relative_path(p, folder)
 
     bonds = []
     for entry in dataset.bonds:
@@ -121,19 +138,15 @@ def write_dataset(path: str | Path, dataset: Dataset) -> Path:
         if entry.sweep is not None:
             raw["sweep"] = rel(entry.sweep)
         bonds.append(raw)
-    doc = {
+    doc: dict[str, Any] = {
         **dataset.extra,
         "format": f"{FORMAT}/{MAJOR}",
         "name": dataset.name,
         "calib": rel(dataset.calib),
         "bonds": bonds,
     }
+    if dataset.flat_field is not None:
+        doc["flat_field"] = {
+            cam: {"dark": rel(f.dark), "flat": rel(f.flat)} for cam, f in dataset.flat_field.items()
+        }
     return write_json(path, doc)
-
-
-def _existing(folder: Path, name: Any, path: Path, key: str) -> Path:
-    name = as_str(name, path, key)
-    target = folder / name
-    if not target.is_file():
-        raise FormatError(path, f"names a file that does not exist: {name}", key=key)
-    return target

@@ -36,6 +36,7 @@ def read_image(path: str | Path, *, size: tuple[int, int] | None = None) -> np.n
     path = Path(path)
     if not path.is_file():
         raise ImageError(path, "image file does not exist")
+    want = "" if size is None else f" (expected {size[0]}x{size[1]} px)"
     try:
         # Pillow reports some corrupt files only by a warning: treat it as the fault it is.
         with warnings.catch_warnings():
@@ -47,18 +48,21 @@ def read_image(path: str | Path, *, size: tuple[int, int] | None = None) -> np.n
                     raise ImageError(
                         path, f"expected 8-bit greyscale (mode 'L'), got mode {im.mode!r}"
                     )
+                # The header gives the size: refuse a wrong one before decoding any pixel.
+                if size is not None and im.size != tuple(size):
+                    raise ImageError(
+                        path,
+                        f"expected {size[0]}x{size[1]} px (width x height), "
+                        f"got {im.size[0]}x{im.size[1]}",
+                    )
                 im.load()
                 image = np.asarray(im, dtype=np.uint8).copy()
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        raise ImageError(path, f"too large to decode safely: {exc}{want}") from None
     except UnidentifiedImageError:
         raise ImageError(path, "not a readable PNG or TIFF image") from None
     except (OSError, SyntaxError, ValueError, Warning) as exc:
         raise ImageError(path, f"unreadable or truncated image: {exc}") from None
-    if size is not None and (image.shape[1], image.shape[0]) != tuple(size):
-        raise ImageError(
-            path,
-            f"expected {size[0]}x{size[1]} px (width x height), "
-            f"got {image.shape[1]}x{image.shape[0]}",
-        )
     return image
 
 

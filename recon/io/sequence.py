@@ -11,17 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from recon.errors import FormatError
-from recon.io.calib import CAMERAS, FRAMES, read_tool_offsets_and_zoom
-from recon.io.jsonfile import (
-    as_array,
-    as_number,
-    as_str,
-    check_format,
-    load_json,
-    require,
-    write_json,
-)
+from recon.io.calib import CAMERAS, FRAMES, read_image_size, read_tool_offsets_and_zoom
+from recon.io.jsonfile import Doc, relative_path, write_json
 
 if TYPE_CHECKING:
     from recon.calibration.grid import GridLayout
@@ -88,44 +79,29 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
     path = Path(path)
     if path.is_dir():
         path = path / "sequence.json"
-    doc = load_json(path)
-    check_format(doc, FORMAT, MAJOR, path)
-    size = as_array(require(doc, "image_size", path), (2,), path, "image_size")
-    if np.any(size < 1) or np.any(size != np.round(size)):
-        raise FormatError(path, "expected two positive whole numbers", key="image_size")
-    raw = require(doc, "manipulators", path)
-    if not isinstance(raw, dict) or not raw:
-        raise FormatError(path, "expected an object of frames", key="manipulators")
+    doc = Doc.load(path, FORMAT, MAJOR)
+    size = read_image_size(doc)
+    raw = doc.sub("manipulators")
+    if not raw.value:
+        raise raw.error("expected an object of frames")
     manipulators = {}
-    for frame, entry in raw.items():
-        key = f"manipulators.{frame}"
-        if frame not in FRAMES:
-            raise FormatError(path, f"unknown frame; expected one of {FRAMES}", key=key)
-        layout = _layout(require(entry, "grid", path, prefix=f"{key}."), path, f"{key}.grid")
-        items = require(entry, "positions", path, prefix=f"{key}.")
-        if not isinstance(items, list):
-            raise FormatError(path, "expected an array", key=f"{key}.positions")
-        positions = []
-        for i, item in enumerate(items):
-            pkey = f"{key}.positions[{i}]"
-            reading = as_array(
-                require(item, "reading_um", path, prefix=f"{pkey}."),
-                (3,),
-                path,
-                f"{pkey}.reading_um",
+    for frame in raw.names(FRAMES, what="frame"):
+        entry = raw.sub(frame)
+        positions = tuple(
+            GridPosition(
+                reading_um=item.array("reading_um", (3,)), images=_images(item.sub("images"))
             )
-            images = _images(require(item, "images", path, prefix=f"{pkey}."), path, pkey)
-            positions.append(GridPosition(reading_um=reading, images=images))
-        manipulators[frame] = ManipulatorSequence(frame, layout, tuple(positions))
-    target = _target(require(doc, "target", path), path)
-    offsets, zoom = read_tool_offsets_and_zoom(doc, path)
+            for item in entry.docs("positions")
+        )
+        manipulators[frame] = ManipulatorSequence(frame, _layout(entry.sub("grid")), positions)
+    offsets, zoom = read_tool_offsets_and_zoom(doc)
     return CalibrationSequence(
-        image_size=(int(size[0]), int(size[1])),
+        image_size=size,
         manipulators=manipulators,
-        target=target,
+        target=_target(doc.sub("target")),
         tool_offsets_um=offsets,
         zoom=zoom,
-        extra={k: v for k, v in doc.items() if k not in _KNOWN},
+        extra=doc.extra(_KNOWN),
         source=path,
     )
 
@@ -136,9 +112,7 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
     base = path.parent
 
     def rel(images: dict[str, Path]) -> dict[str, str]:
-        return {
-            c: Path(p).resolve().relative_to(base.resolve()).as_posix() for c, p in images.items()
-        }
+        return {c: relative_path(p, base) for c, p in images.items()}
 
     doc: dict[str, Any] = {
         **sequence.extra,
@@ -168,62 +142,31 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
     return write_json(path, doc)
 
 
-def _target(raw: Any, path: Path) -> TargetSequence:
-    layout = _layout(require(raw, "grid", path, prefix="target."), path, "target.grid")
-    frame = as_str(require(raw, "frame", path, prefix="target."), path, "target.frame")
-    if frame not in FRAMES:
-        raise FormatError(path, f"expected one of {FRAMES}", key="target.frame")
-    pair = _images(require(raw, "pair", path, prefix="target."), path, "target.pair", direct=True)
-    items = raw.get("turns") or []
-    if not isinstance(items, list):
-        raise FormatError(path, "expected an array", key="target.turns")
-    turns = []
-    for i, item in enumerate(items):
-        key = f"target.turns[{i}]"
-        angle = as_number(
-            require(item, "angle_rad", path, prefix=f"{key}."), path, f"{key}.angle_rad"
-        )
-        turns.append(
-            StageTurn(angle, _images(require(item, "images", path, prefix=f"{key}."), path, key))
-        )
-    return TargetSequence(layout=layout, frame=frame, pair=pair, turns=tuple(turns))
+def _target(doc: Doc) -> TargetSequence:
+    turns = tuple(
+        StageTurn(item.number("angle_rad"), _images(item.sub("images")))
+        for item in (doc.docs("turns") if doc.has("turns") else [])
+    )
+    return TargetSequence(
+        layout=_layout(doc.sub("grid")),
+        frame=doc.str("frame", choices=FRAMES),
+        pair=_images(doc.sub("pair")),
+        turns=turns,
+    )
 
 
-def _images(raw: Any, path: Path, key: str, *, direct: bool = False) -> dict[str, Path]:
-    key = key if direct else f"{key}.images"
-    if not isinstance(raw, dict):
-        raise FormatError(path, "expected an object of cameras", key=key)
-    images = {}
-    for cam in CAMERAS:
-        name = as_str(require(raw, cam, path, prefix=f"{key}."), path, f"{key}.{cam}")
-        image = path.parent / name
-        if not image.is_file():
-            raise FormatError(path, f"image {name!r} does not exist", key=f"{key}.{cam}")
-        images[cam] = image
-    return images
+def _images(doc: Doc) -> dict[str, Path]:
+    """One image per camera; each must exist (relative to the file's folder)."""
+    return {cam: doc.file(cam) for cam in CAMERAS}
 
 
-def _layout(raw: Any, path: Path, key: str) -> GridLayout:
+def _layout(doc: Doc) -> GridLayout:
     # Imported here: recon.calibration reads sequences through this module.
     from recon.calibration.grid import GridLayout
 
-    if not isinstance(raw, dict):
-        raise FormatError(path, "expected an object", key=key)
-    counts = []
-    for name in ("n_x", "n_y"):
-        value = require(raw, name, path, prefix=f"{key}.")
-        if isinstance(value, bool) or not isinstance(value, int) or value < 2:
-            raise FormatError(
-                path, f"expected a whole number >= 2, got {value!r}", key=f"{key}.{name}"
-            )
-        counts.append(value)
-    sizes = []
-    for name in ("pitch_um", "dot_diameter_um", "origin_diameter_um"):
-        value = as_number(require(raw, name, path, prefix=f"{key}."), path, f"{key}.{name}")
-        if value <= 0:
-            raise FormatError(path, "expected a positive number", key=f"{key}.{name}")
-        sizes.append(value)
-    return GridLayout(counts[0], counts[1], *sizes)
+    n_x, n_y = (doc.integer(name, min=2) for name in ("n_x", "n_y"))
+    sizes = (doc.number(k, above=0) for k in ("pitch_um", "dot_diameter_um", "origin_diameter_um"))
+    return GridLayout(n_x, n_y, *sizes)
 
 
 def _layout_doc(layout: GridLayout) -> dict[str, Any]:

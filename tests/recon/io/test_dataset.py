@@ -1,11 +1,12 @@
 """dataset.json: round trip with relative paths, and named errors for bad or missing entries."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
 from recon.errors import FormatError
-from recon.io.dataset import BondEntry, Dataset, read_dataset, write_dataset
+from recon.io.dataset import BondEntry, Dataset, FlatFieldFrames, read_dataset, write_dataset
 
 
 @pytest.fixture()
@@ -66,9 +67,35 @@ def test_reads_from_another_working_directory(folder, monkeypatch, tmp_path_fact
         (lambda d: d.update(format="fiberbond-dataset/9"), "format", "unknown major version"),
         (lambda d: d.pop("name"), "name", "missing"),
         (lambda d: d.update(calib="nope.json"), "calib", "does not exist: nope.json"),
-        (lambda d: d.update(bonds={}), "bonds", "list of bonds"),
+        (lambda d: d.update(bonds={}), "bonds", "expected an array"),
         (lambda d: d["bonds"][1].pop("id"), "bonds[1].id", "missing"),
         (lambda d: d["bonds"][1].update(id="b0001"), "bonds[1].id", "duplicate"),
+        # Ids are safe file names (results are OUT/<id>.json) that cannot alias each other.
+        (lambda d: d["bonds"][1].update(id="B0001"), "bonds[1].id", "duplicate bond id 'B0001'"),
+        (lambda d: d["bonds"][1].update(id="../../victim"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id="/abs/path"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id="./b0001"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id="x/../b0001"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id="a\\b"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id=".hidden"), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id=""), "bonds[1].id", "does not match"),
+        (lambda d: d["bonds"][1].update(id="b..1"), "bonds[1].id", "no '..'"),
+        (lambda d: d["bonds"][1].update(id="summary"), "bonds[1].id", "not summary"),
+        (lambda d: d["bonds"][1].update(id="Summary"), "bonds[1].id", "not summary"),
+        (lambda d: d["bonds"][1].update(id=7), "bonds[1].id", "expected a string"),
+        (lambda d: d.update(flat_field=[]), "flat_field", "expected an object"),
+        (lambda d: d.update(flat_field={}), "flat_field", "at least one camera"),
+        (lambda d: d.update(flat_field={"C3": {}}), "flat_field.C3", "unknown camera"),
+        (
+            lambda d: d.update(flat_field={"C1": {"dark": "b0001/c1.png"}}),
+            "flat_field.C1.flat",
+            "missing",
+        ),
+        (
+            lambda d: d.update(flat_field={"C1": {"dark": "b0001/c1.png", "flat": "ff.png"}}),
+            "flat_field.C1.flat",
+            "does not exist: ff.png",
+        ),
         (lambda d: d["bonds"][0]["images"].pop("C2"), "bonds[0].images.C2", "missing"),
         (
             lambda d: d["bonds"][1]["images"].update(C1="b0002/gone.png"),
@@ -92,6 +119,27 @@ def test_bad_files_name_the_key(folder, edit, key, message):
         read_dataset(path)
     assert info.value.key == key
     assert info.value.path == path
+
+
+def test_flat_field_frames_round_trip(folder):
+    (folder / "ff").mkdir()
+    for name in ("c1_dark.png", "c1_flat.png", "c2_dark.png", "c2_flat.png"):
+        (folder / "ff" / name).write_bytes(b"x")
+    frames = {
+        cam: FlatFieldFrames(
+            dark=folder / "ff" / f"{c}_dark.png", flat=folder / "ff" / f"{c}_flat.png"
+        )
+        for cam, c in (("C1", "c1"), ("C2", "c2"))
+    }
+    path = write_dataset(folder / "dataset.json", replace(_dataset(folder), flat_field=frames))
+    doc = json.loads(path.read_text())
+    assert doc["flat_field"]["C2"] == {"dark": "ff/c2_dark.png", "flat": "ff/c2_flat.png"}
+    dataset = read_dataset(path)
+    assert dataset.flat_field is not None and set(dataset.flat_field) == {"C1", "C2"}
+    assert dataset.flat_field["C1"].flat.samefile(folder / "ff" / "c1_flat.png")
+    assert dataset.flat_field["C2"].dark.samefile(folder / "ff" / "c2_dark.png")
+    assert "flat_field" not in dataset.extra
+    assert read_dataset(write_dataset(path, _dataset(folder))).flat_field is None
 
 
 def test_bad_json(folder):

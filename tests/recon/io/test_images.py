@@ -9,6 +9,7 @@ from PIL import Image
 
 from recon.errors import ImageError
 from recon.io.images import read_image, write_png
+from tests.recon.io._png import huge_png
 
 
 @pytest.fixture()
@@ -88,3 +89,19 @@ def test_write_refuses_non_uint8(tmp_path):
     with pytest.raises(ValueError, match="uint8"):
         write_png(tmp_path / "a.png", np.zeros((4, 4), np.float32))
     assert not (tmp_path / "a.png").exists()
+
+
+@pytest.mark.parametrize("side", [20000, 10000])  # beyond Pillow's error, and its warning, limit
+def test_a_decompression_bomb_is_an_image_error(tmp_path, side):
+    path = huge_png(tmp_path / "bomb.png", side, side)
+    with pytest.raises(ImageError, match=f"bomb.png: too large to decode safely.*{side * side}"):
+        read_image(path)
+    with pytest.raises(ImageError, match="too large to decode safely.*expected 2452x2056 px"):
+        read_image(path, size=(2452, 2056))
+
+
+def test_a_wrong_size_is_refused_from_the_header(tmp_path):
+    # 6000 x 6000 is below Pillow's limits: the header alone shows it is not the camera's.
+    path = huge_png(tmp_path / "big.png", 6000, 6000, bits=8)
+    with pytest.raises(ImageError, match="expected 2452x2056 px.*got 6000x6000"):
+        read_image(path, size=(2452, 2056))
