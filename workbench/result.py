@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from grasp.plan import GraspResult, grasp_to_json
+from grasp.plan import GraspResult, grasp_to_json, stage_move_to_json
 from recon.detect import Detection
 from recon.io.result import TIMING_KEYS, DetectResult
 
@@ -32,4 +32,5 @@ def result_from_detection(
         alpha_rad=None if plan is None else plan.alpha_rad,
         params=dict(params),
         timing_s=timing,
+        stage_move=None if plan is None else stage_move_to_json(plan),
     )
