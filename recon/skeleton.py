@@ -36,9 +36,12 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from skimage.morphology import skeletonize
 
+from recon._graph import trace_graph
+
 logger = logging.getLogger("fiberbond.skeleton")
 
 Thinning = Literal["zhang", "lee"]
+GraphMethod = Literal["compiled", "python"]
 _NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], np.uint8)
 _STEPS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
 LENGTH_SIGMA_PX = 2.0
@@ -107,26 +110,35 @@ def neighbour_counts(skeleton: np.ndarray) -> np.ndarray:
     return nb * skeleton.astype(np.uint8)
 
 
-def skeleton_graph(skeleton: np.ndarray, *, spur_px: float) -> SkeletonGraph:
+def skeleton_graph(
+    skeleton: np.ndarray, *, spur_px: float, method: GraphMethod = "compiled"
+) -> SkeletonGraph:
     """Build the pruned graph of a (H, W) bool one-pixel skeleton (the paper's [18]).
 
     Parameters
     ----------
     skeleton : (H, W) bool, one pixel wide.
     spur_px : edges from an end point to a branch point shorter than this are spurs.
+    method : "compiled" (numba, `recon._graph`) or "python", the reference it equals.
 
     Returns
     -------
     SkeletonGraph
     """
-    if not skeleton.any():
-        return _Graph().freeze()
-    rows = np.flatnonzero(skeleton.any(axis=1))
-    cols = np.flatnonzero(skeleton.any(axis=0))
-    crop = skeleton[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
-    work = _Graph.from_skeleton(crop)
+    if method == "compiled":
+        image = np.ascontiguousarray(skeleton, dtype=bool)
+        if not image.any():
+            return _Graph().freeze()
+        work, (row0, col0) = _Graph.from_trace(image.view(np.uint8))
+    else:
+        if not skeleton.any():
+            return _Graph().freeze()
+        rows = np.flatnonzero(skeleton.any(axis=1))
+        cols = np.flatnonzero(skeleton.any(axis=0))
+        row0, col0 = int(rows[0]), int(cols[0])
+        work = _Graph.from_skeleton(skeleton[row0 : rows[-1] + 1, col0 : cols[-1] + 1])
     work.prune(spur_px)
-    return work.freeze(offset_uv=(float(cols[0]), float(rows[0])))
+    return work.freeze(offset_uv=(float(col0), float(row0)))
 
 
 def path_length_px(path_px: np.ndarray, *, sigma_px: float = LENGTH_SIGMA_PX) -> float:
@@ -236,15 +248,10 @@ class _Graph:
         for k, (r, c) in enumerate(coords[counts <= 1]):
             node_at[(int(r), int(c))] = n_clusters - 1 + k
         on_skeleton = {(int(r), int(c)) for r, c in coords}
-        # A node's pixel: the member nearest the cluster's centroid (no sub-pixel positions).
         members: dict[int, list[tuple[int, int]]] = {}
         for rc, node in node_at.items():
             members.setdefault(node, []).append(rc)
-        for node, pixels in members.items():
-            arr = np.array(pixels, np.float64)
-            best = int(np.argmin(np.sum((arr - arr.mean(axis=0)) ** 2, axis=1)))
-            graph.node_rc[node] = pixels[best]
-            graph.adj[node] = set()
+        graph._place_nodes(members)
         visited: set[tuple[int, int]] = set()
         seen_pairs: set[frozenset[tuple[int, int]]] = set()
         for (r, c), a in node_at.items():
@@ -281,10 +288,48 @@ class _Graph:
         loose = len(on_skeleton) - len(node_at) - len(visited)
         if loose:
             logger.debug("%d skeleton pixels on closed loops without nodes are left out", loose)
-        # Back to unpadded coordinates.
-        graph.node_rc = {k: (r - 1, c - 1) for k, (r, c) in graph.node_rc.items()}
-        graph.edge_path = {k: [(r - 1, c - 1) for r, c in p] for k, p in graph.edge_path.items()}
+        graph._unpad()
         return graph
+
+    @classmethod
+    def from_trace(cls, skeleton: np.ndarray) -> tuple[_Graph, tuple[int, int]]:
+        """`from_skeleton` of the bounding box of a (H, W) uint8 skeleton, by the compiled kernel.
+
+        Returns the graph and the box's first (row, column) in ``skeleton``.
+        """
+        graph = cls()
+        origin, junction_rc, label, end_rc, edge_nodes, offsets, path_rc, loose = trace_graph(
+            skeleton, _SIMPLE
+        )
+        members: dict[int, list[tuple[int, int]]] = {}
+        for (r, c), node in zip(junction_rc.tolist(), label.tolist(), strict=True):
+            members.setdefault(node, []).append((r, c))
+        n_clusters = len(members)
+        for k, (r, c) in enumerate(end_rc.tolist()):
+            members[n_clusters + k] = [(r, c)]
+        graph._place_nodes(members)
+        pixels = [(r, c) for r, c in path_rc.tolist()]
+        for (a, b), start, stop in zip(
+            edge_nodes.tolist(), offsets[:-1].tolist(), offsets[1:].tolist(), strict=True
+        ):
+            graph.add_edge(a, b, pixels[start:stop])
+        if loose:
+            logger.debug("%d skeleton pixels on closed loops without nodes are left out", loose)
+        graph._unpad()
+        return graph, (int(origin[0]), int(origin[1]))
+
+    def _place_nodes(self, members: dict[int, list[tuple[int, int]]]) -> None:
+        """Give each node, in ``members`` order, the member pixel nearest its centroid."""
+        for node, pixels in members.items():
+            arr = np.array(pixels, np.float64)
+            best = int(np.argmin(np.sum((arr - arr.mean(axis=0)) ** 2, axis=1)))
+            self.node_rc[node] = pixels[best]
+            self.adj[node] = set()
+
+    def _unpad(self) -> None:
+        """Back to the coordinates of the unpadded skeleton."""
+        self.node_rc = {k: (r - 1, c - 1) for k, (r, c) in self.node_rc.items()}
+        self.edge_path = {k: [(r - 1, c - 1) for r, c in p] for k, p in self.edge_path.items()}
 
     def add_edge(self, a: int, b: int, path: list[tuple[int, int]]) -> int:
         # Paths run from node pixel to node pixel, through the cluster where they leave one.

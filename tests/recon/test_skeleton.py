@@ -120,3 +120,51 @@ def test_thin_gives_a_one_pixel_centreline_of_a_thick_stroke():
         # Thinning shortens each end by about half the stroke width.
         true_length = float(np.sum(np.linalg.norm(np.diff(stroke, axis=0), axis=1)))
         assert true_length - 12 < graph.lengths_px[0] < true_length + 1
+
+
+def _assert_same_graph(got, want):
+    np.testing.assert_array_equal(got.nodes_px, want.nodes_px)
+    np.testing.assert_array_equal(got.edges, want.edges)
+    assert len(got.paths_px) == len(want.paths_px)
+    for a, b in zip(got.paths_px, want.paths_px, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(got.lengths_px, want.lengths_px)
+
+
+def _random_skeleton(seed: int, shape=(120, 150)) -> np.ndarray:
+    """Thick random strokes and blobs thinned: crossings, clusters, loops, spurs, border hits."""
+    rng = np.random.default_rng(seed)
+    mask = np.zeros(shape, np.uint8)
+    for _ in range(rng.integers(1, 6)):
+        a, b = rng.uniform(-10, 1, 2) * shape[::-1], rng.uniform(0, 1.1, 2) * shape[::-1]
+        stroke = curve(a, b, rng.uniform(-40, 40))
+        cv2.polylines(mask, [np.round(stroke).astype(np.int32)], False, 1, int(rng.integers(1, 9)))
+    noise = rng.random(shape) < rng.uniform(0.0, 0.08)
+    return thin((mask > 0) | noise, method="zhang" if seed % 2 else "lee")
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_compiled_graph_equals_the_python_reference(seed):
+    skel = _random_skeleton(seed)
+    assert skel.any()
+    for spur_px in (0.0, 5.0, 40.0):
+        compiled = skeleton_graph(skel, spur_px=spur_px, method="compiled")
+        _assert_same_graph(compiled, skeleton_graph(skel, spur_px=spur_px, method="python"))
+
+
+def test_compiled_graph_of_small_cases_equals_the_reference():
+    cases = []
+    ring = np.zeros((12, 12), bool)  # a closed loop without nodes, and an isolated pixel
+    ring[2, 3:8] = ring[8, 3:8] = ring[3:8, 2] = ring[3:8, 8] = True
+    ring[10, 10] = True
+    cases.append(ring)
+    tailed = ring.copy()  # a loop with a tail touching the image border
+    tailed[5, 9:12] = True
+    cases.append(tailed)
+    corner = np.zeros((5, 5), bool)  # pixels in the image corners only
+    corner[0, 0] = corner[4, 4] = corner[0, 1] = True
+    cases.append(corner)
+    cases.append(np.zeros((4, 4), bool))
+    for skel in cases:
+        want = skeleton_graph(skel, spur_px=3, method="python")
+        _assert_same_graph(skeleton_graph(skel, spur_px=3, method="compiled"), want)
