@@ -16,14 +16,12 @@ from recon.io.calib import Calibration, read_calib
 from recon.io.config import config_to_dict
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
-from recon.io.jsonfile import write_json
 from recon.io.result import DetectResult, write_result
+from recon.io.summary import DetectSummary, write_summary
 from recon.reconstruct import write_lineset_ply
 from workbench.result import result_from_detection
 
 logger = logging.getLogger("fiberbond.detection")
-
-SUMMARY_FORMAT = "fiberbond-detect-summary/1"
 
 
 def detect_files(
@@ -132,22 +130,15 @@ def detect_dataset(
             continue
         target.unlink(missing_ok=True)
     seconds = time.perf_counter() - start
-    path = write_json(
+    params = {
+        **detect_params(config, preprocess),
+        **(config_to_dict(grasp) if grasp is not None else {}),
+    }
+    path = write_summary(
         out / "summary.json",
-        {
-            "format": SUMMARY_FORMAT,
-            "dataset": str(Path(dataset_path)),
-            "calib": str(calib.source),
-            "legal": legal,
-            "graspable": graspable,
-            "illegal": illegal,
-            "reasons": reasons,
-            "errors": errors,
-            "params": {
-                **detect_params(config, preprocess),
-                **(config_to_dict(grasp) if grasp is not None else {}),
-            },
-            "seconds": seconds,
-        },
-    )
+        DetectSummary(
+            str(Path(dataset_path)), str(calib.source), legal, graspable, illegal, reasons,
+            errors, params, seconds,
+        ),
+    )  # fmt: skip
     return DatasetSummary(legal, graspable, illegal, errors, reasons, seconds, path)

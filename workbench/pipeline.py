@@ -7,7 +7,7 @@ writes one artifact and returns its path; `run_pipeline` only chains them.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from grasp.params import GraspParams
@@ -16,8 +16,14 @@ from recon.calibration.compare import compare_calibrations
 from recon.calibration.run import calibrate
 from recon.detect import DetectConfig
 from recon.io.calib import read_calib
+from recon.io.calibration_check import (
+    CalibrationCheck,
+    read_calibration_check,
+    write_calibration_check,
+)
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import load_json, write_json
+from recon.io.summary import read_summary
 from workbench.detection import detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.synth.calibration_scene import synth_calibration
@@ -64,9 +70,7 @@ def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: boo
 def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
     """Compare the solved calibration with the reference one on held-out points."""
     comparison = compare_calibrations(read_calib(solved), read_calib(reference))
-    return write_json(
-        out, {"solved": str(solved), "reference": str(reference)} | asdict(comparison)
-    )
+    return write_calibration_check(out, CalibrationCheck(solved, reference, comparison))
 
 
 def detection_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
@@ -116,23 +120,22 @@ def run_pipeline(
 
 def calibration_summary(outputs: PipelineOutputs) -> list[str]:
     """Lines summarising the solved calibration and its check, for the CLI to print."""
-    calib = load_json(outputs.calib)
-    check = load_json(outputs.calibration_check)
+    fit = read_calib(outputs.calib).reprojection_rms_px
+    check = read_calibration_check(outputs.calibration_check).comparison
     lines = ["camera frame  fit RMS px  held-out RMS px vs reference  triangulation RMS/max µm"]
-    fit = calib.get("reprojection_rms_px", {})
-    for frame_check in check["frames"]:
-        frame = frame_check["frame"]
-        for cam, rms in frame_check["reprojection_rms_px"].items():
+    for frame_check in check.frames:
+        frame = frame_check.frame
+        for cam, rms in frame_check.reprojection_rms_px.items():
             lines.append(
                 f"{cam:6} {frame:5}  {fit.get(cam, {}).get(frame, float('nan')):9.3f}"
-                f"  {rms:28.3f}  {frame_check['triangulation_rms_um']:7.2f} /"
-                f" {frame_check['triangulation_max_um']:.2f}"
+                f"  {rms:28.3f}  {frame_check.triangulation_rms_um:7.2f} /"
+                f" {frame_check.triangulation_max_um:.2f}"
             )
-    lines.append(f"t_c error {check['t_c_error_px']:.3f} px")
-    if check["axis_point_error_um"] is not None:
+    lines.append(f"t_c error {check.t_c_error_px:.3f} px")
+    if check.axis_point_error_um is not None:
         lines.append(
-            f"stage axis error {check['axis_point_error_um']:.2f} µm,"
-            f" {check['axis_angle_error_deg']:.4f} deg"
+            f"stage axis error {check.axis_point_error_um:.2f} µm,"
+            f" {check.axis_angle_error_deg:.4f} deg"
         )
     return lines
 
@@ -140,11 +143,11 @@ def calibration_summary(outputs: PipelineOutputs) -> list[str]:
 def detection_summary(outputs: PipelineOutputs) -> list[str]:
     """Lines summarising the detections and, with truth, their scores, for the CLI to print."""
     report = load_json(outputs.evaluation) if outputs.evaluation is not None else None
-    summary = load_json(outputs.detections / "summary.json")
-    reasons = ", ".join(f"{k} {v}" for k, v in sorted(summary["reasons"].items())) or "none"
+    summary = read_summary(outputs.detections / "summary.json")
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(summary.reasons.items())) or "none"
     lines = [
-        f"bonds: {summary['legal']} legal ({summary['graspable']} graspable), "
-        f"{summary['illegal']} illegal, {len(summary['errors'])} errors; reasons: {reasons}"
+        f"bonds: {summary.legal} legal ({summary.graspable} graspable), "
+        f"{summary.illegal} illegal, {len(summary.errors)} errors; reasons: {reasons}"
     ]
     if report is None:
         return lines

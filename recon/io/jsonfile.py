@@ -43,7 +43,9 @@ def write_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
 
 def check_format(doc: Mapping[str, Any], name: str, major: int, path: Path) -> int:
     """Check ``doc['format']`` is ``name/<major>[.minor]``; return the minor version."""
-    value = require(doc, "format", path)
+    if "format" not in doc:
+        raise FormatError(path, "missing", key="format")
+    value = doc["format"]
     if not isinstance(value, str) or "/" not in value:
         raise FormatError(path, f"expected '{name}/{major}', got {value!r}", key="format")
     got_name, _, version = value.partition("/")
@@ -57,16 +59,7 @@ def check_format(doc: Mapping[str, Any], name: str, major: int, path: Path) -> i
     return int(minor) if minor.isdigit() else 0
 
 
-def require(doc: Mapping[str, Any], key: str, path: Path, *, prefix: str = "") -> Any:
-    """Return ``doc[key]``, raising `FormatError` naming ``prefix + key`` when it is missing."""
-    if not isinstance(doc, Mapping):
-        raise FormatError(path, f"expected an object, got {_kind(doc)}", key=prefix.rstrip("."))
-    if key not in doc:
-        raise FormatError(path, "missing", key=prefix + key)
-    return doc[key]
-
-
-def as_array(value: Any, shape: tuple[int | None, ...], path: Path, key: str) -> np.ndarray:
+def _as_array(value: Any, shape: tuple[int | None, ...], path: Path, key: str) -> np.ndarray:
     """Convert ``value`` to a finite float64 array of ``shape`` (None: any length)."""
     want = "x".join("N" if n is None else str(n) for n in shape)
     try:
@@ -88,21 +81,21 @@ def as_array(value: Any, shape: tuple[int | None, ...], path: Path, key: str) ->
     return array
 
 
-def as_number(value: Any, path: Path, key: str) -> float:
+def _as_number(value: Any, path: Path, key: str) -> float:
     """Convert ``value`` to a finite float, raising `FormatError` otherwise."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise FormatError(path, f"expected a finite number, got {value!r}", key=key)
     return float(value)
 
 
-def as_bool_or_none(value: Any, path: Path, key: str) -> bool | None:
+def _as_bool_or_none(value: Any, path: Path, key: str) -> bool | None:
     """Check ``value`` is true, false or null."""
     if value is not None and not isinstance(value, bool):
         raise FormatError(path, f"expected true, false or null, got {value!r}", key=key)
     return value
 
 
-def as_str(value: Any, path: Path, key: str) -> str:
+def _as_str(value: Any, path: Path, key: str) -> str:
     """Check ``value`` is a string."""
     if not isinstance(value, str):
         raise FormatError(path, f"expected a string, got {_kind(value)}", key=key)
@@ -219,7 +212,7 @@ class Doc:
 
     def bool_or_none(self, key: builtins.str) -> builtins.bool | None:
         """The boolean or null at ``key`` (which must be present)."""
-        return as_bool_or_none(self.get(key), self.path, self.at(key))
+        return _as_bool_or_none(self.get(key), self.path, self.at(key))
 
     def number(
         self,
@@ -230,13 +223,13 @@ class Doc:
         above: float | None = None,
     ) -> float:
         """The finite number at ``key``, within ``[min, max]`` and greater than ``above``."""
-        value = as_number(self.get(key), self.path, self.at(key))
+        value = _as_number(self.get(key), self.path, self.at(key))
         _check_range(self, key, value, min, max, above)
         return value
 
     def integer(self, key: builtins.str, *, min: int | None = None, max: int | None = None) -> int:
         """The whole number at ``key`` (``2`` or ``2.0``), within ``[min, max]``."""
-        value = as_number(self.get(key), self.path, self.at(key))
+        value = _as_number(self.get(key), self.path, self.at(key))
         if value != round(value):
             raise self.error(f"expected a whole number, got {value!r}", key)
         _check_range(self, key, value, min, max, None)
@@ -253,9 +246,9 @@ class Doc:
         """The finite float array of ``shape`` at ``key`` (None: any length, at least
         ``min_len``), with every magnitude at most ``max_abs`` when given."""
         value = self.get(key)
-        array = as_array(value, shape, self.path, self.at(key))
+        array = _as_array(value, shape, self.path, self.at(key))
         if len(array) < min_len:
-            raise self.error(f"expected at least {min_len} items, got {len(array)}", key)
+            raise self.error(f"expected at least {min_len} entries, got {len(array)}", key)
         if max_abs is not None and array.size and float(np.abs(array).max()) > max_abs:
             raise self.error(f"expected magnitudes of at most {max_abs:g}", key)
         return array
@@ -275,7 +268,7 @@ class Doc:
 
 def existing_file(folder: Path, name: Any, path: Path, key: str) -> Path:
     """The file ``name`` (the string at ``key`` of ``path``) in ``folder``, which must exist."""
-    name = as_str(name, path, key)
+    name = _as_str(name, path, key)
     target = folder / name
     if not target.is_file():
         raise FormatError(path, f"names a file that does not exist: {name}", key=key)

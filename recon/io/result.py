@@ -9,22 +9,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any, cast, get_args
 
 import numpy as np
 
-from recon.errors import FormatError
 from recon.io.calib import FRAMES
-from recon.io.jsonfile import (
-    as_array,
-    as_bool_or_none,
-    as_number,
-    as_str,
-    check_format,
-    load_json,
-    require,
-    write_json,
-)
+from recon.io.jsonfile import Doc, write_json
 from recon.reasons import ILLEGAL_REASONS, UNGRASPABLE_REASONS, Reason
 
 FORMAT = "fiberbond-detect"
@@ -82,77 +72,47 @@ def write_result(path: str | Path, result: DetectResult) -> Path:
 
 def read_result(path: str | Path) -> DetectResult:
     """Read and validate ``result.json``; raise `FormatError` naming the key on any fault."""
-    path = Path(path)
-    doc = load_json(path)
-    check_format(doc, FORMAT, MAJOR, path)
-    frame = as_str(require(doc, "frame", path), path, "frame")
-    if frame not in FRAMES:
-        raise FormatError(path, f"expected one of {FRAMES}, got {frame!r}", key="frame")
-    legal = as_bool_or_none(require(doc, "legal", path), path, "legal")
-    graspable = as_bool_or_none(require(doc, "graspable", path), path, "graspable")
-    if legal is None:
-        raise FormatError(path, "expected true or false", key="legal")
-    reason = require(doc, "reason", path)
-    if reason is not None and reason not in _REASONS:
-        raise FormatError(path, f"unknown reason {reason!r}; expected one of {_REASONS}",
-                          key="reason")  # fmt: skip
+    doc = Doc.load(path, FORMAT, MAJOR)
+    frame = doc.str("frame", choices=FRAMES)
+    legal = doc.bool("legal")
+    graspable = doc.bool_or_none("graspable")
+    reason = (
+        None if doc.get("reason") is None else cast(Reason, doc.str("reason", choices=_REASONS))
+    )
     if not legal and reason not in ILLEGAL_REASONS:
-        raise FormatError(path, f"an illegal bond needs one of {ILLEGAL_REASONS}", key="reason")
+        raise doc.error(f"an illegal bond needs one of {ILLEGAL_REASONS}", "reason")
     if not legal and graspable is not False:
-        raise FormatError(path, "an illegal bond is not graspable: expected false",
-                          key="graspable")  # fmt: skip
+        raise doc.error("an illegal bond is not graspable: expected false", "graspable")
     if legal and graspable is False and reason not in UNGRASPABLE_REASONS:
-        raise FormatError(path, f"an ungraspable bond needs one of {UNGRASPABLE_REASONS}",
-                          key="reason")  # fmt: skip
+        raise doc.error(f"an ungraspable bond needs one of {UNGRASPABLE_REASONS}", "reason")
     if legal and graspable is not False and reason is not None:
-        raise FormatError(path, "a graspable (or unplanned) bond has no reason", key="reason")
+        raise doc.error("a graspable (or unplanned) bond has no reason", "reason")
     fibers = None
-    if doc.get("fibers") is not None:
-        raw = doc["fibers"]
-        if not isinstance(raw, dict):
-            raise FormatError(path, "expected an object of fibres", key="fibers")
-        fibers = {}
-        for name in ("A", "B"):
-            value = as_array(require(raw, name, path, prefix="fibers."), (None, 3), path,
-                             f"fibers.{name}")  # fmt: skip
-            if len(value) < 2:
-                raise FormatError(path, "expected at least two points", key=f"fibers.{name}")
-            fibers[name] = value
+    if doc.has("fibers"):
+        raw = doc.sub("fibers")
+        fibers = {name: raw.array(name, (None, 3), min_len=2) for name in ("A", "B")}
     if legal and fibers is None:
-        raise FormatError(path, "a legal bond needs its fibres", key="fibers")
-    bond_point = doc.get("bond_point")
-    if bond_point is not None:
-        bond_point = as_array(bond_point, (3,), path, "bond_point")
-    grasp = doc.get("grasp")
-    if grasp is not None:
-        grasp = _check_grasp(grasp, path)
+        raise doc.error("a legal bond needs its fibres", "fibers")
+    bond_point = doc.array("bond_point", (3,)) if doc.has("bond_point") else None
+    grasp = _check_grasp(doc.sub("grasp")) if doc.has("grasp") else None
     if legal and bond_point is None:
-        raise FormatError(path, "a legal bond needs its bond point", key="bond_point")
+        raise doc.error("a legal bond needs its bond point", "bond_point")
     if graspable and grasp is None:
-        raise FormatError(path, "a graspable bond needs its grasp", key="grasp")
+        raise doc.error("a graspable bond needs its grasp", "grasp")
     if not graspable and grasp is not None:
-        raise FormatError(path, "only a graspable bond has a grasp: expected null", key="grasp")
-    alpha = doc.get("alpha_rad")
-    alpha = None if alpha is None else as_number(alpha, path, "alpha_rad")
+        raise doc.error("only a graspable bond has a grasp: expected null", "grasp")
+    alpha = doc.number("alpha_rad") if doc.has("alpha_rad") else None
     if graspable and alpha is None:
-        raise FormatError(path, "a graspable bond needs its stage turn", key="alpha_rad")
-    stage_move = doc.get("stage_move")
-    if stage_move is not None and grasp is None:
-        raise FormatError(path, "only a planned grasp has a stage move: expected none",
-                          key="stage_move")  # fmt: skip
-    if stage_move is not None:
-        stage_move = _check_stage_move(stage_move, alpha, path)
+        raise doc.error("a graspable bond needs its stage turn", "alpha_rad")
+    stage_move = None
+    if doc.has("stage_move"):
+        if grasp is None:
+            raise doc.error("only a planned grasp has a stage move: expected none", "stage_move")
+        stage_move = _check_stage_move(doc.sub("stage_move"), alpha)
     if grasp is not None and (stage_move is None) != ("after_turn" not in grasp):
         missing = "stage_move" if stage_move is None else "grasp.after_turn"
-        raise FormatError(path, "stage_move and grasp.after_turn come together", key=missing)
-    params = require(doc, "params", path)
-    if not isinstance(params, dict):
-        raise FormatError(path, "expected an object", key="params")
-    raw_timing = require(doc, "timing_s", path)
-    timing = {
-        k: as_number(require(raw_timing, k, path, prefix="timing_s."), path, f"timing_s.{k}")
-        for k in TIMING_KEYS
-    }
+        raise doc.error("stage_move and grasp.after_turn come together", missing)
+    timing = doc.sub("timing_s")
     return DetectResult(
         frame=frame,
         legal=legal,
@@ -162,70 +122,44 @@ def read_result(path: str | Path) -> DetectResult:
         bond_point_um=bond_point,
         grasp=grasp,
         alpha_rad=alpha,
-        params=params,
-        timing_s=timing,
+        params=dict(doc.sub("params").value),
+        timing_s={k: timing.number(k) for k in TIMING_KEYS},
         stage_move=stage_move,
-        extra={k: v for k, v in doc.items() if k not in _KNOWN},
-        source=path,
+        extra=doc.extra(_KNOWN),
+        source=doc.path,
     )
 
 
-def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
+def _check_grasp(grasp: Doc) -> dict[str, Any]:
     """Validate the grasp block's keys and shapes; return it with arrays for the points."""
-    if not isinstance(grasp, dict):
-        raise FormatError(path, "expected an object or null", key="grasp")
-    fiber = require(grasp, "primary_fiber", path, prefix="grasp.")
-    if fiber not in ("A", "B"):
-        raise FormatError(path, f"expected 'A' or 'B', got {fiber!r}", key="grasp.primary_fiber")
-    out = dict(grasp)
-    out["primary"] = as_array(require(grasp, "primary", path, prefix="grasp."), (2, 3), path,
-                              "grasp.primary")  # fmt: skip
-    out["secondary"] = as_array(require(grasp, "secondary", path, prefix="grasp."), (3,), path,
-                                "grasp.secondary")  # fmt: skip
-    out["beta_deg"] = as_array(require(grasp, "beta_deg", path, prefix="grasp."), (3,), path,
-                               "grasp.beta_deg")  # fmt: skip
-    out["summed_distance_um"] = as_number(
-        require(grasp, "summed_distance_um", path, prefix="grasp."), path,
-        "grasp.summed_distance_um",
-    )  # fmt: skip
-    after = grasp.get("after_turn")
-    if after is not None:
-        if not isinstance(after, dict):
-            raise FormatError(path, "expected an object", key="grasp.after_turn")
-        prefix = "grasp.after_turn."
+    out = dict(grasp.value)
+    out["primary_fiber"] = grasp.str("primary_fiber", choices=("A", "B"))
+    out["primary"] = grasp.array("primary", (2, 3))
+    out["secondary"] = grasp.array("secondary", (3,))
+    out["beta_deg"] = grasp.array("beta_deg", (3,))
+    out["summed_distance_um"] = grasp.number("summed_distance_um")
+    out.pop("after_turn", None)
+    if grasp.has("after_turn"):
+        after = grasp.sub("after_turn")
         out["after_turn"] = {
-            "primary": as_array(require(after, "primary", path, prefix=prefix), (2, 3), path,
-                                prefix + "primary"),
-            "secondary": as_array(require(after, "secondary", path, prefix=prefix), (3,), path,
-                                  prefix + "secondary"),
-            "bond_point": as_array(require(after, "bond_point", path, prefix=prefix), (3,), path,
-                                   prefix + "bond_point"),
-        }  # fmt: skip
-    else:
-        out.pop("after_turn", None)
-    targets = grasp.get("targets") or {}
-    if targets and after is None:
-        raise FormatError(path, "targets are computed from grasp.after_turn, which is missing",
-                          key="grasp.targets")  # fmt: skip
-    if not isinstance(targets, dict):
-        raise FormatError(path, "expected an object of frames", key="grasp.targets")
-    for frame in targets:
-        if frame not in FRAMES:
-            raise FormatError(path, f"unknown frame; expected one of {FRAMES}",
-                              key=f"grasp.targets.{frame}")  # fmt: skip
-    out["targets"] = {f: as_array(v, (3,), path, f"grasp.targets.{f}") for f, v in targets.items()}
+            "primary": after.array("primary", (2, 3)),
+            "secondary": after.array("secondary", (3,)),
+            "bond_point": after.array("bond_point", (3,)),
+        }
+    targets = grasp.sub("targets") if grasp.has("targets") else None
+    if targets is not None and targets.value and "after_turn" not in out:
+        raise grasp.error("targets are computed from grasp.after_turn, which is missing", "targets")
+    out["targets"] = (
+        {}
+        if targets is None
+        else {f: targets.array(f, (3,)) for f in targets.names(FRAMES, what="frame")}
+    )
     return out
 
 
-def _check_stage_move(move: Any, alpha_rad: float | None, path: Path) -> dict[str, Any]:
+def _check_stage_move(move: Doc, alpha_rad: float | None) -> dict[str, Any]:
     """Validate ``stage_move``; its turn must be the result's ``alpha_rad``."""
-    if not isinstance(move, dict):
-        raise FormatError(path, "expected an object or null", key="stage_move")
-    shift = as_array(require(move, "xy_shift_um", path, prefix="stage_move."), (2,), path,
-                     "stage_move.xy_shift_um")  # fmt: skip
-    alpha = as_number(require(move, "alpha_rad", path, prefix="stage_move."), path,
-                      "stage_move.alpha_rad")  # fmt: skip
+    alpha = move.number("alpha_rad")
     if alpha_rad is None or alpha != alpha_rad:
-        raise FormatError(path, f"expected the result's alpha_rad {alpha_rad}, got {alpha}",
-                          key="stage_move.alpha_rad")  # fmt: skip
-    return {**move, "xy_shift_um": shift, "alpha_rad": alpha}
+        raise move.error(f"expected the result's alpha_rad {alpha_rad}, got {alpha}", "alpha_rad")
+    return {**move.value, "xy_shift_um": move.array("xy_shift_um", (2,)), "alpha_rad": alpha}

@@ -8,24 +8,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from recon.errors import FormatError
 from recon.io.calib import FRAMES
-from recon.io.jsonfile import (
-    as_array,
-    as_bool_or_none,
-    as_number,
-    as_str,
-    check_format,
-    load_json,
-    require,
-    write_json,
-)
+from recon.io.jsonfile import Doc, write_json
 
 FORMAT = "fiberbond-truth"
 MAJOR = 1
 MAX_SPACING_UM = 5.0
 TRUTH_FRAMES = (*FRAMES, "stage")
 _SPACING_SLACK_UM = 1e-6
+_KNOWN = {"format", "frame", "fibers", "top", "bond_point", "legal", "graspable", "case"}
 
 
 class FiberTruth(NamedTuple):
@@ -56,63 +47,33 @@ class Truth:
 
 def read_truth(path: str | Path) -> Truth:
     """Read and validate ``truth.json``; raise `FormatError` naming the key on any fault."""
-    path = Path(path)
-    doc = load_json(path)
-    check_format(doc, FORMAT, MAJOR, path)
-    frame = as_str(require(doc, "frame", path), path, "frame")
-    if frame not in TRUTH_FRAMES:
-        raise FormatError(path, f"expected one of {TRUTH_FRAMES}, got {frame!r}", key="frame")
-    raw = require(doc, "fibers", path)
-    if not isinstance(raw, dict):
-        raise FormatError(path, "expected an object of fibres", key="fibers")
+    doc = Doc.load(path, FORMAT, MAJOR)
+    raw = doc.sub("fibers")
     for name in ("A", "B"):
-        require(raw, name, path, prefix="fibers.")
+        raw.get(name)
     fibers = {}
     for name, entry in raw.items():
-        key = f"fibers.{name}"
-        line = as_array(
-            require(entry, "centerline", path, prefix=f"{key}."),
-            (None, 3),
-            path,
-            f"{key}.centerline",
-        )
-        if len(line) < 2:
-            raise FormatError(path, "expected at least two points", key=f"{key}.centerline")
+        line = entry.array("centerline", (None, 3), min_len=2)
         gap = float(np.linalg.norm(np.diff(line, axis=0), axis=1).max())
         if gap > MAX_SPACING_UM + _SPACING_SLACK_UM:
-            raise FormatError(
-                path,
+            raise entry.error(
                 f"points must be at most {MAX_SPACING_UM} µm apart, found a gap of {gap:.3f} µm",
-                key=f"{key}.centerline",
+                "centerline",
             )
-        width = as_number(
-            require(entry, "width_um", path, prefix=f"{key}."), path, f"{key}.width_um"
-        )
-        if width <= 0:
-            raise FormatError(
-                path, f"expected a positive width, got {width}", key=f"{key}.width_um"
-            )
-        fibers[str(name)] = FiberTruth(line, width)
-    top = as_str(require(doc, "top", path), path, "top")
+        fibers[name] = FiberTruth(line, entry.number("width_um", above=0))
+    top = doc.str("top")
     if top not in fibers:
-        raise FormatError(path, f"names no fibre of 'fibers' ({', '.join(fibers)})", key="top")
-    bond_point = as_array(require(doc, "bond_point", path), (3,), path, "bond_point")
-    legal = require(doc, "legal", path)
-    if not isinstance(legal, bool):
-        raise FormatError(path, f"expected true or false, got {legal!r}", key="legal")
-    graspable = as_bool_or_none(require(doc, "graspable", path), path, "graspable")
-    case = None if doc.get("case") is None else as_str(doc["case"], path, "case")
-    known = {"format", "frame", "fibers", "top", "bond_point", "legal", "graspable", "case"}
+        raise doc.error(f"names no fibre of 'fibers' ({', '.join(fibers)})", "top")
     return Truth(
-        frame=frame,
+        frame=doc.str("frame", choices=TRUTH_FRAMES),
         fibers=fibers,
         top=top,
-        bond_point_um=bond_point,
-        legal=legal,
-        graspable=graspable,
-        case=case,
-        extra={k: v for k, v in doc.items() if k not in known},
-        source=path,
+        bond_point_um=doc.array("bond_point", (3,)),
+        legal=doc.bool("legal"),
+        graspable=doc.bool_or_none("graspable"),
+        case=doc.str("case") if doc.has("case") else None,
+        extra=doc.extra(_KNOWN),
+        source=doc.path,
     )
 
 

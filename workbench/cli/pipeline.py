@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from recon.io.jsonfile import load_json
+from recon.io.summary import read_summary
 from workbench.cli import HelpFormatter
 from workbench.pipeline import calibration_summary, detection_summary, run_pipeline
 
@@ -45,5 +45,5 @@ def _run(args: argparse.Namespace) -> int:
     if outputs.evaluation is not None:
         print(f"evaluation:           {outputs.evaluation}")
     print(f"done in {time.perf_counter() - start:.1f} s")
-    errors = load_json(outputs.detections / "summary.json")["errors"]
+    errors = read_summary(outputs.detections / "summary.json").errors
     return 1 if errors else 0
