@@ -111,6 +111,20 @@ class ConditionMargins:
     straight_deg: np.ndarray  # (3,) γ minus β (Condition 5)
     opposite_sides: bool  # the primaries lie on opposite sides of the bond along their fibre
 
+    def slack(self) -> dict[str, float]:
+        """Return per condition the slack at its binding point, result.json's ``grasp.slack``.
+
+        Condition 2: least d(M, M_b) - d_p (primaries) or - d_s (secondary); 3: least distance
+        to the other fibre - d_a; 4: least distance to the fibre's nearer end - d_e (µm);
+        5: least γ - β (degrees). Negative where the condition fails.
+        """
+        return {
+            "condition_2_um": float(self.bond_um.min()),
+            "condition_3_um": float(self.adjacent_um.min()),
+            "condition_4_um": float(self.end_um.min()),
+            "condition_5_deg": float(self.straight_deg.min()),
+        }
+
     def holds(self, *, tol_um: float = 0.0, tol_deg: float = 0.0) -> bool:
         """Return whether every condition holds, allowing the given tolerances."""
         spatial = np.concatenate([self.bond_um, self.adjacent_um, self.end_um])

@@ -16,7 +16,7 @@ from grasp.align import (
     rotation_z,
     turn_points,
 )
-from grasp.conditions import beta_deg
+from grasp.conditions import beta_deg, condition_margins
 from grasp.params import GraspParams
 from grasp.search import DEFAULT_SPACING_UM, search_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
@@ -55,6 +55,7 @@ class GraspResult:
     secondary_after: np.ndarray | None  # (3,) µm, secondary predicted after shift and turn
     bond_point_after: np.ndarray | None  # (3,) µm, bond point predicted after shift and turn
     targets: dict[str, np.ndarray] = field(default_factory=dict)  # frame -> (3,) sensor target
+    slack: dict[str, float] | None = None  # `ConditionMargins.slack` on the planned fibres
 
 
 def plan_grasp(
@@ -142,6 +143,14 @@ def plan_grasp(
         after = _to_frame(calib, after_n, "N", fibers.frame)
         primary_after, secondary_after, bond_after = after[:2], after[2], after[3]
         targets = gripper_targets(calib, "N", after_n[:2], after_n[2])
+    own, other = (
+        (fibers.fiber_a_um, fibers.fiber_b_um)
+        if choice.primary_fiber == "A"
+        else (fibers.fiber_b_um, fibers.fiber_a_um)
+    )
+    margins = condition_margins(
+        own, other, fibers.bond_point_um, primary, choice.secondary_um, params
+    )
     return GraspResult(
         frame=fibers.frame,
         graspable=True,
@@ -157,6 +166,7 @@ def plan_grasp(
         secondary_after=secondary_after,
         bond_point_after=bond_after,
         targets=targets,
+        slack=margins.slack(),
     )
 
 
@@ -198,6 +208,7 @@ def grasp_to_json(result: GraspResult) -> dict[str, Any] | None:
         "secondary": result.secondary.tolist(),
         "beta_deg": np.asarray(result.beta_deg).tolist(),
         "summed_distance_um": result.summed_distance_um,
+        **({} if result.slack is None else {"slack": result.slack}),
         **after_turn,
         "targets": {f: v.tolist() for f, v in result.targets.items()},
     }

@@ -30,6 +30,7 @@ from recon.reasons import ILLEGAL_REASONS, UNGRASPABLE_REASONS, Reason
 FORMAT = "fiberbond-detect"
 MAJOR = 1
 TIMING_KEYS = ("preprocess", "pair", "reconstruct", "grasp", "total")
+SLACK_KEYS = ("condition_2_um", "condition_3_um", "condition_4_um", "condition_5_deg")
 _REASONS: tuple[str, ...] = get_args(Reason)
 _KNOWN = {
     "format", "frame", "legal", "graspable", "reason", "fibers", "bond_point", "grasp",
@@ -188,6 +189,12 @@ def _check_grasp(grasp: Any, path: Path) -> dict[str, Any]:
         require(grasp, "summed_distance_um", path, prefix="grasp."), path,
         "grasp.summed_distance_um",
     )  # fmt: skip
+    slack = grasp.get("slack")
+    if slack is not None:
+        if not isinstance(slack, dict):
+            raise FormatError(path, "expected an object", key="grasp.slack")
+        out["slack"] = {k: as_number(require(slack, k, path, prefix="grasp.slack."), path,
+                                     f"grasp.slack.{k}") for k in SLACK_KEYS}  # fmt: skip
     after = grasp.get("after_turn")
     if after is not None:
         if not isinstance(after, dict):

@@ -10,6 +10,7 @@ from grasp.align import in_view, rotation_z, turn_points
 from grasp.params import GraspParams
 from grasp.plan import grasp_to_json, plan_grasp, reference_graspable, stage_move_to_json
 from recon.errors import InputError
+from recon.types import Fibers3D
 from workbench.synth.rig import random_rig
 
 RIG = random_rig(np.random.default_rng(21))
@@ -131,6 +132,7 @@ def test_json_of_a_plan_and_of_an_ungraspable_bond():
         "secondary",
         "beta_deg",
         "summed_distance_um",
+        "slack",
         "after_turn",
         "targets",
     }
@@ -184,3 +186,33 @@ def test_moving_the_bond_in_xy_moves_the_plan_with_it(seed, turn_rad, shift_x, s
     # The bond turned by φ needs φ less of a stage turn.
     change = np.mod(other.alpha_rad - (base.alpha_rad - turn_rad) + np.pi, 2 * np.pi) - np.pi
     assert abs(change) < 1e-9
+
+
+def test_slack_of_a_hand_built_bond_is_the_hand_computed_one():
+    """A straight along x (-1000 to 800 µm), B straight at 80 degrees, 10 µm above A.
+
+    B reaches only 560 µm past the crossing, so it has no primary beyond it (Condition 4) and
+    A is primary. A vertex x on A is sqrt((x sin 80)^2 + 10^2) from B: Condition 3 first holds
+    at |x| = 508 (the search's vertices are 1 µm apart), and likewise on B at t = -508.
+    """
+    theta = np.deg2rad(80.0)
+    a = np.c_[np.linspace(-1000.0, 800.0, 361), np.zeros(361), np.zeros(361)]
+    # 1559.9999 µm long: rounding cannot add a vertex to the search's 1 µm resampling.
+    t = np.r_[np.linspace(-1000.0, 555.0, 312), 559.9999]
+    b = np.c_[t * np.cos(theta), t * np.sin(theta), np.full_like(t, 10.0)]
+    bond = np.array([0.0, 0.0, 5.0])
+    result = plan_grasp(Fibers3D("N", a, b, bond), GraspParams(), None)
+    assert result.graspable and result.primary_fiber == "A" and result.slack is not None
+    np.testing.assert_allclose(np.sort(result.primary[:, 0]), [-508.0, 508.0], atol=1e-9)
+    to_bond = np.hypot(508.0, 5.0)
+    expected = {
+        "condition_2_um": to_bond - 350.0,  # the secondary, 508 µm along B from the crossing
+        "condition_3_um": np.hypot(508.0 * np.sin(theta), 10.0) - 500.0,
+        "condition_4_um": (800.0 - 508.0) - 100.0,  # the primary nearer A's short end
+        "condition_5_deg": 30.0 - (90.0 - 80.0),  # the secondary's section is 80 degrees off
+    }
+    assert result.slack.keys() == expected.keys()
+    for key, value in expected.items():
+        assert result.slack[key] == pytest.approx(value, abs=1e-3), key
+    doc = grasp_to_json(result)
+    assert doc is not None and doc["slack"] == result.slack

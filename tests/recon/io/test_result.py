@@ -21,6 +21,8 @@ _GRASP = {"primary_fiber": "A", "primary": [[0, 0, 0], [1, 0, 0]], "secondary": 
 _MOVE = {"xy_shift_um": [10.0, -20.0], "alpha_rad": 0.3}
 _PLANNED = {"graspable": True, "reason": None, "grasp": _GRASP, "alpha_rad": 0.3}
 _SHORT_AFTER = {**_GRASP, "after_turn": {**_GRASP["after_turn"], "primary": [[0, 0, 0]]}}
+_SLACK = {"condition_2_um": 158.0, "condition_3_um": 0.4, "condition_4_um": 192.0,
+          "condition_5_deg": 20.0}  # fmt: skip
 _NO_AXIS = {k: v for k, v in _GRASP.items() if k not in ("after_turn", "targets")}
 
 
@@ -100,6 +102,11 @@ def test_illegal_results_read_back(tmp_path):
         ({"grasp": {"primary_fiber": "A", "primary": [[0, 0, 0]]}}, "grasp.primary"),
         ({"alpha_rad": "0.3"}, "alpha_rad"),
         (_PLANNED, "stage_move"),  # after_turn without the move that predicts it
+        (
+            {**_PLANNED, "stage_move": _MOVE, "grasp": {**_GRASP, "slack": {"condition_2_um": 1}}},
+            "grasp.slack.condition_3_um",
+        ),
+        ({**_PLANNED, "stage_move": _MOVE, "grasp": {**_GRASP, "slack": [1]}}, "grasp.slack"),
         ({**_PLANNED, "grasp": _NO_AXIS, "stage_move": _MOVE}, "grasp.after_turn"),
         ({**_PLANNED, "stage_move": {**_MOVE, "alpha_rad": 0.2}}, "stage_move.alpha_rad"),
         ({**_PLANNED, "stage_move": {"alpha_rad": 0.3}}, "stage_move.xy_shift_um"),
@@ -122,7 +129,10 @@ def test_malformed_results_name_the_key(tmp_path, changes, key):
 
 
 def test_a_full_grasp_block_is_validated_and_kept(tmp_path):
-    got = read_result(_doc(tmp_path, **_PLANNED, stage_move=_MOVE))
+    got = read_result(
+        _doc(tmp_path, **{**_PLANNED, "grasp": {**_GRASP, "slack": _SLACK}}, stage_move=_MOVE)
+    )
+    assert got.grasp is not None and got.grasp["slack"] == _SLACK
     assert got.grasp is not None and got.alpha_rad == 0.3
     np.testing.assert_array_equal(got.grasp["targets"]["W"], [4, 5, 6])
     np.testing.assert_array_equal(got.grasp["after_turn"]["secondary"], [-1, 0, 0])
