@@ -20,6 +20,7 @@ from recon.reasons import ILLEGAL_REASONS, UNGRASPABLE_REASONS, Reason
 FORMAT = "fiberbond-detect"
 MAJOR = 1
 TIMING_KEYS = ("preprocess", "pair", "reconstruct", "grasp", "total")
+SLACK_KEYS = ("condition_2_um", "condition_3_um", "condition_4_um", "condition_5_deg")
 _REASONS: tuple[str, ...] = get_args(Reason)
 _KNOWN = {
     "format", "frame", "legal", "graspable", "reason", "fibers", "bond_point", "grasp",
@@ -138,6 +139,9 @@ def _check_grasp(grasp: Doc) -> dict[str, Any]:
     out["secondary"] = grasp.array("secondary", (3,))
     out["beta_deg"] = grasp.array("beta_deg", (3,))
     out["summed_distance_um"] = grasp.number("summed_distance_um")
+    if grasp.has("slack"):
+        slack = grasp.sub("slack")
+        out["slack"] = {k: slack.number(k) for k in SLACK_KEYS}
     out.pop("after_turn", None)
     if grasp.has("after_turn"):
         after = grasp.sub("after_turn")
