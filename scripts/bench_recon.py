@@ -1,6 +1,6 @@
 """Benchmark detection and grasp planning on full-resolution bonds; print tables, write JSON.
 
-Run from the repository root (the drawn mode imports the test-image generator from ``tests``)::
+Run from the repository root::
 
     python -m workbench synth D --n 40 --seed 7301
     PYTHONPATH=. .venv/bin/python -m scripts.bench_recon --dataset D [--literal-bonds N]
@@ -13,7 +13,7 @@ pixel size taken from its calibration: decoding both PNGs, the analysis of each 
 `plan_grasp` end to end (``total``, a second run). Each stage's tracemalloc peak is measured on
 a further, untimed run (tracing slows Python code several-fold). Baselines measured in the same
 run: the literal iterative threshold beside the fast one (on the first ``--literal-bonds``
-bonds, all by default, both views, plus ``--drawn`` bonds of the test generator, which walk
+bonds, all by default, both views, plus ``--drawn`` bonds of `workbench.synth.drawn`, which walk
 more levels than the synthetic renderer's), and
 the brute-force grasp search beside the pruned one at ``--brute-spacing-um`` on every
 reconstructed bond. Then, unless ``--no-cli``, ``python -m workbench detect --dataset D`` runs
@@ -63,6 +63,7 @@ from recon.pairing import pair_fibers
 from recon.preprocess import threshold_fast, threshold_literal
 from recon.reconstruct import reconstruct_fibers
 from recon.types import Fibers3D
+from workbench.synth.drawn import make_case
 
 T = TypeVar("T")
 REPO = Path(__file__).resolve().parent.parent
@@ -233,12 +234,10 @@ def stage_total(
 
 
 def drawn_frames(n: int, seed: int, scale: float) -> list[Frame]:
-    """Legal bonds drawn by the test generator, seeded per frame, sensor noise 0.5-3 DN.
+    """Legal bonds drawn by `workbench.synth.drawn`, seeded per frame, sensor noise 0.5-3 DN.
 
     Less noise leaves fewer fragments breaking off the edges, so the loop walks more levels.
     """
-    from tests.recon._images import make_case
-
     frames = []
     noise = np.linspace(3.0, 0.5, n)
     for k, child in enumerate(np.random.SeedSequence(seed).spawn(n)):

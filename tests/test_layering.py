@@ -1,4 +1,7 @@
-"""The dependency direction: recon knows no grasp or rig, grasp no rig, rig no vision package."""
+"""The dependency direction: recon knows no grasp or rig, grasp no rig, rig no vision package.
+
+No package or script imports the tests.
+"""
 
 import ast
 from pathlib import Path
@@ -7,9 +10,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {
-    "recon": {"grasp", "rig", "workbench"},
-    "grasp": {"rig", "workbench"},
-    "rig": {"recon", "grasp", "workbench", "open3d", "skimage", "pycolmap", "pyvista"},
+    "recon": {"grasp", "rig", "workbench", "tests"},
+    "grasp": {"rig", "workbench", "tests"},
+    "rig": {"recon", "grasp", "workbench", "open3d", "skimage", "pycolmap", "pyvista", "tests"},
+    "workbench": {"tests"},
+    "scripts": {"tests"},
 }
 
 
