@@ -4,7 +4,7 @@ Run from the repository root::
 
     python -m workbench synth D --n 40 --seed 7301
     PYTHONPATH=. .venv/bin/python -m scripts.bench_recon --dataset D [--literal-bonds N]
-        [--drawn 10] [--no-cli] [--json bench.json]
+        [--drawn 10] [--no-cli | --cli-only] [--json bench.json]
 
 With ``--dataset`` every bond of a ``dataset.json`` (FORMATS.md) is timed stage by stage, the
 pixel size taken from its calibration: decoding both PNGs, the analysis of each view
@@ -16,9 +16,10 @@ run: the literal iterative threshold beside the fast one (on the first ``--liter
 bonds, all by default, both views, plus ``--drawn`` bonds of `workbench.synth.drawn`, which walk
 more levels than the synthetic renderer's), and
 the brute-force grasp search beside the pruned one at ``--brute-spacing-um`` on every
-reconstructed bond. Then, unless ``--no-cli``, ``python -m workbench detect --dataset D`` runs
-as a subprocess with an empty numba cache (cold), again with that cache filled (warm), beside
-a subprocess that only decodes the dataset's PNGs (the floor).
+reconstructed bond. Then, unless ``--no-cli`` (and alone with ``--cli-only``), `bench_cli`
+runs ``python -m workbench detect --dataset D`` in fresh interpreters on the same bonds beside
+the decode floor (``cv2.imread`` of both PNGs of every bond): cold and warm numba cache, 1, 2
+and the default workers, the start-up before the first image, CPU time and peak RSS.
 
 The script exits 1 if the fast and literal thresholds, or the pruned and brute-force searches,
 disagree on any input. Without ``--dataset`` only the per-image stages run, on the drawn
@@ -270,51 +271,121 @@ def dataset_frames(folder: Path, calib: Calibration) -> tuple[list[Frame], list[
 
 
 # Runs the command from a small interpreter: Linux carries a parent's peak RSS over fork and
-# exec into the child's, so a child of this large process would report at least its size.
+# exec into the child's, so a child of this large process would report at least its size. The
+# children's ru_maxrss is the peak of the largest single descendant (the detect process or one
+# of its workers), their CPU time the sum over all of them.
 _CHILD_CODE = """
 import resource, subprocess, sys, time
 start = time.perf_counter()
-done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL)
+done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 seconds = time.perf_counter() - start
-print(done.returncode, seconds, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+use = resource.getrusage(resource.RUSAGE_CHILDREN)
+sys.stderr.write(done.stderr)
+print(done.returncode, seconds, use.ru_maxrss, use.ru_utime + use.ru_stime)
+"""
+
+# The floor: a fresh interpreter that only decodes both PNGs of every bond with cv2.imread.
+_FLOOR_CODE = """
+import sys
+import cv2
+from recon.io.dataset import read_dataset
+for bond in read_dataset(sys.argv[1]).bonds:
+    for camera in ("C1", "C2"):
+        if cv2.imread(str(bond.images[camera]), cv2.IMREAD_UNCHANGED) is None:
+            raise SystemExit(f"cannot decode {bond.images[camera]}")
 """
 
 
-def bench_cli(dataset: Path) -> dict[str, Any]:
-    """Wall seconds of ``detect --dataset`` in fresh interpreters (cold, then warm numba cache).
+def _run_child(cmd: list[str], env: dict[str, str]) -> dict[str, Any]:
+    """Wall seconds, exit code, largest peak RSS (MB), CPU seconds and stderr of one command."""
+    done = subprocess.run(
+        [sys.executable, "-c", _CHILD_CODE, *cmd], env=env, capture_output=True, text=True
+    )
+    rc, seconds, rss_kb, cpu_s = done.stdout.split()[-4:]
+    return {"s": float(seconds), "rc": int(rc), "max_rss_MB": int(rss_kb) / 1024,
+            "cpu_s": float(cpu_s), "stderr": done.stderr}  # fmt: skip
 
-    Beside them, a fresh interpreter that only reads the index and decodes every PNG.
+
+def _startup_dataset(dataset: Path, folder: Path) -> Path:
+    """A one-bond dataset beside ``dataset``'s calibration whose images are empty files.
+
+    ``detect`` on it does everything up to decoding the first image (parsing, imports, reading
+    the index and calibration), fails that bond and writes its summary: its wall time is the
+    start-up before the first image.
+    """
+    source = read_dataset(dataset / "dataset.json")
+    folder.mkdir(parents=True, exist_ok=True)
+    for camera in ("C1", "C2"):
+        (folder / f"{camera.lower()}.png").write_bytes(b"")
+    index = {
+        "format": "fiberbond-dataset/1",
+        "name": "startup",
+        "calib": str(source.calib.resolve()),
+        "bonds": [{"id": "b0001", "images": {"C1": "c1.png", "C2": "c2.png"}}],
+    }
+    write_json(folder / "dataset.json", index)
+    return folder
+
+
+def _import_profile(stderr: str, top: int = 8) -> list[tuple[str, float]]:
+    """The ``top`` heaviest modules imported at top level, cumulative seconds, from importtime."""
+    heavy = []
+    for line in stderr.splitlines():
+        if not line.startswith("import time:") or "|" not in line:
+            continue
+        _, cumulative, name = line.split("|")
+        if cumulative.strip().isdigit() and not name.startswith("  "):
+            heavy.append((name.strip(), int(cumulative) / 1e6))
+    return sorted(heavy, key=lambda item: -item[1])[:top]
+
+
+def _has_workers_flag(env: dict[str, str]) -> bool:
+    """Whether ``detect`` takes ``--workers`` (the bond executor)."""
+    done = subprocess.run([sys.executable, "-m", "workbench", "detect", "--help"], env=env,
+                          capture_output=True, text=True)  # fmt: skip
+    return "--workers" in done.stdout
+
+
+def bench_cli(dataset: Path) -> dict[str, Any]:
+    """``detect --dataset`` in fresh interpreters beside the decode floor, on the same bonds.
+
+    Runs, in this order: the floor (``cv2.imread`` of both PNGs of every bond, one process);
+    detect with an empty numba cache (cold, one worker); the start-up alone (see
+    `_startup_dataset`); detect warm with 1 and 2 workers and the default; the start-up once
+    more under ``-X importtime`` for its heaviest imports. Each with wall seconds, its ratio to
+    the floor, CPU seconds of all its processes and the peak RSS of its largest process.
     """
     n_bonds = len(read_dataset(dataset / "dataset.json").bonds)
-    floor_code = (
-        "import sys\nfrom recon.io.dataset import read_dataset\n"
-        "from recon.io.images import read_image\n"
-        "for b in read_dataset(sys.argv[1]).bonds:\n"
-        "    read_image(b.images['C1']); read_image(b.images['C2'])\n"
-    )
     out: dict[str, Any] = {"bonds": n_bonds}
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
         env = {**os.environ, "PYTHONPATH": str(REPO), "NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        workers = _has_workers_flag(env)
+        out["workers_flag"] = workers
         detect = [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out"]
-        # The cold run fills the empty cache directory that the warm run then loads from.
-        runs = {
-            "decode floor": [sys.executable, "-c", floor_code, str(dataset / "dataset.json")],
-            "detect, cold cache": [*detect, f"{tmp}/cold"],
-            "detect, warm cache": [*detect, f"{tmp}/warm"],
+        one = ["--workers", "1"] if workers else []
+        empty = _startup_dataset(dataset, Path(tmp) / "startup")
+        startup = [sys.executable, "-m", "workbench", "detect", "--dataset", str(empty), "--out",
+                   f"{tmp}/startup-out"]  # fmt: skip
+        runs: dict[str, list[str]] = {
+            "decode floor": [sys.executable, "-c", _FLOOR_CODE, str(dataset / "dataset.json")],
+            # The cold run fills the empty cache directory that the later runs load from.
+            "detect, cold cache, 1 worker": [*detect, f"{tmp}/cold", *one],
+            "start-up": [*startup, *one],
+            "detect, 1 worker": [*detect, f"{tmp}/w1", *one],
         }
+        if workers:
+            runs["detect, 2 workers"] = [*detect, f"{tmp}/w2", "--workers", "2"]
+            runs["detect, default workers"] = [*detect, f"{tmp}/wd"]
         for name, cmd in runs.items():
-            done = subprocess.run(
-                [sys.executable, "-c", _CHILD_CODE, *cmd], env=env, capture_output=True, text=True
-            )
-            rc, seconds, rss_kb = done.stdout.split()[-3:]
-            if int(rc) != 0:
-                print(f"{name}: exit {rc}: {done.stderr.strip()[-500:]}")
-            out[name] = {
-                "s": float(seconds),
-                "s_per_bond": float(seconds) / n_bonds,
-                "rc": int(rc),
-                "max_rss_MB": int(rss_kb) / 1024,
-            }
+            run = _run_child(cmd, env)
+            expected = 1 if name == "start-up" else 0  # the empty images fail their bond
+            if run["rc"] != expected:
+                print(f"{name}: exit {run['rc']}: {run['stderr'].strip()[-500:]}")
+            del run["stderr"]
+            per = run["s"] / (1 if name == "start-up" else n_bonds)
+            out[name] = {**run, "s_per_bond": per, "expected_rc": expected}
+        profiled = _run_child([startup[0], "-X", "importtime", *startup[1:], *one], env)
+        out["import_profile"] = _import_profile(profiled["stderr"])
     return out
 
 
@@ -355,11 +426,21 @@ def main() -> int:
         "--variants", default="paper", help=f"comma-separated presets of: {', '.join(PRESETS)}"
     )
     parser.add_argument("--no-cli", action="store_true", help="skip the detect subprocess runs")
+    parser.add_argument(
+        "--cli-only", action="store_true", help="only the detect subprocess runs (with --dataset)"
+    )
     parser.add_argument("--quiet", action="store_true", help="print the summaries only")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args()
     load_start = os.getloadavg()
     print(f"load average at start (1, 5, 15 min): {_load(load_start)}; {os.cpu_count()} CPUs")
+    if args.cli_only and args.dataset:
+        cli = bench_cli(args.dataset)
+        _print_cli(cli)
+        print(f"\nload average at end (1, 5, 15 min): {_load(os.getloadavg())}")
+        if args.json:
+            write_json(args.json, {"cli": cli, "load_start": load_start})
+        return 0
     calib = read_calib(read_dataset(args.dataset / "dataset.json").calib) if args.dataset else None
     frames, decode_s = dataset_frames(args.dataset, calib) if args.dataset and calib else ([], [])
     drawn = drawn_frames(args.drawn, args.seed, args.scale) if args.drawn > 0 else []
@@ -554,16 +635,51 @@ def _accuracy(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _print_cli(cli: dict[str, Any]) -> None:
+    """Print the fresh-interpreter runs against the decode floor, and the four targets."""
     n = cli["bonds"]
-    print(f"\n| fresh interpreter, {n} bonds | wall s | s per bond | max RSS MB | exit |")
-    print("| --- | --- | --- | --- | --- |")
-    for name in ("decode floor", "detect, cold cache", "detect, warm cache"):
+    floor = cli["decode floor"]["s"]
+    print(f"\n## detect --dataset in fresh interpreters, {n} bonds, against the decode floor")
+    print("\n| run | wall s | x floor | CPU s | CPU / wall | s per bond | max RSS MB | exit |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    names = [k for k in cli if isinstance(cli[k], dict)]
+    for name in names:
         run = cli[name]
-        print(f"| {name} | {run['s']:.1f} | {run['s_per_bond']:.3f} | {run['max_rss_MB']:.0f} "
-              f"| {run['rc']} |")  # fmt: skip
-    for name in ("detect, cold cache", "detect, warm cache"):
-        verdict = "met" if cli[name]["s_per_bond"] < 1.0 else "MISSED"
-        print(f"target under 1 s per bond with start-up ({name}): {verdict}")
+        ok = "" if run["rc"] == run["expected_rc"] else " (unexpected)"
+        print(f"| {name} | {run['s']:.2f} | {run['s'] / floor:.2f} | {run['cpu_s']:.1f} | "
+              f"{run['cpu_s'] / run['s']:.2f} | {run['s_per_bond']:.3f} | "
+              f"{run['max_rss_MB']:.0f} | {run['rc']}{ok} |")  # fmt: skip
+    print("\nx floor: wall time over the floor's (cv2.imread of both PNGs of every bond, one "
+          "process). CPU / wall above the worker count means threads spin beside the work. "
+          "max RSS: the largest single process (detect or one worker). start-up: detect on one "
+          "bond with empty images, i.e. everything before the first image is decoded.")  # fmt: skip
+    print("\nheaviest top-level imports of the start-up (cumulative s, under -X importtime):")
+    for module, seconds in cli.get("import_profile", []):
+        print(f"  {seconds:6.3f}  {module}")
+    startup = cli["start-up"]["s"]
+    print(
+        f"\ntarget start-up before the first image <= 0.6 s: {startup:.2f} s, "
+        f"{'met' if startup <= 0.6 else 'MISSED'}"
+    )
+    rss = max(cli[k]["max_rss_MB"] for k in names if k.startswith("detect"))
+    print(
+        f"target peak RSS per worker <= 350 MB: {rss:.0f} MB, {'met' if rss <= 350 else 'MISSED'}"
+    )
+    if not cli.get("workers_flag"):
+        print(
+            "detect has no --workers yet (the bond executor): no 2-worker or default runs, "
+            "their targets untested"
+        )
+        return
+    default = cli["detect, default workers"]["s"] / floor
+    print(
+        f"target default workers <= 1.6x the floor: {default:.2f}x, "
+        f"{'met' if default <= 1.6 else 'MISSED'}"
+    )
+    scale = cli["detect, 1 worker"]["s"] / cli["detect, 2 workers"]["s"]
+    print(
+        f"target 2 workers >= 1.8x as fast as 1: {scale:.2f}x, "
+        f"{'met' if scale >= 1.8 else 'MISSED'}"
+    )
 
 
 def _load(load: tuple[float, float, float]) -> str:
