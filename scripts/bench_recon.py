@@ -346,7 +346,7 @@ def _has_workers_flag(env: dict[str, str]) -> bool:
     return "--workers" in done.stdout
 
 
-def bench_cli(dataset: Path) -> dict[str, Any]:
+def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
     """``detect --dataset`` in fresh interpreters beside the decode floor, on the same bonds.
 
     Runs, in this order: the floor (``cv2.imread`` of both PNGs of every bond, one process);
@@ -354,11 +354,14 @@ def bench_cli(dataset: Path) -> dict[str, Any]:
     `_startup_dataset`); detect warm with 1 and 2 workers and the default; the start-up once
     more under ``-X importtime`` for its heaviest imports. Each with wall seconds, its ratio to
     the floor, CPU seconds of all its processes and the peak RSS of its largest process.
+    ``code`` is the checkout whose ``python -m workbench`` runs (another one for a before and
+    after in one session); the floor always runs this one's reader.
     """
     n_bonds = len(read_dataset(dataset / "dataset.json").bonds)
-    out: dict[str, Any] = {"bonds": n_bonds}
+    out: dict[str, Any] = {"bonds": n_bonds, "code": str(code)}
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
-        env = {**os.environ, "PYTHONPATH": str(REPO), "NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        env = {**os.environ, "PYTHONPATH": str(code), "NUMBA_CACHE_DIR": f"{tmp}/numba"}
+        floor_env = {**env, "PYTHONPATH": str(REPO)}
         workers = _has_workers_flag(env)
         out["workers_flag"] = workers
         detect = [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out"]
@@ -377,7 +380,7 @@ def bench_cli(dataset: Path) -> dict[str, Any]:
             runs["detect, 2 workers"] = [*detect, f"{tmp}/w2", "--workers", "2"]
             runs["detect, default workers"] = [*detect, f"{tmp}/wd"]
         for name, cmd in runs.items():
-            run = _run_child(cmd, env)
+            run = _run_child(cmd, floor_env if name == "decode floor" else env)
             expected = 1 if name == "start-up" else 0  # the empty images fail their bond
             if run["rc"] != expected:
                 print(f"{name}: exit {run['rc']}: {run['stderr'].strip()[-500:]}")
@@ -429,13 +432,16 @@ def main() -> int:
     parser.add_argument(
         "--cli-only", action="store_true", help="only the detect subprocess runs (with --dataset)"
     )
+    parser.add_argument(
+        "--code", type=Path, default=REPO, help="checkout whose detect the subprocesses run"
+    )
     parser.add_argument("--quiet", action="store_true", help="print the summaries only")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
     args = parser.parse_args()
     load_start = os.getloadavg()
     print(f"load average at start (1, 5, 15 min): {_load(load_start)}; {os.cpu_count()} CPUs")
     if args.cli_only and args.dataset:
-        cli = bench_cli(args.dataset)
+        cli = bench_cli(args.dataset, args.code)
         _print_cli(cli)
         print(f"\nload average at end (1, 5, 15 min): {_load(os.getloadavg())}")
         if args.json:
@@ -495,7 +501,7 @@ def main() -> int:
         print(json.dumps(summary))
         report[name] = {"summary": summary, "images": [f.row for f in everything], "pairs": pairs}
     if args.dataset and not args.no_cli:
-        report["cli"] = bench_cli(args.dataset)
+        report["cli"] = bench_cli(args.dataset, args.code)
         _print_cli(report["cli"])
     report["max_rss_MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     report["load_end"] = os.getloadavg()
@@ -639,6 +645,7 @@ def _print_cli(cli: dict[str, Any]) -> None:
     n = cli["bonds"]
     floor = cli["decode floor"]["s"]
     print(f"\n## detect --dataset in fresh interpreters, {n} bonds, against the decode floor")
+    print(f"(detect from {cli['code']})")
     print("\n| run | wall s | x floor | CPU s | CPU / wall | s per bond | max RSS MB | exit |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     names = [k for k in cli if isinstance(cli[k], dict)]
