@@ -1,0 +1,1 @@
+"""Grasp review: overlays, 3D scenes, the review sheet and the review app."""
