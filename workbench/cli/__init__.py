@@ -25,7 +25,14 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
+COMMANDS: tuple[str, ...] = (
+    "synth",
+    "synth_calibration",
+    "calibrate",
+    "pipeline",
+    "detect",
+    "review",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
