@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from recon.calib import read_calib, write_calib
 from recon.errors import FormatError
+from recon.io.calib import read_calib, write_calib
 from workbench.synth.rig import random_rig
 
 
@@ -73,6 +73,30 @@ def _set(path_keys, value):
         (_set(["stage", "axis_dir"], [0, 0, 0]), "stage.axis_dir", "zero vector"),
         (_set(["tool_offsets", "Q"], [0, 0, 0]), "tool_offsets.Q", "unknown frame"),
         (_set(["zoom"], "2x"), "zoom", "finite number"),
+        # Types: booleans are not numbers, and optional objects must be objects.
+        (_set(["cameras", "C1", "P", "N", 0, 0], True), "cameras.C1.P.N", "array of numbers"),
+        (_set(["t_c"], [True, 3.0]), "t_c", "array of numbers"),
+        (_set(["zoom"], True), "zoom", "finite number"),
+        (_set(["image_size"], [True, 1028]), "image_size", "array of numbers"),
+        (_set(["reprojection_rms_px"], [0.1, 0.2]), "reprojection_rms_px", "expected an object"),
+        (_set(["reprojection_rms_px"], {"C1": [0.1]}), "reprojection_rms_px.C1", "an object"),
+        (_set(["reprojection_rms_px"], {"C3": {"N": 0.1}}), "reprojection_rms_px.C3", "camera"),
+        (_set(["reprojection_rms_px"], {"C1": {"N": -0.1}}), "reprojection_rms_px.C1.N", ">= 0"),
+        (_set(["tool_offsets"], [[0, 0, 0]]), "tool_offsets", "expected an object"),
+        (_set(["stage"], [1, 2]), "stage", "expected an object"),
+        (_set(["stage", "frame"], ["N"]), "stage.frame", "expected a string"),
+        # Ranges: a magnification is positive, magnitudes are physical.
+        (_set(["zoom"], -2.0), "zoom", "> 0"),
+        (_set(["zoom"], 0), "zoom", "> 0"),
+        (_set(["zoom"], 1e9), "zoom", "<= 100"),
+        (_set(["t_c"], [1e300, 0.0]), "t_c", "smaller than the image"),
+        (_set(["t_c"], [0.0, 2000.0]), "t_c", "smaller than the image"),
+        (_set(["image_size"], [0, 1028]), "image_size", "whole numbers from 1"),
+        (_set(["image_size"], [1226.5, 1028]), "image_size", "whole numbers from 1"),
+        (_set(["image_size"], [10**9, 1028]), "image_size", "whole numbers from 1"),
+        (_set(["tool_offsets", "N"], [0, 0, 1e300]), "tool_offsets.N", "at most 1e+06"),
+        (_set(["stage", "axis_point"], [0, -1e12, 0]), "stage.axis_point", "at most 1e+06"),
+        (_set(["cameras", "C1", "P", "N", 2, 3], 1e300), "cameras.C1.P.N", "at most 1e+15"),
     ],
 )
 def test_malformed_calibration_names_file_and_key(calib_doc, tmp_path, edit, key, words):
