@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from recon.errors import InputError
-from recon.jsonio import load_json
+from recon.io.jsonfile import load_json
 from workbench.review import sheet
 from workbench.review.decisions import DECISIONS, append_decision, latest_decisions
 from workbench.review.run import ReviewInputs
@@ -48,7 +48,7 @@ def build_app(out: Path, inputs: ReviewInputs, *, reviewer: str | None, name: st
     from trame.widgets import vuetify3 as v3
     from trame_pyvista.ui import plotter_ui
 
-    from recon.calib import read_calib
+    from recon.io.calib import read_calib
     from workbench.review.bond import gather_bond
     from workbench.review.scene import add_scene, scene_geometry, set_view
 

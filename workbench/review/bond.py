@@ -19,14 +19,14 @@ import numpy as np
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.calib import Calibration
-from recon.config import config_from_mapping
-from recon.dataset import BondEntry
 from recon.detect import Detection, detect_bond, detect_config_from_mapping
-from recon.images import read_image
+from recon.io.calib import Calibration
+from recon.io.config import config_from_mapping
+from recon.io.dataset import BondEntry
+from recon.io.images import read_image
+from recon.io.result import DetectResult, read_result
+from recon.io.truth import Truth, read_truth
 from recon.polyline import arc_length_um
-from recon.truth import Truth, read_truth
-from workbench.result import DetectResult, read_result
 
 logger = logging.getLogger("fiberbond.review")
 

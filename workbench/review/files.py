@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from recon.errors import ImageError
-from recon.fileio import write_bytes_atomically
+from recon.io.atomic import write_bytes_atomically
 
 
 def write_rgb_png(path: str | Path, image_rgb: np.ndarray) -> Path:

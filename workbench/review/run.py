@@ -21,10 +21,10 @@ from typing import Any
 
 import cv2
 
-from recon.calib import read_calib
-from recon.dataset import Dataset, read_dataset
 from recon.errors import FormatError, InputError
-from recon.jsonio import load_json, write_json
+from recon.io.calib import read_calib
+from recon.io.dataset import Dataset, read_dataset
+from recon.io.jsonfile import load_json, write_json
 from workbench.review import sheet
 from workbench.review.bond import gather_bond
 from workbench.review.decisions import latest_decisions

@@ -57,14 +57,17 @@ class SceneGeometry:
 
 
 def stage_move_of(bond: ReviewBond) -> tuple[np.ndarray, float] | None:
-    """The stage move of the result as (xy shift (3,), turn rad), or None without a plan."""
+    """The result's stage move as (xy shift (3,), turn rad), or None without a plan.
+
+    A result without ``stage_move`` (no stage axis in its calibration) turns by ``alpha_rad``
+    alone.
+    """
     r = bond.result
     if r.grasp is None:
         return None
-    move = r.extra.get("stage_move")
-    if isinstance(move, dict):
-        dx, dy = (float(v) for v in move["xy_shift_um"])
-        return np.array([dx, dy, 0.0]), float(move["alpha_rad"])
+    if r.stage_move is not None:
+        dx, dy = (float(v) for v in r.stage_move["xy_shift_um"])
+        return np.array([dx, dy, 0.0]), float(r.stage_move["alpha_rad"])
     if r.alpha_rad is None:
         return None
     return np.zeros(3), float(r.alpha_rad)

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from recon.fileio import write_bytes_atomically
+from recon.io.atomic import write_bytes_atomically
 from workbench.review.decisions import Decision
 
 COLUMNS = (
