@@ -62,20 +62,31 @@ def bond_crop(
     return Crop(u0, v0, w, h, min(1.0, max_px / max(w, h)) if max_px else 1.0)
 
 
+def _projected_grasp(bond: ReviewBond, index: int) -> dict[str, np.ndarray]:
+    """The grasp sections and bond point of `_grasp_points` in view ``index``'s pixels."""
+    P = bond.calib.P[("C1", "C2")[index]][bond.result.frame]
+    return {name: project(P, pts) for name, pts in _grasp_points(bond).items()}
+
+
+def view_crop(bond: ReviewBond, index: int, *, max_px: int) -> Crop:
+    """The crop of view ``index`` (0: C1) its overlay shows: the bond and its grasp points."""
+    det = bond.detection
+    view = det.views[index] if index < len(det.views) else None
+    projected = _projected_grasp(bond, index)
+    masks = [view.binary] if view is not None else []
+    extra = np.concatenate(list(projected.values())) if projected else np.zeros((0, 2))
+    return bond_crop(masks, extra, bond.images[index].shape, max_px=max_px)
+
+
 def draw_overlays(bond: ReviewBond, *, max_px: int = 1200) -> tuple[np.ndarray, np.ndarray]:
     """Both views' overlays as (H, W, 3) uint8 RGB images, C1 first."""
     det = bond.detection
-    frame = bond.result.frame
-    P = [bond.calib.P[cam][frame] for cam in ("C1", "C2")]
-    grasp_points = _grasp_points(bond)
     fibers_px = _fibers_per_view(bond)
     out = []
     for index, image in enumerate(bond.images):
         view = det.views[index] if index < len(det.views) else None
-        projected = {name: project(P[index], pts) for name, pts in grasp_points.items()}
-        masks = [view.binary] if view is not None else []
-        extra = np.concatenate(list(projected.values())) if projected else np.zeros((0, 2))
-        crop = bond_crop(masks, extra, image.shape, max_px=max_px)
+        projected = _projected_grasp(bond, index)
+        crop = view_crop(bond, index, max_px=max_px)
         canvas = _canvas(image, crop)
         if view is not None:
             _draw_view(canvas, view, fibers_px[index], crop)
@@ -167,7 +178,7 @@ def _draw_correspondences(canvas: np.ndarray, correspondences, index: int, crop:
         for rank, i in enumerate(np.rint(picks).astype(int)):
             rgb = tuple(int(255 * c) for c in cmap(rank / max(len(picks) - 1, 1))[:3])
             (u, v) = crop.to_overlay(pixels[i])[0]
-            cv2.circle(canvas, (u, v), 3, rgb, -1, cv2.LINE_AA)
+            cv2.circle(canvas, (u, v), 5, rgb, 2, cv2.LINE_AA)  # a ring: the skeleton shows through
 
 
 def _draw_grasp(canvas: np.ndarray, name: str, uv_px: np.ndarray, crop: Crop) -> None:

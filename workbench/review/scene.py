@@ -254,7 +254,7 @@ def add_scene(plotter, geometry: SceneGeometry) -> None:
         legend += [("primary (N, S)", palette.PRIMARY), ("secondary (W)", palette.SECONDARY)]
         labels = list(geometry.points_um)
         plotter.add_point_labels(
-            np.array([geometry.points_um[g] for g in labels]) + np.array([0.0, 0.0, 6 * scale]),
+            np.array([geometry.points_um[g] for g in labels]) + np.array([2.5, 2.5, 6.0]) * scale,
             labels, font_size=22, text_color="black", shape=None, show_points=False,
             always_visible=True,
         )  # fmt: skip
