@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--width-px", type=int, default=1024, help="width of the 3D views")
     parser.add_argument("--gif-frames", type=int, default=24, help="turntable frames (0: none)")
     parser.add_argument(
+        "--overlay-px", type=int, default=1200, help="longer side of the 2D overlays"
+    )
+    parser.add_argument(
         "--no-interactive", action="store_true", help="skip the interactive vtk.js pages"
     )
     parser.add_argument("--overwrite", action="store_true", help="render unchanged bonds again")
@@ -50,8 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from workbench.review.run import ReviewConfig, default_workers, review_results
 
-    if args.width_px < 64 or args.gif_frames < 0:
-        print("fiberbond review: error: --width-px >= 64 and --gif-frames >= 0", file=sys.stderr)
+    if args.width_px < 64 or args.overlay_px < 64 or args.gif_frames < 0:
+        print(
+            "fiberbond review: error: expected --width-px and --overlay-px >= 64 and "
+            "--gif-frames >= 0",
+            file=sys.stderr,
+        )
         return 2
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -60,6 +67,7 @@ def _run(args: argparse.Namespace) -> int:
     config = ReviewConfig(
         width_px=args.width_px,
         gif_frames=args.gif_frames,
+        overlay_px=args.overlay_px,
         interactive=not args.no_interactive,
     )
     index = review_results(

@@ -3,6 +3,7 @@
 import html.parser
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from recon.camera import project
 from recon.errors import FormatError
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
+from tests.workbench.review.conftest import FRAMES, SIZE
 from workbench.cli import main
 from workbench.review import palette
 from workbench.review.bond import gather_bond
@@ -20,29 +22,6 @@ from workbench.review.overlay import CORRESPONDENCE_MARKS as MARKS
 from workbench.review.overlay import draw_overlays, view_crop
 from workbench.review.run import ReviewConfig, review_results
 from workbench.review.scene import build_plotter, scene_geometry, set_view
-from workbench.synth.dataset import synth_dataset
-
-SIZE = (400, 300)
-FRAMES = 5
-
-
-@pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    """Two half-size bonds (a graspable legal one and a T-junction), detected and planned."""
-    root = tmp_path_factory.mktemp("review")
-    dataset = root / "ds"
-    synth_dataset(dataset, n=2, seed=0, scale=0.5, cases=("legal", "t-junction"))
-    assert main(["detect", "--dataset", str(dataset), "--out", str(root / "detect")]) == 0
-    return dataset, root / "detect"
-
-
-@pytest.fixture(scope="module")
-def reviewed(results, tmp_path_factory):
-    _, detect = results
-    out = tmp_path_factory.mktemp("sheet")
-    config = ReviewConfig(width_px=SIZE[0], gif_frames=FRAMES, overlay_px=600)
-    index = review_results(detect, out, config=config, workers=1)
-    return out, index
 
 
 @pytest.fixture(scope="module")
@@ -227,7 +206,8 @@ def test_the_sheet_has_a_row_per_bond_and_every_link_resolves(reviewed, results)
 
 
 def test_a_second_review_renders_only_what_changed(reviewed, results, tmp_path):
-    out, _ = reviewed
+    out = tmp_path / "review"
+    shutil.copytree(reviewed[0], out)
     _, detect = results
     stamps = {p: p.stat().st_mtime_ns for p in (out / "bonds").glob("*/top.png")}
     config = ReviewConfig(width_px=SIZE[0], gif_frames=FRAMES, overlay_px=600)
