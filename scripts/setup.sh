@@ -2,11 +2,13 @@
 # Set up the workbench on this machine, doing only what is missing:
 # Debian libraries that Open3D and VTK load, the project venv .venv with the pinned packages,
 # and the four packages installed into it. Safe to run again; prints nothing when all is there.
+# With --browser also Debian's chromium, which the review's browser tests drive.
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$repo"
 
 debs=(libusb-1.0-0 libgl1 libegl1 libx11-6 libegl-mesa0 libgl1-mesa-dri)
+if [ "${1:-}" = "--browser" ]; then debs+=(chromium); fi
 missing=()
 for deb in "${debs[@]}"; do
   dpkg-query -W -f='${Status}' "$deb" 2>/dev/null | grep -q "install ok installed" || missing+=("$deb")
