@@ -14,6 +14,7 @@ in that band of the C2 fibre (`epipolar_crossings`), not among all n1 x n2 line-
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,9 @@ from recon.correspond.chain import monotone_index
 from recon.correspond.config import CorrespondConfig, FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
 from recon.polyline import arc_length_um, local_linear_support, point_at, smooth_resample
+
+# (c1, c2, F, guess_j, *, max_jump) -> (j, sin_angle), as `epipolar_crossings`.
+Crossings = Callable[..., tuple[np.ndarray, np.ndarray]]
 
 
 def fundamental_matrix(P1: np.ndarray, P2: np.ndarray) -> np.ndarray:
@@ -141,12 +145,14 @@ def match_fibers(
     *,
     pixel_size_um: float,
     t_c_px: np.ndarray,
+    crossings: Crossings | None = None,
 ) -> tuple[FiberCorrespondence | None, ...]:
     """Pair the points of each fibre by epipolar crossings; see `recon.correspond.match_fibers`.
 
     The fibres of one bond share the sample plane, so the "depth" fallback fits that plane
     to the reliable crossings of all of them: a fibre running along the epipolar lines then
-    still gets the plane's tilt.
+    still gets the plane's tilt. ``crossings`` finds them (default `epipolar_crossings`;
+    `epipolar_crossings_dense` is its reference).
     """
     F = fundamental_matrix(P1, P2)
     prepared = [
@@ -159,6 +165,7 @@ def match_fibers(
             config,
             pixel_size_um=pixel_size_um,
             t_c_px=t_c_px,
+            crossings=crossings or epipolar_crossings,
         )
         for f1, f2 in zip(fibers1_px, fibers2_px, strict=True)
     ]
@@ -187,6 +194,7 @@ def _prepare(
     *,
     pixel_size_um: float,
     t_c_px: np.ndarray,
+    crossings: Crossings,
 ) -> _Crossings | None:
     c1 = smooth_resample(fiber1_px, config.smooth_2d_px)
     c2 = smooth_resample(fiber2_px, config.smooth_2d_px)
@@ -194,7 +202,7 @@ def _prepare(
         return None
     _, guess = KDTree(c2).query(c1 - np.asarray(t_c_px, float).reshape(2))
     window = max(round(config.window_um / pixel_size_um), 3)
-    j, sin_angle = epipolar_crossings(c1, c2, F, np.asarray(guess, float), max_jump=2.0 * window)
+    j, sin_angle = crossings(c1, c2, F, np.asarray(guess, float), max_jump=2.0 * window)
     good = np.nonzero(sin_angle >= np.sin(np.deg2rad(config.epipolar_min_angle_deg)))[0]
     good = good[monotone_index(np.c_[good, j[good]])]
     epi = np.c_[good, j[good]]

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import KDTree
 
 from recon.camera import project, triangulate
-from recon.correspond import CorrespondConfig, match_fiber
+from recon.correspond import CorrespondConfig, epipolar, match_fiber
 from recon.correspond.chain import monotone
 from recon.correspond.curvature import extrema, k_curvature, pairs_from_anchors
 from recon.correspond.epipolar import (
@@ -188,3 +188,22 @@ def test_band_crossings_equal_the_dense_reference_on_wiggly_fibres(seed):
             X_band = triangulate(P1, P2, c1[has], point_at(c2, j_band[has]))
             X_dense = triangulate(P1, P2, c1[has], point_at(c2, j_dense[has]))
             np.testing.assert_allclose(X_band, X_dense, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_bonds_matched_with_the_band_equal_the_dense_reference(seed):
+    # The whole matcher, depth fallback and plane fit included, on both fibres of a bond.
+    scene = make_scene(seed, scale=0.5, noise_px=0.3)
+    P1, P2 = scene.calib.camera_pair("N")
+    args = (scene.bond1.fibers_px, scene.bond2.fibers_px, P1, P2, CorrespondConfig())
+    kw = dict(pixel_size_um=scene.calib.pixel_size_um(), t_c_px=scene.calib.t_c_px)
+    band = epipolar.match_fibers(*args, **kw)
+    dense = epipolar.match_fibers(*args, **kw, crossings=epipolar_crossings_dense)
+    assert len(band) == 2 and all(c is not None for c in band)
+    for got, want in zip(band, dense, strict=True):
+        assert got is not None and want is not None
+        for name in ("m1_px", "m2_px", "s1_px", "anchors"):
+            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=1e-9)
+        assert got.epipolar_share == want.epipolar_share
+        X_got = triangulate(P1, P2, got.m1_px, got.m2_px)
+        np.testing.assert_allclose(X_got, triangulate(P1, P2, want.m1_px, want.m2_px), atol=1e-9)
