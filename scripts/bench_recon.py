@@ -351,7 +351,8 @@ def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
 
     Runs, in this order: the floor (``cv2.imread`` of both PNGs of every bond, one process);
     detect with an empty numba cache (cold, one worker); the start-up alone (see
-    `_startup_dataset`); detect warm with 1 and 2 workers and the default; the start-up once
+    `_startup_dataset`); detect warm with 1 worker, again with OpenBLAS held to one thread, with
+    2 workers and with the default; the start-up once
     more under ``-X importtime`` for its heaviest imports. Each with wall seconds, its ratio to
     the floor, CPU seconds of all its processes and the peak RSS of its largest process.
     ``code`` is the checkout whose ``python -m workbench`` runs (another one for a before and
@@ -376,11 +377,16 @@ def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
             "start-up": [*startup, *one],
             "detect, 1 worker": [*detect, f"{tmp}/w1", *one],
         }
+        # The same with OpenBLAS held to one thread: equal CPU seconds mean no BLAS threads
+        # spin beside the work (a dense matrix product once left them spinning).
+        runs["detect, 1 worker, 1 BLAS thread"] = [*detect, f"{tmp}/b1", *one]
         if workers:
             runs["detect, 2 workers"] = [*detect, f"{tmp}/w2", "--workers", "2"]
             runs["detect, default workers"] = [*detect, f"{tmp}/wd"]
+        blas1 = {**env, "OPENBLAS_NUM_THREADS": "1"}
         for name, cmd in runs.items():
-            run = _run_child(cmd, floor_env if name == "decode floor" else env)
+            run_env = floor_env if name == "decode floor" else blas1 if "BLAS" in name else env
+            run = _run_child(cmd, run_env)
             expected = 1 if name == "start-up" else 0  # the empty images fail their bond
             if run["rc"] != expected:
                 print(f"{name}: exit {run['rc']}: {run['stderr'].strip()[-500:]}")
@@ -667,7 +673,11 @@ def _print_cli(cli: dict[str, Any]) -> None:
         f"\ntarget start-up before the first image <= 0.6 s: {startup:.2f} s, "
         f"{'met' if startup <= 0.6 else 'MISSED'}"
     )
-    rss = max(cli[k]["max_rss_MB"] for k in names if k.startswith("detect"))
+    spin = cli["detect, 1 worker"]["cpu_s"] / cli["detect, 1 worker, 1 BLAS thread"]["cpu_s"]
+    print(f"CPU seconds of 1 worker with default BLAS threads over 1 BLAS thread: {spin:.2f} "
+          f"({'no' if spin < 1.1 else 'some'} BLAS threads spinning)")  # fmt: skip
+    # Warm runs only: the cold one adds numba's compiler to the process.
+    rss = max(cli[k]["max_rss_MB"] for k in names if k.startswith("detect") and "cold" not in k)
     print(
         f"target peak RSS per worker <= 350 MB: {rss:.0f} MB, {'met' if rss <= 350 else 'MISSED'}"
     )
