@@ -12,8 +12,10 @@ import time
 from dataclasses import dataclass, field
 from typing import Literal
 
+import cv2
 import numpy as np
 
+from recon.background import constant_background, estimate_background
 from recon.branches import GapRule, sort_branches
 from recon.errors import InputError
 from recon.preprocess import Variant, clean_mask, threshold_fast, threshold_literal
@@ -24,12 +26,24 @@ from recon.types import BondSkeleton2D
 logger = logging.getLogger("fiberbond.analyse")
 
 
+Background = Literal["grid", "none"]
+BACKGROUNDS: tuple[Background, ...] = ("grid", "none")
+
+
 @dataclass(frozen=True)
 class PreprocessConfig:
     """Parameters of preprocessing, skeletons and branch sorting (Table I where named so)."""
 
-    T: int = 30
-    """Low global threshold (DN), Table I."""
+    T: int | Literal["auto"] = "auto"
+    """Low global threshold (DN, above the background), Table I's 30; "auto": k_sigma noises."""
+    background: Background = "grid"
+    """Background taken off before thresholding: "grid" (`recon.background`) or "none"."""
+    k_sigma: float = 5.0
+    """With T = "auto": T is this many noise standard deviations above the background."""
+    background_cell_um: float = 160.0
+    """Grid cell of the background estimate (µm): a few fibre widths, below the light's scale."""
+    denoise_um: float = 2.5
+    """Gaussian sigma (µm) of a smoothing before thresholding, below a fibre's width; 0: none."""
     D_px: int = 100
     """Maximum trash diameter (px, larger side of the bounding box), Table I."""
     W_um: float = 50.0
@@ -55,6 +69,21 @@ class PreprocessConfig:
     gap_rule: GapRule = "angle"
     """Branch points of one crossing at most W/sin(angle) apart ("angle") or W ("paper")."""
 
+    def __post_init__(self) -> None:
+        if self.T != "auto" and not (isinstance(self.T, int) and 1 <= self.T <= 255):
+            raise InputError(None, f'expected "auto" or a level 1-255, got {self.T!r}', key="T")
+        if self.background not in BACKGROUNDS:
+            raise InputError(
+                None, f"expected one of {BACKGROUNDS}, got {self.background!r}", key="background"
+            )
+        for key in ("k_sigma", "background_cell_um"):
+            if not getattr(self, key) > 0:
+                raise InputError(
+                    None, f"expected a positive number, got {getattr(self, key)!r}", key=key
+                )
+        if not self.denoise_um >= 0:
+            raise InputError(None, f"expected 0 or more, got {self.denoise_um!r}", key="denoise_um")
+
 
 @dataclass(frozen=True)
 class ImageAnalysis:
@@ -69,7 +98,46 @@ class ImageAnalysis:
     skeleton: np.ndarray  # (H, W) bool, the pruned skeleton
     graph: SkeletonGraph | None  # None when the bond failed at the threshold
     bond: BondSkeleton2D | None  # None unless legal
+    background: str  # what was taken off before thresholding: "grid" or "none"
+    noise_dn: float  # robust noise standard deviation of the background (DN)
+    low_dn: int  # the low threshold T the walk started from (DN, of the thresholded image)
     timings_s: dict[str, float] = field(default_factory=dict)  # step -> seconds, and "total"
+
+
+def prepare_image(
+    image_u8: np.ndarray, config: PreprocessConfig, *, pixel_size_um: float
+) -> tuple[np.ndarray, float | None, int]:
+    """Smooth, take the background off and choose the low threshold T (before III.A's walk).
+
+    With ``background = "grid"`` the image's own background (`recon.background`) is subtracted
+    and T counts from it; with ``"none"`` the image is thresholded as it is (the paper), and
+    ``T = "auto"`` counts from its median. ``T = "auto"`` is ``k_sigma`` robust noise standard
+    deviations (of the smoothed image, at least half a DN: the 8-bit rounding) above that.
+
+    Returns
+    -------
+    image : (H, W) uint8, the image the iterative threshold walks on.
+    noise_dn : the background's noise (DN), None when neither background nor T needed it.
+    low_dn : the low threshold T (DN) of ``image``.
+    """
+    image = image_u8
+    if config.denoise_um > 0:
+        image = cv2.GaussianBlur(image, (0, 0), config.denoise_um / pixel_size_um)
+    base_dn = 0.0
+    if config.background == "grid":
+        background = estimate_background(
+            image, pixel_size_um=pixel_size_um, cell_um=config.background_cell_um
+        )
+        image = background.subtract(image)
+        noise_dn = background.noise_dn
+    elif config.T == "auto":
+        base_dn, noise_dn = constant_background(image)
+    else:
+        return image, None, config.T
+    if config.T != "auto":
+        return image, noise_dn, config.T
+    low = int(np.ceil(base_dn + config.k_sigma * max(noise_dn, 0.5)))
+    return image, noise_dn, min(max(low, 1), 255)
 
 
 def analyse_image(
@@ -93,18 +161,24 @@ def analyse_image(
         raise InputError(None, f"expected a positive pixel size, got {pixel_size_um!r}")
     times: dict[str, float] = {}
     t0 = time.perf_counter()
+    image, noise_dn, low_dn = prepare_image(image_u8, config, pixel_size_um=pixel_size_um)
+    tb = time.perf_counter()
+    times["background"] = tb - t0
     run = threshold_fast if config.method == "fast" else threshold_literal
     result = run(
-        image_u8,
-        low_dn=config.T,
+        image,
+        low_dn=low_dn,
         diameter_px=config.D_px,
         variant=config.variant,
         arm_px=max(1, round(config.arm_um / pixel_size_um)),
         margin_dn=config.margin_dn,
     )
     t1 = time.perf_counter()
-    times["threshold"] = t1 - t0
+    times["threshold"] = t1 - tb
     common = dict(
+        background=config.background,
+        noise_dn=noise_dn,
+        low_dn=low_dn,
         threshold_dn=result.threshold_dn,
         stable_levels=result.stable_levels,
         levels_walked=result.levels_walked,

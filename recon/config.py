@@ -83,7 +83,15 @@ def _coerce(value: Any, hint: Any, source: Path | None, key: str) -> Any:
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
-        return _coerce(value, inner[0], source, key)
+        if len(inner) == 1:
+            return _coerce(value, inner[0], source, key)
+        for option in inner:
+            try:
+                return _coerce(value, option, source, key)
+            except FormatError:
+                continue
+        want = " or ".join(_describe(option) for option in inner)
+        raise FormatError(source, f"expected {want}, got {value!r}", key=key)
     if hint is float and isinstance(value, int | float) and not isinstance(value, bool):
         return float(value)
     if hint is int and isinstance(value, int) and not isinstance(value, bool):
@@ -98,5 +106,10 @@ def _coerce(value: Any, hint: Any, source: Path | None, key: str) -> Any:
         return tuple(value)
     if hint not in (float, int, bool, str) and origin not in (typing.Literal, tuple):
         return value
-    want = " or ".join(map(repr, args)) if origin is typing.Literal else hint.__name__
-    raise FormatError(source, f"expected {want}, got {value!r}", key=key)
+    raise FormatError(source, f"expected {_describe(hint)}, got {value!r}", key=key)
+
+
+def _describe(hint: Any) -> str:
+    if typing.get_origin(hint) is typing.Literal:
+        return " or ".join(map(repr, typing.get_args(hint)))
+    return getattr(hint, "__name__", str(hint))

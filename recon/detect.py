@@ -96,6 +96,23 @@ def detect_params(config: DetectConfig, preprocess: PreprocessConfig) -> dict[st
     return params
 
 
+def view_params(views: tuple[ImageAnalysis, ...], *, flat_field: bool) -> dict[str, Any]:
+    """What preprocessing found per view, for a result's ``params`` (docs/formats.md).
+
+    ``flat_field`` (the images were flat-field corrected first), and per camera analysed
+    (C1 first; C2 is absent when C1 failed): the background's noise ``noise_dn`` (None when
+    not estimated), the starting threshold ``threshold_start_dn`` (T) and the chosen level
+    ``threshold_dn``.
+    """
+    cameras = ("C1", "C2")[: len(views)]
+    return {
+        "flat_field": flat_field,
+        "noise_dn": {c: v.noise_dn for c, v in zip(cameras, views, strict=True)},
+        "threshold_start_dn": {c: v.low_dn for c, v in zip(cameras, views, strict=True)},
+        "threshold_dn": {c: v.threshold_dn for c, v in zip(cameras, views, strict=True)},
+    }
+
+
 @dataclass(frozen=True)
 class Detection:
     """What the pipeline found; ``fibers`` is set exactly when the bond is legal."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,8 +14,9 @@ from recon.analyse import PreprocessConfig
 from recon.calib import Calibration, read_calib
 from recon.config import config_to_dict
 from recon.dataset import read_dataset
-from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.detect import DetectConfig, detect_bond, detect_params, view_params
 from recon.errors import InputError
+from recon.flatfield import FlatField
 from recon.images import read_image
 from recon.jsonio import write_json
 from recon.reconstruct import write_lineset_ply
@@ -34,10 +36,12 @@ def detect_files(
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
     grasp: GraspParams | None = None,
+    flat_field: Mapping[str, FlatField] | None = None,
 ) -> DetectResult:
     """Detect one bond from its two image files (and write its PLY line set if asked).
 
     With ``grasp`` parameters, a legal bond's grasp is also planned (`grasp.plan.plan_grasp`).
+    With ``flat_field`` (camera -> correction) each image is flat-field corrected first.
 
     Raises
     ------
@@ -47,6 +51,9 @@ def detect_files(
     """
     image1 = read_image(c1_path, size=calib.image_size)
     image2 = read_image(c2_path, size=calib.image_size)
+    if flat_field is not None:
+        image1 = flat_field["C1"].correct(image1, path=c1_path)
+        image2 = flat_field["C2"].correct(image2, path=c2_path)
     try:
         detection = detect_bond(image1, image2, calib, config, preprocess)
     except InputError as exc:
@@ -55,7 +62,10 @@ def detect_files(
         raise
     if lineset_path is not None and detection.fibers is not None:
         write_lineset_ply(lineset_path, detection.fibers)
-    params = detect_params(config, preprocess)
+    params = {
+        **detect_params(config, preprocess),
+        **view_params(detection.views, flat_field=flat_field is not None),
+    }
     if grasp is None or detection.fibers is None:
         return result_from_detection(detection, params)
     start = time.perf_counter()

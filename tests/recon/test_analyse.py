@@ -33,8 +33,12 @@ def test_each_case_gets_its_reason(case, variant):
         assert (analysis.bond is not None) == (EXPECTED[case] is None)
 
 
-def test_legal_bond_fibres_follow_the_drawn_strokes():
-    analysis, drawn = _analyse("cross", 3)
+PAPER = {"T": 30, "background": "none", "denoise_um": 0.0}
+
+
+@pytest.mark.parametrize(("seed", "mode"), [(3, PAPER), (11, {})])
+def test_legal_bond_fibres_follow_the_drawn_strokes(seed, mode):
+    analysis, drawn = _analyse("cross", seed, **mode)
     bond = analysis.bond
     assert bond is not None and analysis.graph is not None
     trees = [KDTree(s) for s in drawn.strokes_px]
@@ -53,7 +57,8 @@ def test_legal_bond_fibres_follow_the_drawn_strokes():
         ends = np.sort([np.linalg.norm(fibre[[0, -1]] - stroke[k], axis=1).min() for k in (0, -1)])
         assert ends[-1] < 0.5 * drawn.widths_px[best] + 4
     assert assigned == {0, 1}
-    assert analysis.stable_levels == analysis.threshold_dn - 30 + 1
+    assert analysis.low_dn == mode.get("T", analysis.low_dn)
+    assert analysis.stable_levels == analysis.threshold_dn - analysis.low_dn + 1
     assert analysis.binary.dtype == bool and analysis.skeleton.dtype == bool
     assert set(analysis.timings_s) >= {"threshold", "clean", "thin", "graph", "sort", "total"}
 
@@ -61,7 +66,7 @@ def test_legal_bond_fibres_follow_the_drawn_strokes():
 def test_threshold_margin_backs_off_inside_the_stable_range():
     plain, _ = _analyse("cross", 4)
     backed, _ = _analyse("cross", 4, margin_dn=5)
-    assert backed.threshold_dn == max(30, plain.threshold_dn - 5)
+    assert backed.threshold_dn == max(plain.low_dn, plain.threshold_dn - 5)
     assert backed.stable_levels == plain.stable_levels
     # A lower threshold keeps a superset of the pixels (before smoothing they nest exactly).
     assert backed.binary.sum() >= plain.binary.sum()

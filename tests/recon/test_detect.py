@@ -96,6 +96,7 @@ def test_config_keys_go_to_their_stage_and_typos_are_refused(tmp_path):
 
 def test_params_hold_table_one_names_and_the_stereo_parameters():
     params = detect_params(DetectConfig(), PreprocessConfig())
-    assert params["T"] == 30 and params["D_px"] == 100 and params["W_um"] == 50.0
+    assert params["T"] == "auto" and params["D_px"] == 100 and params["W_um"] == 50.0
+    assert params["background"] == "grid" and params["k_sigma"] == 5.0
     assert params["matcher"] == "epipolar" and params["spacing_um"] == 5.0
     assert params["theta_deg"] == 4.0 and params["k_um"] == 30.0

@@ -53,7 +53,14 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
     # Legal, but too short for Table I's grasp: graspable false comes with its reason.
     assert result.legal and not result.graspable and result.reason == "no-primary-points"
     assert result.grasp is None and result.alpha_rad is None
-    assert result.params["T"] == 30 and result.params["matcher"] == "epipolar"
+    assert result.params["T"] == "auto" and result.params["matcher"] == "epipolar"
+    # What preprocessing did, per view: background taken off, noise, the walk's start and end.
+    params = result.params
+    assert params["background"] == "grid" and params["flat_field"] is False
+    for cam in ("C1", "C2"):
+        assert 0.1 < params["noise_dn"][cam] < 5.0
+        assert params["threshold_start_dn"][cam] == np.ceil(5.0 * params["noise_dn"][cam])
+        assert params["threshold_dn"][cam] >= params["threshold_start_dn"][cam]
     assert set(result.timing_s) == {"preprocess", "pair", "reconstruct", "grasp", "total"}
     truth = read_truth(dataset / "b0001" / "truth.json")
     assert result.bond_point_um is not None and result.fibers_um is not None

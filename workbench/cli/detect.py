@@ -46,7 +46,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="correspondence matcher (default: epipolar; curvature is the paper's)",
     )
-    parser.add_argument("--T", type=int, default=None, help="low threshold T in DN (default: 30)")
+    parser.add_argument(
+        "--T",
+        type=_threshold,
+        default=None,
+        help='low threshold T in DN above the background, or "auto": k_sigma noise levels '
+        '(default: auto; the paper: 30 with [preprocess] background = "none")',
+    )
+    parser.add_argument(
+        "--background",
+        choices=("grid", "none"),
+        default=None,
+        help="background taken off before thresholding: estimated from the image (grid) or "
+        "none, the paper (default: grid)",
+    )
     parser.add_argument(
         "--D-px", type=int, default=None, help="max trash diameter D in px (default: 100)"
     )
@@ -68,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
         check_toml_tables(args.config, ("preprocess", "detect", "grasp"))
     preprocess = with_overrides(
         config_from_toml(PreprocessConfig, args.config, section="preprocess"),
-        {"T": args.T, "D_px": args.D_px, "W_um": args.W_um},
+        {"T": args.T, "background": args.background, "D_px": args.D_px, "W_um": args.W_um},
     )
     flags = {"frame": args.frame, "matcher": args.matcher}
     config = detect_config_from_mapping(
@@ -115,6 +128,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.lineset:
         print(f"wrote {args.lineset}" if result.legal else "no line set: the bond is illegal")
     return 0
+
+
+def _threshold(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected "auto" or a grey level, got {text!r}') from None
 
 
 def _usage(message: str) -> int:
