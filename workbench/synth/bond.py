@@ -13,7 +13,7 @@ mid-thickness lines.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -73,6 +73,28 @@ class SynthConfig:
     """Largest dust speck diameter, µm (61 px at full resolution, below D = 100 px)."""
     dust_clearance_um: float = 60.0
     """Least distance between a dust speck and a fibre edge, µm."""
+    # Imaging degradations (docs/benchmarks.md, "Imaging robustness"); the defaults are a
+    # clean, evenly lit field.
+    fiber_brightness: float = 1.0
+    """Factor on every fibre's brightness: thin or weakly birefringent fibres, short exposure."""
+    blur_min_um: float = 2.5
+    """Least Gaussian optical blur (sigma on the sample plane), µm."""
+    blur_max_um: float = 4.4
+    """Most optical blur, µm: defocus, a sheet thicker than the depth of field."""
+    read_noise_min_dn: float = 1.0
+    """Least sensor read noise (standard deviation), DN."""
+    read_noise_max_dn: float = 2.0
+    """Most read noise, DN: a high gain, a cheaper or warmer sensor."""
+    vignetting: float = 0.0
+    """Share of the light lost at the image corners, falling off as r^2: the objective's edge."""
+    corner_background_dn: float = 0.0
+    """Background added at the corners, rising as r^2: crossed polarizers leak off-axis light."""
+    gradient_dn: float = 0.0
+    """Background ramp across the image width in a random direction, DN: one-sided lighting."""
+    hot_pixel_fraction: float = 0.0
+    """Share of pixels stuck bright (30-255 DN) in each image: sensor defects, no dark frame."""
+    saturated_spots: int = 0
+    """Clusters of 1-9 saturated pixels per image, half on fibres: glints, shiny debris."""
 
     def __post_init__(self) -> None:
         for low, high in (
@@ -87,6 +109,17 @@ class SynthConfig:
             raise ValueError("SynthConfig: min_crossing_deg must be between 0 and 90")
         if not 0 <= self.kink_probability <= 1:
             raise ValueError("SynthConfig: kink_probability must be between 0 and 1")
+        if not 0 <= self.blur_min_um <= self.blur_max_um:
+            raise ValueError("SynthConfig: need 0 <= blur_min_um <= blur_max_um")
+        if not 0 <= self.read_noise_min_dn <= self.read_noise_max_dn:
+            raise ValueError("SynthConfig: need 0 <= read_noise_min_dn <= read_noise_max_dn")
+        if not 0 <= self.vignetting < 1:
+            raise ValueError("SynthConfig: vignetting must be in [0, 1)")
+        if not 0 <= self.hot_pixel_fraction <= 0.01:
+            raise ValueError("SynthConfig: hot_pixel_fraction must be in [0, 0.01]")
+        for key in ("fiber_brightness", "corner_background_dn", "gradient_dn", "saturated_spots"):
+            if getattr(self, key) < 0:
+                raise ValueError(f"SynthConfig: {key} must not be negative")
 
 
 @dataclass(frozen=True)
@@ -120,6 +153,11 @@ class Look:
     read_noise_dn: float  # sensor read noise (standard deviation)
     transmission: float  # fraction of the light from below that passes through a fibre
     polarizer_rad: float  # polarizer axis in the stage plane at stage angle 0, from +x
+    vignetting: float = 0.0  # share of the light lost at the image corners (r^2 fall-off)
+    corner_background_dn: float = 0.0  # background added at the corners (r^2 rise)
+    gradient_dn: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) DN per width, u v
+    hot_pixel_fraction: float = 0.0  # share of pixels stuck bright in each image
+    saturated_spots: int = 0  # saturated pixel clusters per image
 
 
 @dataclass(frozen=True)
@@ -168,14 +206,14 @@ def make_bond(
         placed = _place_in_view(rng, rig, lines, case, cfg, px_um)
         if placed is None:
             continue
-        fibers = tuple(_finish_fiber(rng, f) for f in placed.fibers)
+        fibers = tuple(_finish_fiber(rng, f, cfg) for f in placed.fibers)
         specks = _dust(rng, rig, fibers, cfg, px_um)
         return SyntheticBond(
             case=case,
             fibers=fibers,
             top=placed.top,
             specks=specks,
-            look=_look(rng),
+            look=_look(rng, cfg),
         )
     raise RuntimeError(f"could not draw a {case!r} bond in {_MAX_TRIES} tries; check SynthConfig")
 
@@ -530,10 +568,10 @@ def _place_in_view(
     return _Layout(moved, layout.top)
 
 
-def _finish_fiber(rng: np.random.Generator, line: _Line3D) -> SyntheticFiber:
+def _finish_fiber(rng: np.random.Generator, line: _Line3D, cfg: SynthConfig) -> SyntheticFiber:
     """Give a placed fibre its brightness under crossed polarizers and its texture."""
     floor = rng.uniform(0.25, 0.4)
-    brightness = max(rng.uniform(130.0, 215.0), 55.0 / floor)
+    brightness = max(rng.uniform(130.0, 215.0), 55.0 / floor) * cfg.fiber_brightness
     n = len(line.xyz)
     wobble = gaussian_filter1d(rng.standard_normal(n), 40.0 / SAMPLE_STEP_UM, mode="reflect")
     texture = 1.0 + 0.06 * wobble / max(wobble.std(), 1e-12)
@@ -586,12 +624,22 @@ def _dust(
     return tuple(specks)
 
 
-def _look(rng: np.random.Generator) -> Look:
-    return Look(
-        blur_sigma_um=rng.uniform(2.5, 4.4),
+def _look(rng: np.random.Generator, cfg: SynthConfig) -> Look:
+    look = Look(
+        blur_sigma_um=rng.uniform(cfg.blur_min_um, cfg.blur_max_um),
         background_dn=rng.uniform(2.0, 10.0, size=(2, 4, 5)),
         gain_e_per_dn=rng.uniform(4.0, 8.0),
-        read_noise_dn=rng.uniform(1.0, 2.0),
+        read_noise_dn=rng.uniform(cfg.read_noise_min_dn, cfg.read_noise_max_dn),
         transmission=0.3,
         polarizer_rad=0.0,
+        vignetting=cfg.vignetting,
+        corner_background_dn=cfg.corner_background_dn,
+        hot_pixel_fraction=cfg.hot_pixel_fraction,
+        saturated_spots=cfg.saturated_spots,
+    )
+    if cfg.gradient_dn == 0:
+        return look  # no draw, so a clean bond is the same as before the option existed
+    heading = rng.uniform(0, 2 * np.pi)
+    return dataclasses.replace(
+        look, gradient_dn=cfg.gradient_dn * np.array([np.cos(heading), np.sin(heading)])
     )

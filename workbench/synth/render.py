@@ -4,7 +4,9 @@ Each fibre is drawn anti-aliased from the exact distance of every pixel centre t
 centre line, brighter the closer its direction is to 45 degrees from the polarizer (crossed
 polarizers: I = I0 * (b + (1 - b) * sin^2(2 phi))). An upper fibre covers a lower one but lets
 a fraction of its light through, so the overlap is brighter than either fibre, never a hole.
-Dust specks, a dark uneven background, Gaussian optical blur, shot and read noise follow.
+Dust specks, a dark uneven background, Gaussian optical blur, shot and read noise follow; the
+`SynthConfig` degradations add vignetting, off-axis leakage, a lighting ramp, hot pixels and
+saturated clusters (all off by default).
 """
 
 from __future__ import annotations
@@ -16,7 +18,14 @@ from scipy.spatial import KDTree
 from recon.calib import CAMERAS
 from recon.camera import pixel_size_um, project
 from recon.truth import Truth
-from workbench.synth.bond import Speck, SyntheticBond, SyntheticFiber, bond_truth, rotate_bond
+from workbench.synth.bond import (
+    Look,
+    Speck,
+    SyntheticBond,
+    SyntheticFiber,
+    bond_truth,
+    rotate_bond,
+)
 from workbench.synth.rig import SyntheticRig
 
 
@@ -65,10 +74,57 @@ def render_image(
         _draw_fiber(canvas, fiber, P, look.transmission, look.polarizer_rad)
     sigma_px = look.blur_sigma_um / pixel_size_um(P, np.zeros(3))
     canvas = cv2.GaussianBlur(canvas, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    _illuminate(canvas, look)
     variance = np.maximum(canvas, 0.0) / np.float32(look.gain_e_per_dn)
     variance += np.float32(look.read_noise_dn**2)
+    clean = canvas.copy() if look.saturated_spots else canvas
     canvas += rng.standard_normal(canvas.shape, dtype=np.float32) * np.sqrt(variance)
-    return np.clip(np.rint(canvas), 0, 255).astype(np.uint8)
+    image = np.clip(np.rint(canvas), 0, 255).astype(np.uint8)
+    _sensor_defects(image, clean, look, rng)
+    return image
+
+
+def _illuminate(canvas: np.ndarray, look: Look) -> None:
+    """Vignetting, off-axis polarizer leakage and a lighting ramp over ``canvas`` (in place).
+
+    The optical axis is taken at the image centre; ``r`` runs from 0 there to 1 at a corner.
+    """
+    if not (look.vignetting or look.corner_background_dn or np.any(look.gradient_dn)):
+        return
+    height, width = canvas.shape
+    u = (np.arange(width, dtype=np.float32) - (width - 1) / 2) / np.float32(width)
+    v = (np.arange(height, dtype=np.float32) - (height - 1) / 2) / np.float32(width)
+    r2 = (u[None, :] ** 2 + v[:, None] ** 2) / np.float32(u[0] ** 2 + v[0] ** 2)
+    if look.vignetting:
+        canvas *= 1.0 - np.float32(look.vignetting) * r2
+    if look.corner_background_dn:
+        canvas += np.float32(look.corner_background_dn) * r2
+    gu, gv = (np.float32(g) for g in look.gradient_dn)
+    if gu or gv:
+        ramp = gu * u[None, :] + gv * v[:, None]
+        canvas += ramp - ramp.min()
+
+
+def _sensor_defects(
+    image: np.ndarray, clean: np.ndarray, look: Look, rng: np.random.Generator
+) -> None:
+    """Hot pixels and saturated clusters (half of them where the noise-free image is bright)."""
+    height, width = image.shape
+    if look.hot_pixel_fraction:
+        n = round(look.hot_pixel_fraction * image.size)
+        flat = rng.choice(image.size, n, replace=False)
+        image.flat[flat] = np.maximum(image.flat[flat], rng.integers(30, 256, n)).astype(np.uint8)
+    if not look.saturated_spots:
+        return
+    bright = np.flatnonzero(clean.ravel() > 60.0)
+    for k in range(look.saturated_spots):
+        if k % 2 == 0 and bright.size:
+            flat = int(bright[rng.integers(bright.size)])
+            row, col = divmod(flat, width)
+        else:
+            row, col = int(rng.integers(height)), int(rng.integers(width))
+        size = rng.integers(1, 4, 2)
+        image[row : row + size[0], col : col + size[1]] = 255
 
 
 def _draw_fiber(
