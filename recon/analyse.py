@@ -54,6 +54,8 @@ class PreprocessConfig:
     """"ignore-small" only: a piece at least this large (µm) breaking off is a fibre arm."""
     margin_dn: int = 0
     """Use the level this many DN below the highest one-object threshold (not below T)."""
+    level_fraction: float = 1.0
+    """Use the level this share of the way from T to the highest one-object one (1: paper)."""
     method: Literal["fast", "literal"] = "fast"
     """Threshold implementation: one flooding pass, or one labelling per level (reference)."""
     hole_area_um2: float = 2500.0
@@ -122,7 +124,10 @@ def prepare_image(
     """
     image = image_u8
     if config.denoise_um > 0:
-        image = cv2.GaussianBlur(image, (0, 0), config.denoise_um / pixel_size_um)
+        sigma_px = config.denoise_um / pixel_size_um
+        # A kernel of +-2 sigma: OpenCV's default +-4 sigma for 8 bits costs several times more.
+        size = 2 * int(np.ceil(2 * sigma_px)) + 1
+        image = cv2.GaussianBlur(image, (size, size), sigma_px)
     base_dn = 0.0
     if config.background == "grid":
         background = estimate_background(
@@ -172,6 +177,7 @@ def analyse_image(
         variant=config.variant,
         arm_px=max(1, round(config.arm_um / pixel_size_um)),
         margin_dn=config.margin_dn,
+        level_fraction=config.level_fraction,
     )
     t1 = time.perf_counter()
     times["threshold"] = t1 - tb

@@ -76,6 +76,7 @@ def threshold_literal(
     variant: Variant = "paper",
     arm_px: int = 20,
     margin_dn: int = 0,
+    level_fraction: float = 1.0,
 ) -> ThresholdResult:
     """Run the iterative threshold as the paper describes it: one labelling per grey level.
 
@@ -87,12 +88,15 @@ def threshold_literal(
     variant : counting rule at the levels above T (module docstring).
     arm_px : in ``"ignore-small"``, fragments at least this large count as objects.
     margin_dn : use the level this many DN below the highest one-object level (not below T).
+    level_fraction : use the level this far from T up to the highest one-object level (1: the
+        paper's highest; 0.5 halfway, where a fibre as dim as the walk's limit has its edge at
+        half its brightness), then ``margin_dn`` below it.
 
     Returns
     -------
     ThresholdResult
     """
-    image = _check(image_u8, variant)
+    image = _check(image_u8, variant, level_fraction)
     early, obj = _object_at_low(image, low_dn, diameter_px)
     if early is not None:
         return early
@@ -117,7 +121,7 @@ def threshold_literal(
             last = labels == 1 + int(np.argmax(diam))
         level += 1
     single_max = level - 1
-    use = max(low_dn, single_max - margin_dn)
+    use = _chosen_level(low_dn, single_max, level_fraction, margin_dn)
     if use != single_max:
         last = _object_at(image, obj, use, variant, diameter_px)
     return ThresholdResult(
@@ -139,6 +143,7 @@ def threshold_fast(
     variant: Variant = "paper",
     arm_px: int = 20,
     margin_dn: int = 0,
+    level_fraction: float = 1.0,
 ) -> ThresholdResult:
     """Give `threshold_literal`'s result from one flooding pass over the object at T.
 
@@ -147,7 +152,7 @@ def threshold_fast(
     at the chosen level then gives the binary image. Parameters and
     result as `threshold_literal` (``counts`` is filled for every level from T up).
     """
-    image = _check(image_u8, variant)
+    image = _check(image_u8, variant, level_fraction)
     h, w = image.shape
     n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px, h * w // 4)
     if n_big == -1:
@@ -178,7 +183,7 @@ def threshold_fast(
     above = np.flatnonzero(counts[low_dn + 1 :] != 1)
     stop = low_dn + 1 + int(above[0]) if above.size else 256
     single_max = stop - 1
-    use = max(low_dn, single_max - margin_dn)
+    use = _chosen_level(low_dn, single_max, level_fraction, margin_dn)
     binary = np.zeros(image.shape, bool)
     binary[box] = _object_at(image_box, obj_box, use, variant, diameter_px)
     return ThresholdResult(
@@ -237,7 +242,9 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_sigma_px: float)
     return out
 
 
-def _check(image_u8: np.ndarray, variant: str) -> np.ndarray:
+def _check(image_u8: np.ndarray, variant: str, level_fraction: float = 1.0) -> np.ndarray:
+    if not 0 <= level_fraction <= 1:
+        raise InputError(None, f"expected 0 to 1, got {level_fraction!r}", key="level_fraction")
     if not isinstance(image_u8, np.ndarray) or image_u8.ndim != 2 or image_u8.dtype != np.uint8:
         got = getattr(image_u8, "dtype", type(image_u8).__name__)
         shape = getattr(image_u8, "shape", "?")
@@ -277,6 +284,12 @@ def _early(reason: Reason, low_dn: int, n_big: int, binary: np.ndarray) -> Thres
     counts = np.full(256, -1, np.int64)
     counts[low_dn] = n_big
     return ThresholdResult(reason, low_dn, low_dn, 0, 0, counts, binary)
+
+
+def _chosen_level(low_dn: int, single_max_dn: int, level_fraction: float, margin_dn: int) -> int:
+    """The level kept: ``level_fraction`` of the way from T to the top, ``margin_dn`` below."""
+    top = low_dn + int(np.floor(level_fraction * (single_max_dn - low_dn) + 1e-9))
+    return max(low_dn, top - margin_dn)
 
 
 def _count(variant: Variant, n_all: int, n_d: int, n_arm: int) -> int:

@@ -218,9 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     rows = []
     for name in names:
-        rows.append(
-            run_row(out, name, n=args.n, seed=args.seed, scale=args.scale, modes=modes)
-        )
+        rows.append(run_row(out, name, n=args.n, seed=args.seed, scale=args.scale, modes=modes))
         print(format_table(rows[-1:], modes, markdown=False), flush=True)
     write_json(out / "imaging.json", {"rows": rows})
     print()

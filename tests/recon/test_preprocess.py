@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from recon.errors import InputError
 from recon.preprocess import clean_mask, threshold_fast, threshold_literal
 from tests.recon._images import curve, render
 
@@ -141,9 +142,10 @@ def _assert_same(image, **kwargs):
     arm_px=st.integers(1, 30),
     margin_dn=st.integers(0, 4),
     variant=st.sampled_from(["paper", "ignore-small"]),
+    level_fraction=st.sampled_from([1.0, 0.5, 0.3]),
 )
 def test_fast_threshold_equals_the_literal_loop(
-    seed, low_dn, diameter_px, arm_px, margin_dn, variant
+    seed, low_dn, diameter_px, arm_px, margin_dn, variant, level_fraction
 ):
     _assert_same(
         _random_image(seed),
@@ -152,7 +154,20 @@ def test_fast_threshold_equals_the_literal_loop(
         arm_px=arm_px,
         margin_dn=margin_dn,
         variant=variant,
+        level_fraction=level_fraction,
     )
+
+
+def test_level_fraction_keeps_a_level_between_t_and_the_highest_single_one():
+    # One object from 30 to 50 (the bridge), split above: halfway is 40, a quarter 35.
+    for run in (threshold_fast, threshold_literal):
+        half = run(_two_peaks(), low_dn=30, diameter_px=1, level_fraction=0.5)
+        assert half.single_max_dn == 50 and half.threshold_dn == 40
+        np.testing.assert_array_equal(half.binary, _two_peaks() >= 40)
+        quarter = run(_two_peaks(), low_dn=30, diameter_px=1, level_fraction=0.25, margin_dn=2)
+        assert quarter.threshold_dn == 33
+    with pytest.raises(InputError, match="level_fraction"):
+        threshold_fast(_two_peaks(), level_fraction=1.5)
 
 
 @pytest.mark.parametrize("variant", ["paper", "ignore-small"])

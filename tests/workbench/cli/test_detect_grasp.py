@@ -42,7 +42,7 @@ def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, caps
     assert result.legal and result.graspable and result.reason is None
     assert result.grasp is not None and result.alpha_rad is not None
     assert set(result.grasp["targets"]) == {"N", "S", "W"}
-    assert result.params["d_a_um"] == 500.0 and result.params["T"] == 30
+    assert result.params["d_a_um"] == 500.0 and result.params["T"] == "auto"
     assert result.timing_s["grasp"] > 0.0
     assert result.timing_s["total"] >= result.timing_s["grasp"]
     truth = read_truth(bond / "b0001" / "truth.json")
