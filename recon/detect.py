@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.calib import FRAMES, Calibration
-from recon.config import config_from_mapping, config_to_dict, read_toml_table
 from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
+from recon.io.calib import FRAMES, Calibration
+from recon.io.config import config_from_mapping, config_to_dict, read_toml_table
 from recon.pairing import Pairing, PairingConfig, pair_fibers
 from recon.reasons import Reason
 from recon.reconstruct import ReconstructConfig, reconstruct_fibers
@@ -96,10 +96,11 @@ def detect_params(config: DetectConfig, preprocess: PreprocessConfig) -> dict[st
     return params
 
 
-def view_params(views: tuple[ImageAnalysis, ...], *, flat_field: bool) -> dict[str, Any]:
+def view_params(views: tuple[ImageAnalysis, ...], *, flat_field: list[str]) -> dict[str, Any]:
     """What preprocessing found per view, for a result's ``params`` (docs/formats.md).
 
-    ``flat_field`` (the images were flat-field corrected first), and per camera analysed
+    ``flat_field`` (the cameras whose images were flat-field corrected first), and per camera
+    analysed
     (C1 first; C2 is absent when C1 failed): the background's noise ``noise_dn`` (None when
     not estimated), the starting threshold ``threshold_start_dn`` (T) and the chosen level
     ``threshold_dn``.

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from recon.errors import ImageError
-from recon.images import read_image
+from recon.io.images import read_image
 
 SATURATED_DN = 255  # an 8-bit flat pixel at this level measured no gain
 

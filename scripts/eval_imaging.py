@@ -6,18 +6,18 @@ Usage::
         [--rows clean,dim,...] [--modes paper,auto] [--scale 1.0] [--markdown]
 
 For every row (a set of `SynthConfig` degradations, `ROWS`) a dataset of ``--n`` bonds in the
-default case mix is generated into ``OUT/<row>/data`` from seed ``--seed`` (every row has the same bonds, so a
-row's difference from ``clean`` is the imaging's; an existing set of the same settings is
-reused), detected with each
-preprocessing mode (``paper``: T = 30 DN, no background, no smoothing, as Sec. III.A; ``auto``:
-the defaults, background grid and T = "auto") into ``OUT/<row>/<mode>``, and scored against the
-truth (`workbench.evaluate`). Columns: legal agreement, share of truly legal bonds
-reconstructed, median centreline distance (µm), grasp validity on the true centrelines, and
-the end-point error (µm, 3D): for every true fibre end of a reconstructed legal bond, the
-distance to the nearest reconstructed fibre end (median and 90th percentile). The rows whose
-name starts with ``beyond-`` push each degradation past the strength the defaults were chosen
-on. Prints one table per run (``--markdown`` for docs/benchmarks.md) and writes
-``OUT/imaging.json``.
+default case mix is generated into ``OUT/<row>/data`` from seed ``--seed`` (every row has the
+same bonds, so a row's difference from ``clean`` is the imaging's; an existing set of the same
+settings is reused), detected with each preprocessing mode (``paper``: T = 30 DN, no
+background, no smoothing, as Sec. III.A; ``auto``: the defaults, background grid and
+T = "auto"; ``auto-half``: the same keeping the level halfway from T to the highest
+one-object one) into ``OUT/<row>/<mode>``, and scored against the truth (`workbench.evaluate`).
+Columns: legal agreement, share of truly legal bonds reconstructed, median centreline distance
+(µm), grasp validity on the true centrelines, and the end-point error (µm, 3D): for every true
+fibre end of a reconstructed legal bond, the distance to the nearest reconstructed fibre end
+(median and 90th percentile). The rows whose name starts with ``beyond-`` push each
+degradation past the strength the defaults were chosen on. Prints one table per run
+(``--markdown`` for docs/benchmarks.md) and writes ``OUT/imaging.json``.
 """
 
 from __future__ import annotations
@@ -33,13 +33,13 @@ import numpy as np
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig
-from recon.jsonio import write_json
-from recon.truth import read_truth
+from recon.io.dataset import read_dataset
+from recon.io.jsonfile import write_json
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from workbench.detection import detect_dataset
 from workbench.evaluate import evaluate_results
-from workbench.result import read_result
 from workbench.synth.bond import SynthConfig
 from workbench.synth.dataset import synth_dataset
 
@@ -99,6 +99,7 @@ ROWS: dict[str, dict[str, Any]] = {
 MODES: dict[str, PreprocessConfig] = {
     "paper": PreprocessConfig(T=30, background="none", denoise_um=0.0),
     "auto": PreprocessConfig(),
+    "auto-half": PreprocessConfig(level_fraction=0.5),
 }
 
 
@@ -203,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("out", help="folder for the generated sets, results and imaging.json")
     parser.add_argument("--n", type=int, default=40, help="bonds per row")
-    parser.add_argument("--seed", type=int, default=7700, help="seed of the first row")
+    parser.add_argument("--seed", type=int, default=7700, help="seed of every row's bonds")
     parser.add_argument("--scale", type=float, default=1.0, help="image size factor")
     parser.add_argument("--rows", default=",".join(ROWS), help="comma-separated rows")
     parser.add_argument("--modes", default="paper,auto", help="comma-separated modes")
@@ -220,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         rows.append(run_row(out, name, n=args.n, seed=args.seed, scale=args.scale, modes=modes))
         print(format_table(rows[-1:], modes, markdown=False), flush=True)
-    write_json(out / "imaging.json", {"rows": rows})
+        write_json(out / "imaging.json", {"rows": rows})
     print()
     print(format_table(rows, modes, markdown=args.markdown))
     return 0

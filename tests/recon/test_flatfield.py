@@ -5,7 +5,7 @@ import pytest
 
 from recon.errors import ImageError
 from recon.flatfield import flat_field_from_frames, read_flat_field
-from recon.images import read_image, write_png
+from recon.io.images import read_image, write_png
 from tests.recon._images import make_case
 
 

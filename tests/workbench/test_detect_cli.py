@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from recon.images import write_png
+from recon.io.images import write_png
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from recon.reasons import ILLEGAL_REASONS
-from recon.truth import read_truth
 from workbench.cli import main
-from workbench.result import read_result
 from workbench.synth.dataset import synth_dataset
 
 CASES = ("legal", "legal", "triple", "border")
@@ -56,7 +56,7 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
     assert result.params["T"] == "auto" and result.params["matcher"] == "epipolar"
     # What preprocessing did, per view: background taken off, noise, the walk's start and end.
     params = result.params
-    assert params["background"] == "grid" and params["flat_field"] is False
+    assert params["background"] == "grid" and params["flat_field"] == []
     for cam in ("C1", "C2"):
         assert 0.1 < params["noise_dn"][cam] < 5.0
         assert params["threshold_start_dn"][cam] == np.ceil(5.0 * params["noise_dn"][cam])
