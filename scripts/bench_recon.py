@@ -30,6 +30,7 @@ paper,ignore-small`` repeats the per-image stages per threshold variant.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import resource
@@ -50,7 +51,7 @@ from scipy.spatial import KDTree
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
-from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image, prepare_image
 from recon.camera import project
 from recon.correspond import match_fibers
 from recon.detect import DetectConfig, detect_bond
@@ -101,15 +102,17 @@ def _peak_mb(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> float:
 
 def stage_threshold(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     """Literal loop vs one-pass flood: times, levels walked, speed-up, identical output."""
+    image, _, low_dn = prepare_image(frame.image, config, pixel_size_um=frame.pixel_size_um)
     kwargs: dict[str, Any] = dict(
-        low_dn=config.T,
+        low_dn=low_dn,
         diameter_px=config.D_px,
         variant=config.variant,
         arm_px=max(1, round(config.arm_um / frame.pixel_size_um)),
         margin_dn=config.margin_dn,
+        level_fraction=config.level_fraction,
     )
-    literal_s, literal = _timed(threshold_literal, frame.image, **kwargs)
-    fast_s, fast = _timed(threshold_fast, frame.image, **kwargs)
+    literal_s, literal = _timed(threshold_literal, image, **kwargs)
+    fast_s, fast = _timed(threshold_fast, image, **kwargs)
     same = literal.threshold_dn == fast.threshold_dn and np.array_equal(literal.binary, fast.binary)
     return {
         "levels": literal.levels_walked,
@@ -129,6 +132,7 @@ def stage_analyse(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     t = frame.analysis.timings_s
     return {
         "reason": frame.analysis.reason or "legal",
+        "background_s": t.get("background", 0.0),
         "threshold_s": t.get("threshold", 0.0),
         "skel+graph_s": t.get("thin", 0.0) + t.get("graph", 0.0) + t.get("sort", 0.0),
         "preprocess_s": wall,
@@ -319,13 +323,17 @@ def bench_cli(dataset: Path) -> dict[str, Any]:
     return out
 
 
+# "paper" is Sec. III.A's preprocessing (T = 30 on the image as it is): the baseline of "auto",
+# the default (background grid, T = "auto"), measured in the same run.
+PAPER = PreprocessConfig(T=30, background="none", denoise_um=0.0)
 PRESETS: dict[str, PreprocessConfig] = {
-    "paper": PreprocessConfig(),
-    "ignore-small": PreprocessConfig(variant="ignore-small"),
-    "ignore-small-pure": PreprocessConfig(variant="ignore-small", arm_um=1e9),
-    "paper-margin5": PreprocessConfig(margin_dn=5),
-    "paper-W70": PreprocessConfig(W_um=70.0),
-    "paper-angle": PreprocessConfig(gap_rule="angle"),
+    "paper": PAPER,
+    "auto": PreprocessConfig(),
+    "ignore-small": dataclasses.replace(PAPER, variant="ignore-small"),
+    "ignore-small-pure": dataclasses.replace(PAPER, variant="ignore-small", arm_um=1e9),
+    "paper-margin5": dataclasses.replace(PAPER, margin_dn=5),
+    "paper-W70": dataclasses.replace(PAPER, W_um=70.0),
+    "paper-angle": dataclasses.replace(PAPER, gap_rule="angle"),
 }
 
 
@@ -353,7 +361,9 @@ def main() -> int:
         "--brute-spacing-um", type=float, default=5.0, help="resampling of pruned vs brute force"
     )
     parser.add_argument(
-        "--variants", default="paper", help=f"comma-separated presets of: {', '.join(PRESETS)}"
+        "--variants",
+        default="paper,auto",
+        help=f"comma-separated presets of: {', '.join(PRESETS)}",
     )
     parser.add_argument("--no-cli", action="store_true", help="skip the detect subprocess runs")
     parser.add_argument("--quiet", action="store_true", help="print the summaries only")
