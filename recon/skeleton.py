@@ -22,6 +22,11 @@ neighbours means paths really meet there. Adjacent branch pixels form one cluste
 Edge lengths are measured on the path smoothed with a Gaussian of ``sigma = 2 px`` (ends held
 by point reflection), which removes the staircase inflation of 8-connected paths (a digital
 line at 22.5 degrees counts 8 % long pixel by pixel).
+
+The pixels are walked by a compiled kernel (`recon._graph`); the Python walk of
+`_Graph.from_skeleton` stays as the reference it equals. skan's `Skeleton` builds a different
+graph (every junction pixel a node, no pruning) and compiles its kernels anew in every process;
+`scripts/bench_graph.py` measures the three.
 """
 
 from __future__ import annotations
