@@ -6,16 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp.geometry import (
-    chord_angle_rad,
-    line_angle_between_rad,
-    nearest_distance_um,
+from grasp.geometry import chord_angle_rad, line_angle_between_rad, nearest_distance_um
+from grasp.params import GraspParams
+from recon.polyline import (
+    arc_length_um,
     point_at,
     polyline_distance_um,
     project_arc_length_um,
+    resample,
 )
-from grasp.params import GraspParams
-from recon.polyline import arc_length_um, resample
 
 
 @dataclass(frozen=True)

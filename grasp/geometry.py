@@ -1,17 +1,14 @@
-"""Polyline geometry for the grasp search: points at arc lengths, chords, distances."""
+"""Geometry of the grasp search: grasp-section directions and nearest-vertex distances.
+
+The polyline basics (points at arc lengths, distances to segments) are in recon.polyline.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
 
-from recon.polyline import arc_length_um
-
-
-def point_at(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np.ndarray:
-    """Return the points at arc lengths ``at_um`` (clipped to the ends), (K, 3)."""
-    at = np.clip(at_um, 0.0, s_um[-1])
-    return np.stack([np.interp(at, s_um, polyline_um[:, c]) for c in range(3)], axis=1)
+from recon.polyline import point_at
 
 
 def chord_angle_rad(
@@ -50,31 +47,3 @@ def nearest_distance_um(query_um: np.ndarray, vertices_um: np.ndarray) -> np.nda
     nns.knn_index()
     _, d2 = nns.knn_search(o3d.core.Tensor.from_numpy(np.ascontiguousarray(query_um)), 1)
     return np.sqrt(d2.numpy()[:, 0])
-
-
-def polyline_distance_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
-    """Exact distance from each point to an (M, 3) polyline (its segments), (N,) µm."""
-    points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
-    a = polyline_um[:-1]
-    ab = polyline_um[1:] - a
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    out = np.empty(len(points))
-    for i, p in enumerate(points):
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / ab2, 0.0, 1.0)
-        out[i] = np.sqrt(np.min(np.sum((a + t[:, None] * ab - p) ** 2, axis=1)))
-    return out
-
-
-def project_arc_length_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
-    """Return the arc length of the nearest point on the polyline to each point, (N,) µm."""
-    points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
-    s = arc_length_um(polyline_um)
-    a = polyline_um[:-1]
-    ab = polyline_um[1:] - a
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    out = np.empty(len(points))
-    for i, p in enumerate(points):
-        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / ab2, 0.0, 1.0)
-        k = int(np.argmin(np.sum((a + t[:, None] * ab - p) ** 2, axis=1)))
-        out[i] = s[k] + t[k] * (s[k + 1] - s[k])
-    return out

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp.conditions import ConditionMargins, condition_margins
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
+from recon.polyline import polyline_distance_um
 
 ON_FIBER_TOL_UM = 15.0
 CONDITION_TOL_UM = 10.0
@@ -23,24 +23,6 @@ class TruthCheck:
     on_fiber_um: np.ndarray  # (3,) distance of each point to the true fibre it claims
     margins: ConditionMargins  # Conditions 2-5 measured on the true centrelines
     valid: bool  # every point on its fibre and every condition holding, within tolerance
-
-
-def match_fibers(
-    reconstructed: dict[str, np.ndarray], true: dict[str, np.ndarray]
-) -> dict[str, str]:
-    """Map reconstructed fibre names to true ones by median vertex distance, {name: true name}.
-
-    Parameters
-    ----------
-    reconstructed : ``A`` and ``B`` as (N, 3) polylines; true : ``A`` and ``B`` likewise.
-    """
-
-    def cost(rec: np.ndarray, tru: np.ndarray) -> float:
-        return float(np.median(polyline_distance_um(rec[:: max(1, len(rec) // 50)], tru)))
-
-    straight = cost(reconstructed["A"], true["A"]) + cost(reconstructed["B"], true["B"])
-    crossed = cost(reconstructed["A"], true["B"]) + cost(reconstructed["B"], true["A"])
-    return {"A": "A", "B": "B"} if straight <= crossed else {"A": "B", "B": "A"}
 
 
 def check_on_truth(

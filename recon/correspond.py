@@ -29,7 +29,7 @@ from scipy.signal import correlate
 from scipy.spatial import KDTree
 
 from recon.camera import project, triangulate
-from recon.polyline import arc_length_um
+from recon.polyline import arc_length_um, local_linear_support, smooth_resample
 
 logger = logging.getLogger("fiberbond.correspond")
 
@@ -74,73 +74,6 @@ class FiberCorrespondence:
     s1_px: np.ndarray  # (K,) arc length along the smoothed C1 fibre, px
     anchors: np.ndarray  # (A, 2) matched (C1, C2) sample indices the pairs were built on
     epipolar_share: float  # share of pairs placed by an epipolar crossing (0 for "curvature")
-
-
-def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0) -> np.ndarray:
-    """Smooth an ordered polyline along its length and resample it every ``step_px`` of arc.
-
-    A Gaussian-weighted local linear fit (not a plain average) so the ends do not shrink.
-
-    Returns
-    -------
-    (K, D) points, the first and last at the polyline's ends.
-    """
-    s = arc_length_um(points_px)
-    n = max(int(np.ceil(s[-1] / step_px)), 1) + 1
-    s_out = np.linspace(0.0, s[-1], n)
-    if sigma_px <= 0:
-        return np.stack([np.interp(s_out, s, c) for c in points_px.T], axis=1)
-    return local_linear(s, points_px, s_out, sigma_px)
-
-
-def local_linear(
-    s_in: np.ndarray,
-    values: np.ndarray,
-    s_out: np.ndarray,
-    sigma: float,
-    *,
-    weights: np.ndarray | None = None,
-) -> np.ndarray:
-    """Gaussian-weighted local linear regression of ``values`` (N, D) over sorted ``s_in``.
-
-    Only inputs within 4 sigma of each output count, so the cost is linear in the length.
-    ``weights`` (N,) multiply the Gaussian (inverse variances of the values).
-    """
-    fit, _ = _local_linear(s_in, values, s_out, sigma, weights)
-    return fit
-
-
-def _local_linear(
-    s_in: np.ndarray,
-    values: np.ndarray,
-    s_out: np.ndarray,
-    sigma: float,
-    weights: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The fit of `local_linear` and the summed weight behind each output, (n_out,)."""
-    lo = np.searchsorted(s_in, s_out - 4 * sigma)
-    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
-    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
-    idx = lo[:, None] + np.arange(width)[None, :]
-    valid = idx < hi[:, None]
-    idx = np.minimum(idx, s_in.size - 1)
-    ds = s_in[idx] - s_out[:, None]
-    w = np.exp(-0.5 * (ds / sigma) ** 2) * valid
-    if weights is not None:
-        w = w * weights[idx]
-    s0 = w.sum(1)
-    s1 = (w * ds).sum(1)
-    s2 = (w * ds * ds).sum(1)
-    v = values[idx]  # (n_out, width, D)
-    t0 = np.einsum("ow,owd->od", w, v)
-    t1 = np.einsum("ow,owd->od", w * ds, v)
-    det = s0 * s2 - s1 * s1
-    # Where the window holds points on one side only the slope is ill-posed: use the mean.
-    ok = det > 1e-6 * np.maximum(s0 * s2, 1e-300)
-    safe = np.where(ok, det, 1.0)
-    fit = (s2[:, None] * t0 - s1[:, None] * t1) / safe[:, None]
-    mean = t0 / np.maximum(s0, 1e-300)[:, None]
-    return np.where(ok[:, None], fit, mean), s0
 
 
 def k_curvature(points: np.ndarray, k: int) -> np.ndarray:
@@ -516,7 +449,7 @@ def _depth_fill(
         todo = np.isnan(h)
         if not np.any(todo) or not len(s_rel):
             break
-        fit, support = _local_linear(s_rel, above[:, None], s_all[todo], sigma_px * scale, w)
+        fit, support = local_linear_support(s_rel, above[:, None], s_all[todo], sigma_px * scale, w)
         h[np.nonzero(todo)[0][support >= min_support]] = fit[support >= min_support, 0]
     ok = ~np.isnan(h)
     if np.any(ok) and not np.all(ok):

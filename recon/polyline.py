@@ -1,6 +1,10 @@
-"""Ordered polylines (fibre centrelines, skeleton paths): arc length and even resampling."""
+"""Ordered polylines (fibre centrelines, skeleton paths): arc length, points along them,
+even resampling, smoothing, distances, and the naming of reconstructed fibres after true ones.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import KDTree
@@ -10,6 +14,15 @@ def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
     """Return the cumulative arc length at each vertex of an (N, D) polyline, (N,), from 0."""
     steps = np.linalg.norm(np.diff(polyline_um, axis=0), axis=1)
     return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def point_at(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np.ndarray:
+    """Return the points at arc lengths ``at_um`` (clipped to the ends), (K, D).
+
+    ``s_um`` is the polyline's `arc_length_um`.
+    """
+    at = np.clip(at_um, 0.0, s_um[-1])
+    return np.stack([np.interp(at, s_um, column) for column in np.asarray(polyline_um).T], axis=1)
 
 
 def resample(polyline_um: np.ndarray, spacing_um: float) -> np.ndarray:
@@ -26,9 +39,73 @@ def resample(polyline_um: np.ndarray, spacing_um: float) -> np.ndarray:
     """
     points = np.asarray(polyline_um, dtype=np.float64)
     s = arc_length_um(points)
-    count = max(int(np.ceil(s[-1] / spacing_um)), 1) + 1
-    targets = np.linspace(0.0, s[-1], count)
-    return np.stack([np.interp(targets, s, column) for column in points.T], axis=1)
+    return point_at(points, s, _even_steps(s[-1], spacing_um))
+
+
+def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0) -> np.ndarray:
+    """Smooth an ordered polyline along its length and resample it every ``step_px`` of arc.
+
+    A Gaussian-weighted local linear fit (not a plain average) so the ends do not shrink.
+
+    Returns
+    -------
+    (K, D) points, the first and last at the polyline's ends.
+    """
+    s = arc_length_um(points_px)
+    s_out = _even_steps(s[-1], step_px)
+    if sigma_px <= 0:
+        return point_at(points_px, s, s_out)
+    return local_linear(s, points_px, s_out, sigma_px)
+
+
+def local_linear(
+    s_in: np.ndarray,
+    values: np.ndarray,
+    s_out: np.ndarray,
+    sigma: float,
+    *,
+    weights: np.ndarray | None = None,
+) -> np.ndarray:
+    """Gaussian-weighted local linear regression of ``values`` (N, D) over sorted ``s_in``.
+
+    Only inputs within 4 sigma of each output count, so the cost is linear in the length.
+    ``weights`` (N,) multiply the Gaussian (inverse variances of the values).
+    """
+    fit, _ = local_linear_support(s_in, values, s_out, sigma, weights)
+    return fit
+
+
+def local_linear_support(
+    s_in: np.ndarray,
+    values: np.ndarray,
+    s_out: np.ndarray,
+    sigma: float,
+    weights: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fit of `local_linear` and the summed weight behind each output, (n_out,)."""
+    lo = np.searchsorted(s_in, s_out - 4 * sigma)
+    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
+    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
+    idx = lo[:, None] + np.arange(width)[None, :]
+    valid = idx < hi[:, None]
+    idx = np.minimum(idx, s_in.size - 1)
+    ds = s_in[idx] - s_out[:, None]
+    w = np.exp(-0.5 * (ds / sigma) ** 2) * valid
+    if weights is not None:
+        w = w * weights[idx]
+    s0 = w.sum(1)
+    s1 = (w * ds).sum(1)
+    s2 = (w * ds * ds).sum(1)
+    v = values[idx]  # (n_out, width, D)
+    t0 = np.einsum("ow,owd->od", w, v)
+    t1 = np.einsum("ow,owd->od", w * ds, v)
+    det = s0 * s2 - s1 * s1
+    # Where the window holds points on one side only the slope is ill-posed: use the mean.
+    ok = det > 1e-6 * np.maximum(s0 * s2, 1e-300)
+    safe = np.where(ok, det, 1.0)
+    fit = (s2[:, None] * t0 - s1[:, None] * t1) / safe[:, None]
+    mean = t0 / np.maximum(s0, 1e-300)[:, None]
+    return np.where(ok[:, None], fit, mean), s0
 
 
 def closest_approach(a_um: np.ndarray, b_um: np.ndarray) -> tuple[np.ndarray, float]:
@@ -54,6 +131,57 @@ def closest_approach(a_um: np.ndarray, b_um: np.ndarray) -> tuple[np.ndarray, fl
     return (best[1] + best[2]) / 2, best[0]
 
 
+def polyline_distance_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
+    """Exact distance from each point to an (M, 3) polyline (its segments), (N,) µm."""
+    return _nearest_on_segments(points_um, polyline_um)[0]
+
+
+def project_arc_length_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
+    """Return the arc length of the nearest point on the polyline to each point, (N,) µm."""
+    _, segment, t = _nearest_on_segments(points_um, polyline_um)
+    s = arc_length_um(polyline_um)
+    return s[segment] + t * (s[segment + 1] - s[segment])
+
+
+def symmetric_mean_distance_um(a_um: np.ndarray, b_um: np.ndarray) -> float:
+    """Mean of the two one-sided mean distances between polylines (sampled every 0.5 µm)."""
+    a = resample(a_um, 0.5)
+    b = resample(b_um, 0.5)
+    ab = np.asarray(KDTree(b).query(a)[0])
+    ba = np.asarray(KDTree(a).query(b)[0])
+    return 0.5 * (float(ab.mean()) + float(ba.mean()))
+
+
+@dataclass(frozen=True)
+class FiberMatch:
+    """Which true fibre each reconstructed one is, and how far apart the two are."""
+
+    names: dict[str, str]  # reconstructed name -> true name
+    distance_um: dict[str, float]  # reconstructed name -> symmetric mean distance to its match
+
+
+def match_to_truth(reconstructed: dict[str, np.ndarray], true: dict[str, np.ndarray]) -> FiberMatch:
+    """Name reconstructed fibres ``A`` and ``B`` after the true ones: the cheaper assignment.
+
+    The cost of an assignment is the sum of `symmetric_mean_distance_um` of its two pairs,
+    rather than a median of one-sided distances from a subsample of the reconstruction's
+    vertices: that median names a fibre by half of its vertices and ignores every part of the
+    true fibre that was not reconstructed, while the symmetric mean counts both curves whole.
+    It is also the fibre error the evaluation reports, so a bond is scored, and its grasp
+    checked, under the one naming that minimises that error (two rules could disagree on a
+    poor reconstruction, scoring it under one naming and checking its grasp under the other).
+
+    Parameters
+    ----------
+    reconstructed, true : ``A`` and ``B`` as (N, 3) polylines in one frame.
+    """
+    d = {(r, t): symmetric_mean_distance_um(reconstructed[r], true[t]) for r in "AB" for t in "AB"}
+    straight = d["A", "A"] + d["B", "B"]
+    crossed = d["A", "B"] + d["B", "A"]
+    names = {"A": "A", "B": "B"} if straight <= crossed else {"A": "B", "B": "A"}
+    return FiberMatch(names=names, distance_um={r: d[r, t] for r, t in names.items()})
+
+
 def _segment_closest(
     p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -65,3 +193,27 @@ def _segment_closest(
     t = np.clip((b * s + e) / c, 0.0, 1.0) if c > 1e-12 else 0.0
     s = np.clip((b * t - d) / a, 0.0, 1.0) if a > 1e-12 else 0.0
     return p0 + s * u, q0 + t * v
+
+
+def _even_steps(length: float, step: float) -> np.ndarray:
+    """Arc lengths from 0 to ``length`` at equal steps of at most ``step``, ends included."""
+    return np.linspace(0.0, length, max(int(np.ceil(length / step)), 1) + 1)
+
+
+def _nearest_on_segments(
+    points_um: np.ndarray, polyline_um: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each point: distance to the polyline, the nearest segment, the position on it (0-1)."""
+    points = np.asarray(points_um, dtype=np.float64).reshape(-1, 3)
+    a = polyline_um[:-1]
+    ab = polyline_um[1:] - a
+    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    dist = np.empty(len(points))
+    segment = np.empty(len(points), dtype=np.intp)
+    position = np.empty(len(points))
+    for i, p in enumerate(points):
+        t = np.clip(np.einsum("ij,ij->i", p - a, ab) / ab2, 0.0, 1.0)
+        d2 = np.sum((a + t[:, None] * ab - p) ** 2, axis=1)
+        k = int(np.argmin(d2))
+        dist[i], segment[i], position[i] = np.sqrt(d2[k]), k, t[k]
+    return dist, segment, position

@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from recon.camera import triangulate
-from recon.correspond import FiberCorrespondence, local_linear
+from recon.correspond import FiberCorrespondence
 from recon.io.atomic import replace_atomically
-from recon.polyline import closest_approach, resample
+from recon.polyline import closest_approach, local_linear, resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:

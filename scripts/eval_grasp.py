@@ -28,13 +28,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp._testdata import simulate_reconstruction
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.plan import GraspResult, plan_grasp, reference_graspable
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, detect_bond
 from recon.io.calib import Calibration
+from recon.polyline import match_to_truth, polyline_distance_um
 from recon.types import Fibers3D
 from workbench.synth.bond import SyntheticBond, bond_truth, make_bond
 from workbench.synth.dataset import bond_generators, synth_rig
@@ -114,7 +114,7 @@ def _evaluate(k: int, seed: int, rig: SyntheticRig, calib: Calibration, args) ->
     grasp_ms = 1e3 * (time.perf_counter() - start)
     if not plan.graspable or plan.primary is None or plan.secondary is None:
         return _Outcome(expected, True, plan, None, grasp_ms, None)
-    claimed = match_fibers(_as_dict(fibers), true_fibers)[str(plan.primary_fiber)]
+    claimed = match_to_truth(_as_dict(fibers), true_fibers).names[str(plan.primary_fiber)]
     check = check_on_truth(
         plan.primary, plan.secondary, claimed, true_fibers, truth.bond_point_um, GraspParams()
     )

@@ -3,16 +3,16 @@
 Per bond with truth: legal agreement (result ``legal`` == truth ``legal``; a missing result
 counts as illegal). For bonds legal in both: the symmetric mean distance of each reconstructed
 fibre to its true centreline (the mean of the two one-sided mean distances, the polylines
-sampled every 0.5 µm; the A/B naming is matched to the truth by the cheaper of the two
-assignments), averaged over the two fibres, and the bond point error. Coverage is the share of
-truly legal bonds with both fibres reconstructed. Where the truth has ``graspable``: graspable
-agreement, and for every plan called graspable its validity on the true centrelines
-(`grasp.validate.check_on_truth`: points within 15 µm of the fibre they claim, primaries on
-opposite sides of the true bond point, every condition within 10 µm / 2 degrees). Where a
-plan has its stage move and gripper targets, the move is applied to the true fibres
-(`grasp.align.apply_stage_move`, about the dataset calibration's stage axis) and each target's
-jaw centre (target plus tool offset, in its gripper's frame) is measured against the true fibre
-it should close on: ``target_on_fiber_um``, the largest of the three distances.
+sampled every 0.5 µm; the A/B naming is `recon.polyline.match_to_truth`, the cheaper of the two
+assignments, and the grasp check below uses the same naming), averaged over the two fibres, and
+the bond point error. Coverage is the share of truly legal bonds with both fibres reconstructed.
+Where the truth has ``graspable``: graspable agreement, and for every plan called graspable its
+validity on the true centrelines (`grasp.validate.check_on_truth`: points within 15 µm of the
+fibre they claim, primaries on opposite sides of the true bond point, every condition within
+10 µm / 2 degrees). Where a plan has its stage move and gripper targets, the move is applied to the
+true fibres (`grasp.align.apply_stage_move`, about the dataset calibration's stage axis) and
+each target's jaw centre (target plus tool offset, in its gripper's frame) is measured against
+the true fibre it should close on: ``target_on_fiber_um``, the largest of the three distances.
 """
 
 from __future__ import annotations
@@ -21,44 +21,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import KDTree
 
 from grasp.align import apply_stage_move
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.transfer import stage_axis_um, transfer_points
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 from recon.errors import InputError
 from recon.io.calib import Calibration, read_calib
 from recon.io.dataset import read_dataset
 from recon.io.result import DetectResult, read_result
 from recon.io.truth import Truth, read_truth
-from recon.polyline import resample
+from recon.polyline import match_to_truth, polyline_distance_um
 
 GRASP_PARAM_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
 
 
-def symmetric_mean_distance_um(a_um: np.ndarray, b_um: np.ndarray) -> float:
-    """Mean of the two one-sided mean distances between polylines (sampled every 0.5 µm)."""
-    a = resample(a_um, 0.5)
-    b = resample(b_um, 0.5)
-    ab = np.asarray(KDTree(b).query(a)[0])
-    ba = np.asarray(KDTree(a).query(b)[0])
-    return 0.5 * (float(ab.mean()) + float(ba.mean()))
-
-
 def score_bond(result: DetectResult, true_a: np.ndarray, true_b: np.ndarray) -> tuple[float, ...]:
-    """(fibre distance µm, distance of A, of B) for the better of the two namings."""
+    """(fibre distance µm, distance of A, of B) under the naming of `match_to_truth`."""
     if result.fibers_um is None:
         raise ValueError("result has no fibres")
-    rec_a, rec_b = result.fibers_um["A"], result.fibers_um["B"]
-    straight = (
-        symmetric_mean_distance_um(rec_a, true_a),
-        symmetric_mean_distance_um(rec_b, true_b),
-    )
-    crossed = (symmetric_mean_distance_um(rec_a, true_b), symmetric_mean_distance_um(rec_b, true_a))
-    best = min(straight, crossed, key=sum)
-    return (float(np.mean(best)), *best)
+    match = match_to_truth(result.fibers_um, {"A": true_a, "B": true_b})
+    a, b = match.distance_um["A"], match.distance_um["B"]
+    return (0.5 * (a + b), a, b)
 
 
 def grasp_valid_on_truth(result: DetectResult, truth: Truth) -> bool:
@@ -66,7 +50,7 @@ def grasp_valid_on_truth(result: DetectResult, truth: Truth) -> bool:
     if result.grasp is None or result.fibers_um is None:
         raise ValueError("result has no grasp plan")
     true = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
-    claimed = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    claimed = match_to_truth(result.fibers_um, true).names[result.grasp["primary_fiber"]]
     params = GraspParams(**{k: result.params[k] for k in GRASP_PARAM_KEYS if k in result.params})
     check = check_on_truth(
         np.asarray(result.grasp["primary"]),
@@ -90,7 +74,7 @@ def targets_on_truth_um(result: DetectResult, truth: Truth, calib: Calibration) 
     if not targets or calib.stage is None:
         return None
     true = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
-    primary = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    primary = match_to_truth(result.fibers_um, true).names[result.grasp["primary_fiber"]]
     secondary = "B" if primary == "A" else "A"
     point, direction = stage_axis_um(calib, "N")
     worst = 0.0

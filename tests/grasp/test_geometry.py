@@ -1,15 +1,9 @@
-"""Polyline helpers: resampling, chords of grasp sections, KD-tree and exact distances."""
+"""Grasp geometry: chords of grasp sections, acute line angles, KD-tree distances."""
 
 import numpy as np
 import pytest
 
-from grasp.geometry import (
-    chord_angle_rad,
-    line_angle_between_rad,
-    nearest_distance_um,
-    polyline_distance_um,
-    project_arc_length_um,
-)
+from grasp.geometry import chord_angle_rad, line_angle_between_rad, nearest_distance_um
 from recon.polyline import arc_length_um
 
 
@@ -55,10 +49,3 @@ def test_kd_tree_distance_matches_brute_force():
     query = rng.uniform(0, 1000, (300, 3))
     expected = np.linalg.norm(query[:, None] - vertices[None], axis=2).min(axis=1)
     np.testing.assert_allclose(nearest_distance_um(query, vertices), expected, rtol=1e-12)
-
-
-def test_exact_polyline_distance_and_projection():
-    polyline = np.array([[0.0, 0, 0], [100, 0, 0], [100, 100, 0]])
-    points = np.array([[50.0, 30, 0], [130, 50, 40], [-30, -40, 0]])
-    np.testing.assert_allclose(polyline_distance_um(points, polyline), [30, 50, 50])
-    np.testing.assert_allclose(project_arc_length_um(points, polyline), [50, 150, 0])

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
+from recon.polyline import polyline_distance_um
 from recon.types import Fibers3D
 from workbench.synth.bond import bond_truth, make_bond, rotate_bond
 from workbench.synth.dataset import bond_generators, synth_rig

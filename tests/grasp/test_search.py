@@ -7,9 +7,9 @@ from hypothesis import strategies as st
 
 from grasp._testdata import crossing_fibers, random_fibers
 from grasp.conditions import condition_margins
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
 from grasp.search import search_grasp, search_grasp_brute_force
+from recon.polyline import polyline_distance_um
 
 NONE = {"d_p_um": 0.0, "d_s_um": 0.0, "d_e_um": 0.0, "d_a_um": 0.0}
 

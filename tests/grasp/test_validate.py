@@ -1,21 +1,14 @@
-"""Checking a plan against true centrelines: fibre matching and tolerances."""
+"""Checking a plan against true centrelines: on-fibre and condition tolerances."""
 
 import numpy as np
 
 from grasp._testdata import crossing_fibers
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 
 TRUTH = crossing_fibers(curvature_a_per_um=1e-4, curvature_b_per_um=-2e-4)
 TRUE = {"A": TRUTH.fiber_a_um, "B": TRUTH.fiber_b_um}
-
-
-def test_fibres_are_matched_by_shape_not_by_name():
-    rng = np.random.default_rng(0)
-    jitter = {n: f + rng.normal(0, 2.0, f.shape) for n, f in TRUE.items()}
-    assert match_fibers(jitter, TRUE) == {"A": "A", "B": "B"}
-    assert match_fibers({"A": jitter["B"], "B": jitter["A"]}, TRUE) == {"A": "B", "B": "A"}
 
 
 def test_a_plan_on_the_truth_is_valid_and_points_off_their_fibre_are_not():

@@ -10,11 +10,9 @@ from recon.correspond import (
     extrema,
     fundamental_matrix,
     k_curvature,
-    local_linear,
     match_fiber,
     monotone,
     pairs_from_anchors,
-    smooth_resample,
 )
 from recon.polyline import resample
 from tests.recon._scenes import make_scene
@@ -52,15 +50,6 @@ def test_equal_sections_between_anchors():
     got = pairs_from_anchors(np.array([[0.0, 0.0], [4.0, 2.0], [5.0, 6.0]]))
     np.testing.assert_allclose(got[:5], [[0, 0], [1, 0.5], [2, 1], [3, 1.5], [4, 2]])
     np.testing.assert_allclose(got[5:], [[4.25, 3], [4.5, 4], [4.75, 5], [5, 6]])
-
-
-def test_local_linear_keeps_lines_and_ends():
-    s = np.linspace(0, 100, 101)
-    line = np.c_[2 * s + 1, -s]
-    np.testing.assert_allclose(local_linear(s, line, s, 5.0), line, atol=1e-9)
-    curve = smooth_resample(np.c_[s, np.zeros_like(s)], 3.0)
-    np.testing.assert_allclose(curve[[0, -1]], [[0, 0], [100, 0]], atol=1e-9)
-    assert np.allclose(np.diff(curve[:, 0]), 1.0)
 
 
 def test_fundamental_matrix_satisfies_the_epipolar_constraint():

@@ -3,7 +3,18 @@
 import numpy as np
 import pytest
 
-from recon.polyline import arc_length_um, closest_approach, resample
+from grasp._testdata import crossing_fibers
+from recon.polyline import (
+    arc_length_um,
+    closest_approach,
+    local_linear,
+    match_to_truth,
+    polyline_distance_um,
+    project_arc_length_um,
+    resample,
+    smooth_resample,
+    symmetric_mean_distance_um,
+)
 
 
 def _arc(radius_um: float, count: int) -> np.ndarray:
@@ -38,3 +49,41 @@ def test_closest_approach_of_two_skew_lines_is_exact_between_vertices():
     point, dist = closest_approach(a, b)
     np.testing.assert_allclose(point, [30, 0, 6], atol=1e-9)
     assert dist == pytest.approx(12.0, abs=1e-9)
+
+
+def test_local_linear_keeps_lines_and_ends():
+    s = np.linspace(0, 100, 101)
+    line = np.c_[2 * s + 1, -s]
+    np.testing.assert_allclose(local_linear(s, line, s, 5.0), line, atol=1e-9)
+    curve = smooth_resample(np.c_[s, np.zeros_like(s)], 3.0)
+    np.testing.assert_allclose(curve[[0, -1]], [[0, 0], [100, 0]], atol=1e-9)
+    assert np.allclose(np.diff(curve[:, 0]), 1.0)
+
+
+def test_exact_polyline_distance_and_projection():
+    polyline = np.array([[0.0, 0, 0], [100, 0, 0], [100, 100, 0]])
+    points = np.array([[50.0, 30, 0], [130, 50, 40], [-30, -40, 0]])
+    np.testing.assert_allclose(polyline_distance_um(points, polyline), [30, 50, 50])
+    np.testing.assert_allclose(project_arc_length_um(points, polyline), [50, 150, 0])
+
+
+def test_symmetric_mean_distance_of_parallel_lines():
+    line = np.c_[np.linspace(0, 1000, 101), np.zeros(101), np.zeros(101)]
+    assert symmetric_mean_distance_um(line, line + np.array([0, 3.0, 4.0])) == pytest.approx(
+        5.0, abs=1e-6
+    )
+    # A reconstruction that stops 100 µm short: one side sees 0, the other a ramp of 0..100.
+    short = line[line[:, 0] <= 900]
+    expected = 0.5 * (0.0 + np.mean(np.clip(np.arange(0, 1000.5, 0.5) - 900, 0, None)))
+    assert symmetric_mean_distance_um(short, line) == pytest.approx(expected, rel=1e-3)
+
+
+def test_fibres_are_matched_by_shape_not_by_name():
+    truth = crossing_fibers(curvature_a_per_um=1e-4, curvature_b_per_um=-2e-4)
+    true = {"A": truth.fiber_a_um, "B": truth.fiber_b_um}
+    rng = np.random.default_rng(0)
+    jitter = {n: f + rng.normal(0, 2.0, f.shape) for n, f in true.items()}
+    match = match_to_truth(jitter, true)
+    assert match.names == {"A": "A", "B": "B"}
+    assert 1.0 < match.distance_um["A"] < 3.0 and 1.0 < match.distance_um["B"] < 3.0
+    assert match_to_truth({"A": jitter["B"], "B": jitter["A"]}, true).names == {"A": "B", "B": "A"}

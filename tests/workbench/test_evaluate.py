@@ -15,21 +15,10 @@ from recon.io.dataset import read_dataset
 from recon.io.result import TIMING_KEYS, DetectResult, write_result
 from recon.io.truth import read_truth
 from recon.types import Fibers3D
-from workbench.evaluate import evaluate_results, symmetric_mean_distance_um, targets_on_truth_um
+from workbench.evaluate import evaluate_results, targets_on_truth_um
 from workbench.result import result_from_detection
 
 SAMPLE = Path(__file__).resolve().parents[2] / "datasets" / "sample"
-
-
-def test_symmetric_mean_distance_of_parallel_lines():
-    line = np.c_[np.linspace(0, 1000, 101), np.zeros(101), np.zeros(101)]
-    assert symmetric_mean_distance_um(line, line + np.array([0, 3.0, 4.0])) == pytest.approx(
-        5.0, abs=1e-6
-    )
-    # A reconstruction that stops 100 µm short: one side sees 0, the other a ramp of 0..100.
-    short = line[line[:, 0] <= 900]
-    expected = 0.5 * (0.0 + np.mean(np.clip(np.arange(0, 1000.5, 0.5) - 900, 0, None)))
-    assert symmetric_mean_distance_um(short, line) == pytest.approx(expected, rel=1e-3)
 
 
 def _result(truth, *, shift_um, swap):

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from grasp.align import rotation_z
-from grasp.geometry import polyline_distance_um
 from grasp.params import GraspParams
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 from recon.io.result import read_result
 from recon.io.truth import read_truth
+from recon.polyline import match_to_truth, polyline_distance_um
 from workbench.cli import main
 from workbench.synth.dataset import synth_dataset, synth_rig
 
@@ -50,7 +50,7 @@ def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, caps
     truth = read_truth(bond / "b0001" / "truth.json")
     true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
     assert result.fibers_um is not None
-    claimed = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    claimed = match_to_truth(result.fibers_um, true).names[result.grasp["primary_fiber"]]
     check = check_on_truth(
         result.grasp["primary"],
         result.grasp["secondary"],
@@ -98,7 +98,7 @@ def test_the_stage_move_of_the_result_puts_each_jaw_on_its_true_fibre(bond, tmp_
     truth = read_truth(bond / "b0001" / "truth.json")
     true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
     assert result.fibers_um is not None
-    primary = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
+    primary = match_to_truth(result.fibers_um, true).names[result.grasp["primary_fiber"]]
     secondary = "B" if primary == "A" else "A"
     # The rig's own motion, not the planner's model: the xy stage carries the sample by
     # (dx, dy, 0) of frame N, then the rotary stage turns it about the stage frame's z.
