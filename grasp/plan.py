@@ -18,7 +18,7 @@ from grasp.align import (
 )
 from grasp.conditions import beta_deg, condition_margins
 from grasp.params import GraspParams
-from grasp.search import DEFAULT_SPACING_UM, search_grasp
+from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.errors import InputError
 from recon.io.calib import Calibration
@@ -28,6 +28,8 @@ from recon.types import Fibers3D
 logger = logging.getLogger("fiberbond.grasp.plan")
 
 DEFAULT_VIEW_MARGIN_UM = 25.0
+#: Spacing of the grasp points the reference (brute-force) search tries on true fibres, µm.
+REFERENCE_SPACING_UM = 5.0
 
 
 @dataclass(frozen=True)
@@ -178,12 +180,24 @@ def reference_graspable(
 ) -> bool:
     """Answer truth.json's ``graspable``: do the conditions hold on the true centrelines?
 
+    Answered by the brute-force search over every triple (`search_grasp_brute_force`), not
+    the pruned search `plan_grasp` uses, so a truth never inherits a pruning fault of the
+    search it is used to check. Grasp points are taken every `REFERENCE_SPACING_UM` along the
+    fibres (truth centrelines are sampled at most 5 µm apart), which keeps the cubic search
+    near 0.4 s per bond.
+
     Parameters
     ----------
     fiber_a_um, fiber_b_um : (N, 3), (M, 3) true centrelines; bond_point_um : (3,).
     params : thresholds, Table I by default.
     """
-    outcome = search_grasp(fiber_a_um, fiber_b_um, bond_point_um, params or GraspParams())
+    outcome = search_grasp_brute_force(
+        fiber_a_um,
+        fiber_b_um,
+        bond_point_um,
+        params or GraspParams(),
+        spacing_um=REFERENCE_SPACING_UM,
+    )
     return outcome.choice is not None
 
 

@@ -159,6 +159,15 @@ def test_reference_graspable_answers_truth_from_centrelines():
     assert not reference_graspable(short.fiber_a_um, short.fiber_b_um, short.bond_point_um)
 
 
+def test_the_reference_does_not_lean_on_the_pruned_search_it_checks(monkeypatch):
+    # A fault in the pruned search (here: it never finds a combination) must show up as a
+    # disagreement between plan and truth, not be copied into the truth.
+    long = crossing_fibers()
+    monkeypatch.setattr("grasp.search._best_pruned", lambda *args: None)
+    assert plan_grasp(long, GraspParams(), None).reason == "no-straight-combination"
+    assert reference_graspable(long.fiber_a_um, long.fiber_b_um, long.bond_point_um)
+
+
 @settings(max_examples=15, deadline=None, derandomize=True)
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -57,13 +57,14 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
     assert set(result.timing_s) == {"preprocess", "pair", "reconstruct", "grasp", "total"}
     truth = read_truth(dataset / "b0001" / "truth.json")
     assert result.bond_point_um is not None and result.fibers_um is not None
-    assert np.linalg.norm(result.bond_point_um - truth.bond_point_um) < 25.0
+    # Measured 4.0 µm (bond point) and 2.7 / 3.1 µm (medians): about twice that is allowed.
+    assert np.linalg.norm(result.bond_point_um - truth.bond_point_um) < 8.0
     for fiber in result.fibers_um.values():
         assert np.linalg.norm(np.diff(fiber, axis=0), axis=1).max() <= 5.0 + 1e-9
         # Every reconstructed point lies near one of the true centrelines.
         true = np.concatenate([f.centerline_um for f in truth.fibers.values()])
         near = np.min(np.linalg.norm(fiber[::10, None] - true[None, ::2], axis=2), axis=1)
-        assert np.median(near) < 10.0
+        assert np.median(near) < 6.0
 
 
 @pytest.mark.parametrize(("bond", "reasons"), [("b0003", {"end-points", "branch-points"}),

@@ -60,7 +60,7 @@ def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, caps
         GraspParams(),
     )
     assert check.valid, check
-    assert np.all(check.on_fiber_um < 15.0)
+    assert np.all(check.on_fiber_um < 11.0)  # measured 0.5, 4.0 and 5.3 µm
 
 
 def test_grasp_table_of_the_config_and_no_grasp(bond, tmp_path, capsys):
