@@ -6,9 +6,8 @@ The polyline basics (points at arc lengths, distances to segments) are in recon.
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 
-from recon.polyline import point_at
+from recon.polyline import point_at_arc_length
 
 
 def chord_angle_rad(
@@ -26,8 +25,8 @@ def chord_angle_rad(
     (K,) angle of the undirected chord line, radians.
     """
     at = np.asarray(at_um, dtype=np.float64)
-    before = point_at(polyline_um, s_um, at - length_um / 2)
-    after = point_at(polyline_um, s_um, at + length_um / 2)
+    before = point_at_arc_length(polyline_um, s_um, at - length_um / 2)
+    after = point_at_arc_length(polyline_um, s_um, at + length_um / 2)
     d = after[:, :2] - before[:, :2]
     angle = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
     return np.where(np.hypot(d[:, 0], d[:, 1]) > 1e-9, angle, np.nan)
@@ -41,6 +40,9 @@ def line_angle_between_rad(a_rad: np.ndarray, b_rad: np.ndarray) -> np.ndarray:
 
 def nearest_distance_um(query_um: np.ndarray, vertices_um: np.ndarray) -> np.ndarray:
     """Distance from each query point to the nearest vertex, by Open3D's KD-tree, (N,) µm."""
+    # Imported here: Open3D takes most of a second to load and only this query needs it.
+    import open3d as o3d
+
     nns = o3d.core.nns.NearestNeighborSearch(
         o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices_um))
     )

@@ -16,7 +16,7 @@ def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
-def point_at(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np.ndarray:
+def point_at_arc_length(polyline_um: np.ndarray, s_um: np.ndarray, at_um: np.ndarray) -> np.ndarray:
     """Return the points at arc lengths ``at_um`` (clipped to the ends), (K, D).
 
     ``s_um`` is the polyline's `arc_length_um`.
@@ -39,7 +39,14 @@ def resample(polyline_um: np.ndarray, spacing_um: float) -> np.ndarray:
     """
     points = np.asarray(polyline_um, dtype=np.float64)
     s = arc_length_um(points)
-    return point_at(points, s, _even_steps(s[-1], spacing_um))
+    return point_at_arc_length(points, s, _even_steps(s[-1], spacing_um))
+
+
+def point_at(polyline: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Points (M, D) at fractional vertex indices (M,) of a polyline (N, D), linearly."""
+    i = np.clip(np.floor(index).astype(np.int64), 0, len(polyline) - 2)
+    t = (index - i)[:, None]
+    return polyline[i] * (1 - t) + polyline[i + 1] * t
 
 
 def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0) -> np.ndarray:
@@ -54,7 +61,7 @@ def smooth_resample(points_px: np.ndarray, sigma_px: float, step_px: float = 1.0
     s = arc_length_um(points_px)
     s_out = _even_steps(s[-1], step_px)
     if sigma_px <= 0:
-        return point_at(points_px, s, s_out)
+        return point_at_arc_length(points_px, s, s_out)
     return local_linear(s, points_px, s_out, sigma_px)
 
 
@@ -71,7 +78,7 @@ def local_linear(
     Only inputs within 4 sigma of each output count, so the cost is linear in the length.
     ``weights`` (N,) multiply the Gaussian (inverse variances of the values).
     """
-    fit, _ = local_linear_support(s_in, values, s_out, sigma, weights)
+    fit, _ = local_linear_support(s_in, values, s_out, sigma, weights=weights)
     return fit
 
 
@@ -80,9 +87,10 @@ def local_linear_support(
     values: np.ndarray,
     s_out: np.ndarray,
     sigma: float,
-    weights: np.ndarray | None,
+    *,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The fit of `local_linear` and the summed weight behind each output, (n_out,)."""
+    """The fit of `local_linear` (n_out, D) and the summed weight behind each output, (n_out,)."""
     lo = np.searchsorted(s_in, s_out - 4 * sigma)
     hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
     width = max(int(np.max(hi - lo)), 1) if s_out.size else 1

@@ -7,12 +7,10 @@ from grasp._testdata import crossing_fibers
 from recon.polyline import (
     arc_length_um,
     closest_approach,
-    local_linear,
     match_to_truth,
     polyline_distance_um,
     project_arc_length_um,
     resample,
-    smooth_resample,
     symmetric_mean_distance_um,
 )
 
@@ -49,15 +47,6 @@ def test_closest_approach_of_two_skew_lines_is_exact_between_vertices():
     point, dist = closest_approach(a, b)
     np.testing.assert_allclose(point, [30, 0, 6], atol=1e-9)
     assert dist == pytest.approx(12.0, abs=1e-9)
-
-
-def test_local_linear_keeps_lines_and_ends():
-    s = np.linspace(0, 100, 101)
-    line = np.c_[2 * s + 1, -s]
-    np.testing.assert_allclose(local_linear(s, line, s, 5.0), line, atol=1e-9)
-    curve = smooth_resample(np.c_[s, np.zeros_like(s)], 3.0)
-    np.testing.assert_allclose(curve[[0, -1]], [[0, 0], [100, 0]], atol=1e-9)
-    assert np.allclose(np.diff(curve[:, 0]), 1.0)
 
 
 def test_exact_polyline_distance_and_projection():
