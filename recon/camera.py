@@ -22,6 +22,16 @@ def project(P: np.ndarray, points_um: np.ndarray) -> np.ndarray:
     return m[:, :2] / m[:, 2:3]
 
 
+def rays_at_height(P: np.ndarray, m_px: np.ndarray, z_um: np.ndarray) -> np.ndarray:
+    """Points (N, 3) where the rays of pixels ``m_px`` (N, 2) through ``P`` reach ``z_um`` (N,)."""
+    r1 = m_px[:, :1] * P[2] - P[0]  # (N, 4): r . [X, Y, Z, 1] = 0
+    r2 = m_px[:, 1:2] * P[2] - P[1]
+    A = np.stack([r1[:, :2], r2[:, :2]], axis=1)  # (N, 2, 2) in X, Y
+    b = -np.stack([r1[:, 2] * z_um + r1[:, 3], r2[:, 2] * z_um + r2[:, 3]], axis=1)
+    xy = np.linalg.solve(A, b[:, :, None])[:, :, 0]
+    return np.c_[xy, z_um]
+
+
 def triangulate(P1: np.ndarray, P2: np.ndarray, m1_px: np.ndarray, m2_px: np.ndarray) -> np.ndarray:
     """Solve the equation pair of Eq. (4) for every pixel pair by linear least squares.
 

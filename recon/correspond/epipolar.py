@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import KDTree
 
-from recon.camera import project, triangulate
+from recon.camera import project, rays_at_height, triangulate
 from recon.correspond.chain import monotone_index
 from recon.correspond.config import CorrespondConfig, FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
@@ -310,16 +310,6 @@ def _depth_fill(
     # planes tilted by a few degrees.
     z = plane[0] + h
     for _ in range(3):
-        xy = _ray_at_height(P1, c1, z)[:, :2]
+        xy = rays_at_height(P1, c1, z)[:, :2]
         z = plane[0] + xy @ plane[1:] + h
-    return project(P2, _ray_at_height(P1, c1, z))
-
-
-def _ray_at_height(P: np.ndarray, m_px: np.ndarray, z_um: np.ndarray) -> np.ndarray:
-    """Points (N, 3) where the rays of pixels ``m_px`` through P reach height ``z_um``."""
-    r1 = m_px[:, :1] * P[2] - P[0]  # (N, 4): r . [X, Y, Z, 1] = 0
-    r2 = m_px[:, 1:2] * P[2] - P[1]
-    A = np.stack([r1[:, :2], r2[:, :2]], axis=1)  # (N, 2, 2) in X, Y
-    b = -np.stack([r1[:, 2] * z_um + r1[:, 3], r2[:, 2] * z_um + r2[:, 3]], axis=1)
-    xy = np.linalg.solve(A, b[:, :, None])[:, :, 0]
-    return np.c_[xy, z_um]
+    return project(P2, rays_at_height(P1, c1, z))

@@ -37,6 +37,7 @@ COMMANDS: dict[str, str] = {
     "pipeline": "calibrate a dataset's rig, detect and plan every bond, score against truth",
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
     "review": "render every bond's plan and write a review sheet, or serve the review app",
+    "crosscheck": "reconstruct a rotary-stage sweep from all its views and check a stereo result",
 }
 
 

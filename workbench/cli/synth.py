@@ -38,6 +38,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--config", default=None, help="TOML file whose [synth] table overrides SynthConfig"
     )
+    parser.add_argument(
+        "--sweep",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also render each bond at K stage angles over a full turn (sweep.json; 0: none)",
+    )
     parser.set_defaults(run=_run)
 
 
@@ -54,8 +61,11 @@ def _run(args: argparse.Namespace) -> int:
         config = config_from_toml(SynthConfig, args.config, section="synth")
     except ValueError as exc:
         raise InputError(args.config, str(exc), key="synth") from None
+    if args.sweep < 0:
+        raise InputError(None, f"--sweep must be 0 or more, got {args.sweep}")
     path = synth_dataset(
-        args.out, n=args.n, seed=args.seed, scale=args.scale, cases=cases, config=config
-    )
+        args.out, n=args.n, seed=args.seed, scale=args.scale, cases=cases, config=config,
+        sweep=args.sweep,
+    )  # fmt: skip
     print(f"wrote {args.n} bonds: {path}")
     return 0

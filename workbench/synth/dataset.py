@@ -19,8 +19,16 @@ from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry, Dataset, write_dataset
 from recon.io.images import write_png
 from recon.io.jsonfile import write_json
+from recon.io.sweep import Sweep, write_sweep
 from recon.io.truth import write_truth
-from workbench.synth.bond import CASES, DEFAULT_MIX, SynthConfig, bond_truth, make_bond
+from workbench.synth.bond import (
+    CASES,
+    DEFAULT_MIX,
+    SynthConfig,
+    SyntheticBond,
+    bond_truth,
+    make_bond,
+)
 from workbench.synth.render import render_pair
 from workbench.synth.rig import SyntheticRig, random_rig
 
@@ -68,6 +76,7 @@ def synth_dataset(
     cases: Sequence[str] | None = None,
     config: SynthConfig | None = None,
     name: str | None = None,
+    sweep: int = 0,
 ) -> Path:
     """Write ``n`` synthetic bonds under ``out``; return the path of ``dataset.json``.
 
@@ -84,6 +93,8 @@ def synth_dataset(
     cases : cases to cycle through (see `CASES`); None for the default mix.
     config : drawing ranges (default `SynthConfig()`).
     name : the dataset's name (default: the folder's name).
+    sweep : with K > 0, also each bond turned about the stage axis to K angles over a full
+        turn, both cameras at each, into ``out/<id>/sweep/`` with its ``sweep.json``.
     """
     out = Path(out)
     cfg = SynthConfig() if config is None else config
@@ -102,7 +113,10 @@ def synth_dataset(
         folder = out / bond_id
         images = {"C1": write_png(folder / "c1.png", c1), "C2": write_png(folder / "c2.png", c2)}
         truth = write_truth(folder / "truth.json", bond_truth(bond, rig))
-        entries.append(BondEntry(id=bond_id, images=images, truth=truth))
+        sweep_path = None
+        if sweep > 0:  # after the pair, so the pair's images do not depend on the sweep
+            sweep_path = synth_sweep(folder, bond, rig, noise_rng, angles=sweep, calib=calib_path)
+        entries.append(BondEntry(id=bond_id, images=images, truth=truth, sweep=sweep_path))
         log.info("%s: %s", bond_id, case)
     write_json(
         out / "synth.json",
@@ -111,8 +125,37 @@ def synth_dataset(
             "n": n,
             "scale": scale,
             "cases": list(chosen) if chosen else None,
+            "sweep": sweep,
             "config": config_to_dict(cfg),
         },
     )
     dataset = Dataset(name=name or out.resolve().name, calib=calib_path, bonds=tuple(entries))
     return write_dataset(out / "dataset.json", dataset)
+
+
+def synth_sweep(
+    folder: Path,
+    bond: SyntheticBond,
+    rig: SyntheticRig,
+    rng: np.random.Generator,
+    *,
+    angles: int,
+    calib: Path,
+) -> Path:
+    """Render ``bond`` turned to ``angles`` stage angles over a full turn; write ``sweep.json``.
+
+    Angle 0 is the pose of the bond's stereo pair (a fresh capture of it), as FORMATS.md asks.
+    """
+    turns = 2 * np.pi * np.arange(angles) / angles
+    images: dict[str, list[Path]] = {"C1": [], "C2": []}
+    for k, angle in enumerate(turns):
+        c1, c2 = render_pair(bond, rig, rng, alpha_rad=float(angle))
+        images["C1"].append(write_png(folder / "sweep" / f"c1_{k:02d}.png", c1))
+        images["C2"].append(write_png(folder / "sweep" / f"c2_{k:02d}.png", c2))
+    sweep = Sweep(
+        calib=calib,
+        angles_rad=turns,
+        images={cam: tuple(paths) for cam, paths in images.items()},
+        truth=folder / "truth.json",
+    )
+    return write_sweep(folder / "sweep.json", sweep)

@@ -1,0 +1,53 @@
+"""``fiberbond crosscheck``: a multi-view reconstruction of a sweep against a stereo result."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.cli import HelpFormatter
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``crosscheck`` subcommand."""
+    parser = subparsers.add_parser(
+        "crosscheck",
+        help="reconstruct a rotary-stage sweep from all its views and check a stereo result",
+        description=(
+            "Track both fibres of C1 at angle 0 through every view of SWEEP_JSON along the "
+            "epipolar lines, triangulate over all views, bundle-adjust with pycolmap (poses and "
+            "intrinsics held), and compare the stereo result with it. Writes OUT/colmap/ "
+            "(COLMAP model), OUT/points.ply, OUT/multiview.json (fiberbond-detect/1) and "
+            "OUT/crosscheck.json."
+        ),
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("sweep", metavar="SWEEP_JSON", help="the bond's sweep.json")
+    parser.add_argument("--stereo", required=True, help="the bond's stereo result.json")
+    parser.add_argument("--out", required=True, help="folder for the outputs")
+    parser.add_argument(
+        "--threshold-um", type=float, default=15.0, help="grasp-point disagreement that is suspect"
+    )
+    parser.add_argument(
+        "--config", default=None, help="TOML file with [preprocess] and [multiview] tables"
+    )
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from recon.analyse import PreprocessConfig
+    from recon.io.config import config_from_toml
+    from recon.multiview.reconstruct import MultiviewConfig
+    from workbench.crosscheck import crosscheck_stage
+
+    preprocess = config_from_toml(PreprocessConfig, args.config, section="preprocess")
+    config = config_from_toml(MultiviewConfig, args.config, section="multiview")
+    path, check = crosscheck_stage(
+        Path(args.sweep), Path(args.stereo), Path(args.out), preprocess=preprocess,
+        config=config, threshold_um=args.threshold_um,
+    )  # fmt: skip
+    print(
+        f"stereo vs multi-view: mean {check.stereo_vs_multiview_mean_um:.2f} µm, Hausdorff "
+        f"{check.stereo_vs_multiview_hausdorff_um:.1f} µm; suspect: {check.suspect}; {path}"
+    )
+    return 0

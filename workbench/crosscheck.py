@@ -1,0 +1,271 @@
+"""The multi-view cross-check: reconstruct a bond from its rotary-stage sweep with pycolmap and
+compare the stereo result with it.
+
+`multiview_stage` writes, into its folder: ``colmap/`` (the Reconstruction in COLMAP's own
+binary format, readable by COLMAP and its viewers), ``points.ply`` (the bundle-adjusted fibre
+points, an Open3D point cloud) and ``multiview.json`` (the centrelines as a
+``fiberbond-detect/1`` result: legal, no plan). `crosscheck_stage` compares a stereo result
+with it into ``crosscheck.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import KDTree
+
+from recon.analyse import PreprocessConfig, analyse_image
+from recon.errors import InputError
+from recon.io.calib import read_calib
+from recon.io.config import config_to_dict
+from recon.io.images import read_image
+from recon.io.jsonfile import write_json
+from recon.io.result import TIMING_KEYS, DetectResult, read_result, write_result
+from recon.io.sweep import read_sweep
+from recon.io.truth import read_truth
+from recon.multiview.colmap import refine_points, to_reconstruction
+from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstruct_multiview
+from recon.multiview.views import sweep_views
+from recon.polyline import resample
+from recon.types import Fibers3D
+
+logger = logging.getLogger("fiberbond.crosscheck")
+
+SUSPECT_UM = 15.0
+CROSSCHECK_FORMAT = "fiberbond-crosscheck/1"
+
+
+def multiview_stage(
+    sweep_path: Path,
+    out: Path,
+    *,
+    preprocess: PreprocessConfig,
+    config: MultiviewConfig,
+    frame: str = "N",
+) -> Path:
+    """Reconstruct the bond of ``sweep.json`` from all its views; return ``multiview.json``.
+
+    Raises
+    ------
+    InputError
+        A bad sweep, calibration or image (naming the file), or a bond that the reference view
+        (C1 at angle 0) or too few others show as legal.
+    """
+    start = time.perf_counter()
+    sweep = read_sweep(sweep_path)
+    calib = read_calib(sweep.calib)
+    views = sweep_views(calib, frame, sweep.angles_rad)
+    if not np.isclose(sweep.angles_rad, 0.0).any():
+        raise InputError(
+            sweep_path, "the sweep needs angle 0 (the stereo pair's pose)", key="angles_rad"
+        )
+    pixel_um = calib.pixel_size_um()
+    skeletons = []
+    for view in views:
+        k = int(np.flatnonzero(sweep.angles_rad == view.angle_rad)[0])
+        image = read_image(sweep.images[view.camera][k], size=calib.image_size)
+        analysis = analyse_image(image, preprocess, pixel_size_um=pixel_um)
+        skeletons.append(
+            ViewSkeleton(view, None if analysis.bond is None else analysis.bond.fibers_px)
+        )
+    skeletons.sort(key=lambda s: (s.view.angle_rad != 0.0, s.view.camera != "C1"))
+    if calib.stage is None:
+        raise InputError(calib.source, "a sweep needs the rotary stage's axis", key="stage")
+    result = reconstruct_multiview(
+        skeletons, frame=frame, plane_z_um=float(calib.stage.point_um[2]), config=config
+    )
+    if result is None:
+        legal = sum(s.fibers_px is not None for s in skeletons)
+        raise InputError(
+            sweep_path,
+            f"no multi-view reconstruction: the bond is legal in {legal} of {len(skeletons)} "
+            "views (C1 at angle 0 among them?) or a fibre was tracked through too few",
+        )
+    points = np.concatenate([result.points_um["A"], result.points_um["B"]])
+    observations = np.concatenate(
+        [result.observations_px["A"], result.observations_px["B"]], axis=1
+    )
+    rec = to_reconstruction(result.views, calib.image_size, points, observations)
+    refined = refine_points(rec)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "colmap").mkdir(exist_ok=True)
+    rec.write(str(out / "colmap"))
+    _write_point_cloud(out / "points.ply", refined)
+    seconds = time.perf_counter() - start
+    timing: dict[str, float] = dict.fromkeys(TIMING_KEYS, 0.0)
+    timing["reconstruct"] = timing["total"] = seconds
+    fibers = result.fibers
+    detect = DetectResult(
+        frame=frame,
+        legal=True,
+        graspable=None,
+        reason=None,
+        fibers_um={"A": fibers.fiber_a_um, "B": fibers.fiber_b_um},
+        bond_point_um=fibers.bond_point_um,
+        grasp=None,
+        alpha_rad=None,
+        params={
+            **config_to_dict(preprocess),
+            **config_to_dict(config),
+            "views": len(skeletons),
+            "views_used": len(result.views),
+        },
+        timing_s=timing,
+    )
+    return write_result(out / "multiview.json", detect)
+
+
+def _write_point_cloud(path: Path, points_um: np.ndarray) -> Path:
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_um, np.float64)))
+    partial = path.with_name(f".{path.name}.partial.ply")
+    if not o3d.io.write_point_cloud(partial, cloud):
+        raise InputError(path, "could not write the point cloud")
+    partial.replace(path)
+    return path
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """Stereo against multi-view (and each against the truth where there is one), µm."""
+
+    stereo_vs_multiview_mean_um: float
+    stereo_vs_multiview_hausdorff_um: float
+    max_grasp_point_disagreement_um: float | None
+    bond_point_disagreement_um: float
+    bond_height_stereo_um: float
+    bond_height_multiview_um: float
+    suspect: bool
+    per_fiber: dict[str, dict[str, float]]
+    multiview_vs_truth_median_um: float | None = None
+    stereo_vs_truth_median_um: float | None = None
+
+
+def one_sided_um(a_um: np.ndarray, b_um: np.ndarray) -> np.ndarray:
+    """Distance from each point of polyline ``a`` to polyline ``b`` (both sampled every 0.5 µm)."""
+    return np.asarray(KDTree(resample(b_um, 0.5)).query(resample(a_um, 0.5))[0])
+
+
+def bond_height_um(fibers: Fibers3D) -> float:
+    """At the bond point's xy, the z of the upper fibre's centreline minus the lower one's."""
+    xy = fibers.bond_point_um[:2]
+    z = []
+    for line in (fibers.fiber_a_um, fibers.fiber_b_um):
+        dense = resample(line, 0.5)
+        z.append(float(dense[np.argmin(np.linalg.norm(dense[:, :2] - xy, axis=1)), 2]))
+    return abs(z[0] - z[1])
+
+
+def compare(
+    stereo: DetectResult,
+    multiview: Fibers3D,
+    *,
+    truth_lines: dict[str, np.ndarray] | None,
+    threshold_um: float = SUSPECT_UM,
+) -> CrossCheck:
+    """Compare a stereo result with the multi-view centrelines of the same bond (one frame).
+
+    Per fibre the symmetric mean and the Hausdorff distance; at each grasp point of the stereo
+    plan its distance to the multi-view centreline of its fibre; the stereo bond point's
+    distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
+    point (from which Condition 2's distances are measured) is further than ``threshold_um``
+    from the multi-view answer.
+    """
+    if stereo.fibers_um is None or stereo.bond_point_um is None:
+        raise InputError(stereo.source, "the stereo result has no fibres to check", key="fibers")
+    mv = {"A": multiview.fiber_a_um, "B": multiview.fiber_b_um}
+    per_fiber = {}
+    for name in ("A", "B"):
+        ab = one_sided_um(stereo.fibers_um[name], mv[name])
+        ba = one_sided_um(mv[name], stereo.fibers_um[name])
+        per_fiber[name] = {
+            "mean_um": 0.5 * (float(ab.mean()) + float(ba.mean())),
+            "hausdorff_um": float(max(ab.max(), ba.max())),
+        }
+    hausdorff = max(f["hausdorff_um"] for f in per_fiber.values())
+    grasp_gap = None
+    if stereo.grasp is not None:
+        primary = stereo.grasp["primary_fiber"]
+        secondary = "B" if primary == "A" else "A"
+        points = [*stereo.grasp["primary"], stereo.grasp["secondary"]]
+        owners = [primary, primary, secondary]
+        grasp_gap = max(
+            float(KDTree(resample(mv[owner], 0.5)).query(np.asarray(point))[0])
+            for point, owner in zip(points, owners, strict=True)
+        )
+    # to the nearer multi-view centreline: along the fibres the bond point of a shallow
+    # crossing is poorly defined, across them (in depth) it is what the grippers need
+    bond_gap = min(
+        float(KDTree(resample(line, 0.5)).query(stereo.bond_point_um)[0]) for line in mv.values()
+    )
+    stereo_fibers = Fibers3D(
+        multiview.frame, stereo.fibers_um["A"], stereo.fibers_um["B"], stereo.bond_point_um
+    )
+    check = CrossCheck(
+        stereo_vs_multiview_mean_um=float(np.mean([f["mean_um"] for f in per_fiber.values()])),
+        stereo_vs_multiview_hausdorff_um=hausdorff,
+        max_grasp_point_disagreement_um=grasp_gap,
+        bond_height_stereo_um=bond_height_um(stereo_fibers),
+        bond_height_multiview_um=bond_height_um(multiview),
+        bond_point_disagreement_um=bond_gap,
+        suspect=bool(max(grasp_gap or 0.0, bond_gap) > threshold_um),
+        per_fiber=per_fiber,
+    )
+    if truth_lines is None:
+        return check
+    return dataclasses.replace(
+        check,
+        multiview_vs_truth_median_um=median_to_truth_um(mv, truth_lines),
+        stereo_vs_truth_median_um=median_to_truth_um(stereo.fibers_um, truth_lines),
+    )
+
+
+def median_to_truth_um(lines: dict[str, np.ndarray], truth_lines: dict[str, np.ndarray]) -> float:
+    """Median distance of both fibres' points to their true centrelines (the cheaper naming)."""
+    namings = (("A", "B"), ("B", "A"))
+    distances = [
+        [one_sided_um(lines[a], truth_lines[t]) for a, t in zip(("A", "B"), naming, strict=True)]
+        for naming in namings
+    ]
+    best = min(distances, key=lambda d: sum(float(x.mean()) for x in d))
+    return float(np.median(np.concatenate(best)))
+
+
+def crosscheck_stage(
+    sweep_path: Path,
+    stereo_path: Path,
+    out: Path,
+    *,
+    preprocess: PreprocessConfig,
+    config: MultiviewConfig,
+    threshold_um: float = SUSPECT_UM,
+) -> tuple[Path, CrossCheck]:
+    """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``."""
+    stereo = read_result(stereo_path)
+    multiview = read_result(
+        multiview_stage(sweep_path, out, preprocess=preprocess, config=config, frame=stereo.frame)
+    )
+    sweep = read_sweep(sweep_path)
+    truth_lines = None
+    if sweep.truth is not None:
+        truth = read_truth(sweep.truth)
+        truth_lines = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
+    fibers = multiview.fibers_um
+    if fibers is None or multiview.bond_point_um is None:
+        raise InputError(multiview.source, "expected the multi-view fibres", key="fibers")
+    mv = Fibers3D(stereo.frame, fibers["A"], fibers["B"], multiview.bond_point_um)
+    check = compare(stereo, mv, truth_lines=truth_lines, threshold_um=threshold_um)
+    doc = {
+        "format": CROSSCHECK_FORMAT,
+        "stereo": str(stereo_path),
+        "sweep": str(sweep_path),
+        "threshold_um": threshold_um,
+        **asdict(check),
+    }
+    return write_json(out / "crosscheck.json", doc), check
