@@ -25,7 +25,10 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
+COMMANDS: tuple[str, ...] = (
+    "synth", "synth_calibration", "calibrate", "pipeline", "detect", "study", "dataset",
+    "sweep_params",
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,212 @@
+"""One bond of a study: detect, plan, measure its morphology and, with truth, its errors.
+
+`study_bond` is the per-bond function the study runs over a dataset (serially or on the bond
+executor's workers): it reads the bond's images, runs the detection and the grasp plan as
+``detect`` does, and returns the ``result.json`` and the bond's table row. Everything it needs
+travels in a picklable `StudySetup`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
+from grasp.validate import match_fibers
+from recon.analyse import PreprocessConfig
+from recon.calib import Calibration, read_calib
+from recon.config import config_to_dict
+from recon.dataset import BondEntry
+from recon.detect import DetectConfig, Detection, detect_bond, detect_params
+from recon.errors import InputError
+from recon.images import read_image
+from recon.truth import Truth, read_truth
+from workbench.evaluate import grasp_valid_on_truth, score_bond
+from workbench.result import DetectResult, result_from_detection
+from workbench.study.morphology import Widths, bond_morphology, fiber_widths, width_samples_um
+
+logger = logging.getLogger("fiberbond.study")
+
+TIMING_COLUMNS = {
+    "preprocess": "preprocess_s",
+    "pair": "pair_s",
+    "reconstruct": "reconstruct_s",
+    "grasp": "grasp_s",
+    "total": "total_s",
+}
+# Morphology columns compared with the truth's, as (column, error column).
+TRUTH_ERRORS = (
+    ("fiber_a_length_um", "fiber_a_length_err_um"),
+    ("fiber_b_length_um", "fiber_b_length_err_um"),
+    ("fiber_a_width_um", "fiber_a_width_err_um"),
+    ("fiber_b_width_um", "fiber_b_width_err_um"),
+    ("fiber_a_curl", "fiber_a_curl_err"),
+    ("fiber_b_curl", "fiber_b_curl_err"),
+    ("crossing_angle_deg", "crossing_angle_err_deg"),
+    ("bond_height_um", "bond_height_err_um"),
+)
+
+
+@dataclass(frozen=True)
+class StudySetup:
+    """What every bond of a study is detected and planned with."""
+
+    calib: Path  # calib.json
+    config: DetectConfig
+    preprocess: PreprocessConfig
+    grasp: GraspParams
+
+
+@dataclass(frozen=True)
+class BondOutcome:
+    """A studied bond: its result (None when its inputs failed) and its table row."""
+
+    id: str
+    result: DetectResult | None
+    row: dict[str, Any]  # column -> value, the columns of `workbench.study.table.COLUMNS`
+
+
+def study_bond(entry: BondEntry, setup: StudySetup) -> BondOutcome:
+    """Detect, plan and measure one bond; a bond that raises becomes a row with its error.
+
+    Parameters
+    ----------
+    entry : the bond's images (C1, C2) and truth file, from the dataset.
+    setup : calibration and the detection, preprocessing and grasp parameters.
+    """
+    try:
+        result, detection = _detect(entry, setup)
+    except InputError as exc:
+        logger.warning("bond %s: %s", entry.id, exc)
+        return BondOutcome(entry.id, None, {"id": entry.id, "error": str(exc)})
+    except Exception as exc:  # a bug on one bond must not lose the study's other bonds
+        logger.exception("bond %s: internal error", entry.id)
+        message = f"internal error: {type(exc).__name__}: {exc}"
+        return BondOutcome(entry.id, None, {"id": entry.id, "error": message})
+    row = result_row(entry.id, result, detection, setup)
+    if entry.truth is not None:
+        row.update(truth_columns(result, row, read_truth(entry.truth)))
+    return BondOutcome(entry.id, result, row)
+
+
+@lru_cache(maxsize=4)
+def _calibration(path: Path) -> Calibration:
+    return read_calib(path)
+
+
+def _detect(entry: BondEntry, setup: StudySetup) -> tuple[DetectResult, Detection]:
+    calib = _calibration(setup.calib)
+    images = [read_image(entry.images[cam], size=calib.image_size) for cam in ("C1", "C2")]
+    try:
+        detection = detect_bond(images[0], images[1], calib, setup.config, setup.preprocess)
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(entry.images["C1"], exc.detail, key=exc.key) from None
+        raise
+    params = {**detect_params(setup.config, setup.preprocess), **config_to_dict(setup.grasp)}
+    if detection.fibers is None:
+        return result_from_detection(detection, params), detection
+    start = time.perf_counter()
+    plan = plan_grasp(detection.fibers, setup.grasp, calib)
+    grasp_s = time.perf_counter() - start
+    return result_from_detection(detection, params, plan, grasp_s), detection
+
+
+def result_row(
+    bond_id: str, result: DetectResult, detection: Detection, setup: StudySetup
+) -> dict[str, Any]:
+    """The table row of a detected bond: outcome, morphology, plan, thresholds, timings."""
+    row: dict[str, Any] = {
+        "id": bond_id,
+        "legal": result.legal,
+        "graspable": result.graspable,
+        "reason": result.reason,
+        "error": None,
+    }
+    thresholds = [view.threshold_dn for view in detection.views]
+    row["T_star"] = thresholds[0] if thresholds else None
+    row["T_star_c2"] = thresholds[1] if len(thresholds) > 1 else None
+    if result.fibers_um is not None and result.bond_point_um is not None:
+        row.update(
+            asdict(
+                bond_morphology(result.fibers_um["A"], result.fibers_um["B"], result.bond_point_um)
+            )
+        )
+        row.update(asdict(_widths(detection, setup)))
+    grasp = result.grasp
+    if grasp is not None:
+        row["summed_distance_um"] = float(grasp["summed_distance_um"])
+        for i, beta in enumerate(np.asarray(grasp["beta_deg"]).tolist(), start=1):
+            row[f"beta{i}_deg"] = float(beta)
+        slack = grasp.get("slack")
+        if isinstance(slack, int | float) and not isinstance(slack, bool):
+            row["grasp_slack_um"] = float(slack)
+    if result.alpha_rad is not None:
+        row["alpha_deg"] = float(np.degrees(result.alpha_rad))
+    for key, column in TIMING_COLUMNS.items():
+        row[column] = float(result.timing_s[key])
+    return row
+
+
+def _widths(detection: Detection, setup: StudySetup) -> Widths:
+    """Width samples of A and B pooled over both views (C1's F is A; C2's partners of F, F')."""
+    calib = _calibration(setup.calib)
+    views = detection.views
+    pairs: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray], float]] = []
+    if views and views[0].bond is not None:
+        pairs.append((views[0].binary, views[0].bond.fibers_px, calib.pixel_size_um("C1")))
+    if len(views) > 1 and detection.pairing is not None and detection.pairing.fibers_c2_px:
+        pairs.append((views[1].binary, detection.pairing.fibers_c2_px, calib.pixel_size_um("C2")))
+    samples: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
+    for binary, (fa, fb), pixel_um in pairs:
+        clear = setup.preprocess.W_um
+        samples[0].append(width_samples_um(binary, fa, fb, pixel_size_um=pixel_um, clear_um=clear))
+        samples[1].append(width_samples_um(binary, fb, fa, pixel_size_um=pixel_um, clear_um=clear))
+    return fiber_widths(
+        np.concatenate([np.empty(0), *samples[0]]), np.concatenate([np.empty(0), *samples[1]])
+    )
+
+
+def truth_columns(result: DetectResult, row: dict[str, Any], truth: Truth) -> dict[str, Any]:
+    """The truth's legality and graspability and, for a bond legal in both, the errors.
+
+    Errors are measured minus true, with the result's fibres named by the truth fibres they
+    lie on (`grasp.validate.match_fibers`); the true morphology is `bond_morphology` of the
+    true centrelines and the true widths are the truth's ``width_um``.
+    """
+    if result.frame != truth.frame:
+        raise InputError(
+            truth.source,
+            f"truth frame {truth.frame} is not the result's {result.frame}",
+            key="frame",
+        )
+    out: dict[str, Any] = {
+        "case": truth.case,
+        "truth_legal": truth.legal,
+        "truth_graspable": truth.graspable,
+    }
+    if not (truth.legal and result.legal and result.fibers_um is not None):
+        return out
+    true_lines = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
+    names = match_fibers(result.fibers_um, true_lines)
+    true_m = bond_morphology(true_lines[names["A"]], true_lines[names["B"]], truth.bond_point_um)
+    expected = asdict(true_m) | {
+        "fiber_a_width_um": truth.fibers[names["A"]].width_um,
+        "fiber_b_width_um": truth.fibers[names["B"]].width_um,
+    }
+    for column, error in TRUTH_ERRORS:
+        if row.get(column) is not None:
+            out[error] = float(row[column] - expected[column])
+    out["fiber_dist_um"] = score_bond(result, true_lines["A"], true_lines["B"])[0]
+    if result.bond_point_um is not None:
+        out["bond_point_err_um"] = float(np.linalg.norm(result.bond_point_um - truth.bond_point_um))
+    if result.graspable:
+        out["grasp_valid"] = grasp_valid_on_truth(result, truth)
+    return out

@@ -1,0 +1,158 @@
+"""Bond morphology from a detection: fibre lengths, widths, curl, crossing angle, bond height.
+
+Pure functions of arrays (the 3D centrelines and bond point, and per view the binary image
+with its two 2D fibres); the study computes them from what the detection knows, and the same
+functions applied to the truth's centrelines give the values the errors are measured against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import KDTree
+
+from recon.polyline import arc_length_um
+
+TANGENT_HALF_ARC_UM = 50.0
+
+
+@dataclass(frozen=True)
+class Morphology:
+    """The geometric columns of one legal bond (names as in the study table, µm and degrees)."""
+
+    fiber_a_length_um: float  # along the 3D centreline, end to end
+    fiber_b_length_um: float
+    fiber_a_curl: float | None  # contour length over end-to-end distance, minus one (None: closed)
+    fiber_b_curl: float | None
+    crossing_angle_deg: float  # acute angle in the xy plane between the tangents at the bond
+    bond_height_um: float  # at the bond point's xy: z of the upper centreline minus the lower
+    free_length_a1_um: float  # arc from the bond point to A's first end
+    free_length_a2_um: float  # ... to A's last end
+    free_length_b1_um: float
+    free_length_b2_um: float
+
+
+@dataclass(frozen=True)
+class Widths:
+    """Mean and standard deviation of each fibre's width over its clear stretches (µm)."""
+
+    fiber_a_width_um: float | None  # None when no sample lies clear of the crossing and ends
+    fiber_b_width_um: float | None
+    fiber_a_width_std_um: float | None
+    fiber_b_width_std_um: float | None
+
+
+def bond_morphology(
+    fiber_a_um: np.ndarray,
+    fiber_b_um: np.ndarray,
+    bond_point_um: np.ndarray,
+    *,
+    tangent_half_arc_um: float = TANGENT_HALF_ARC_UM,
+) -> Morphology:
+    """Measure a bond's geometry from its two 3D centrelines and bond point.
+
+    Parameters
+    ----------
+    fiber_a_um, fiber_b_um : (N, 3), (M, 3) centrelines end to end, in a frame whose z is the
+        microscope's optical axis (frame N).
+    bond_point_um : (3,) the bond point.
+    tangent_half_arc_um : each fibre's tangent at the bond is the chord between the points
+        this far along the arc on either side of the bond point (clipped at the ends).
+    """
+    bond = np.asarray(bond_point_um, dtype=np.float64)
+    shapes = []
+    for fiber in (fiber_a_um, fiber_b_um):
+        points = np.asarray(fiber, dtype=np.float64)
+        s = arc_length_um(points)
+        s_bond = _arc_at_closest(points, s, bond)
+        chord = _point_at(points, s, s_bond + tangent_half_arc_um) - _point_at(
+            points, s, s_bond - tangent_half_arc_um
+        )
+        end_to_end = float(np.linalg.norm(points[-1] - points[0]))
+        curl = float(s[-1] / end_to_end - 1.0) if end_to_end > 0 else None
+        z_at_bond = _point_at(points, s, _arc_at_closest(points[:, :2], s, bond[:2]))[2]
+        shapes.append((float(s[-1]), curl, chord[:2], s_bond, float(z_at_bond)))
+    (len_a, curl_a, ta, sa, za), (len_b, curl_b, tb, sb, zb) = shapes
+    cos = abs(float(ta @ tb)) / max(float(np.linalg.norm(ta) * np.linalg.norm(tb)), 1e-12)
+    return Morphology(
+        fiber_a_length_um=len_a,
+        fiber_b_length_um=len_b,
+        fiber_a_curl=curl_a,
+        fiber_b_curl=curl_b,
+        crossing_angle_deg=float(np.degrees(np.arccos(min(cos, 1.0)))),
+        bond_height_um=abs(za - zb),
+        free_length_a1_um=float(sa),
+        free_length_a2_um=float(len_a - sa),
+        free_length_b1_um=float(sb),
+        free_length_b2_um=float(len_b - sb),
+    )
+
+
+def width_samples_um(
+    binary: np.ndarray,
+    fiber_px: np.ndarray,
+    other_px: np.ndarray,
+    *,
+    pixel_size_um: float,
+    clear_um: float,
+) -> np.ndarray:
+    """Widths of one fibre along its 2D centreline from the distance transform of the mask.
+
+    At a centreline pixel the distance to the nearest background pixel centre is half the
+    width plus half a pixel, so the width is ``2 d - 1`` px. Samples within ``clear_um`` of
+    the other fibre's centreline (where the crossing widens the mask) or of either end of
+    this fibre (the rounded tips, pruned spurs) are left out.
+
+    Parameters
+    ----------
+    binary : (H, W) bool mask of the bond in one view.
+    fiber_px, other_px : (K, 2) and (L, 2) centrelines ``[u, v]`` of the fibre and the other.
+    pixel_size_um : µm per pixel of this view on the sample plane.
+    clear_um : how far from the crossing and the ends a sample must be (µm).
+
+    Returns
+    -------
+    (S,) widths in µm, possibly empty.
+    """
+    distance = cv2.distanceTransform(
+        np.asarray(binary, dtype=np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+    )
+    points = np.asarray(fiber_px, dtype=np.float64)
+    clear_px = clear_um / pixel_size_um
+    s = arc_length_um(points)
+    keep = (s >= clear_px) & (s <= s[-1] - clear_px)
+    keep &= np.asarray(KDTree(np.asarray(other_px)).query(points)[0]) > clear_px
+    cols = np.clip(np.rint(points[keep, 0]).astype(int), 0, binary.shape[1] - 1)
+    rows = np.clip(np.rint(points[keep, 1]).astype(int), 0, binary.shape[0] - 1)
+    d = distance[rows, cols].astype(np.float64)
+    return (2.0 * d[d > 0] - 1.0) * pixel_size_um
+
+
+def fiber_widths(samples_a_um: np.ndarray, samples_b_um: np.ndarray) -> Widths:
+    """Mean and standard deviation of each fibre's width samples (pooled over the views)."""
+
+    def stats(values: np.ndarray) -> tuple[float | None, float | None]:
+        if values.size == 0:
+            return None, None
+        return float(values.mean()), float(values.std())
+
+    (mean_a, std_a), (mean_b, std_b) = stats(samples_a_um), stats(samples_b_um)
+    return Widths(mean_a, mean_b, std_a, std_b)
+
+
+def _arc_at_closest(points: np.ndarray, s: np.ndarray, target: np.ndarray) -> float:
+    """Arc length of the point of the polyline ``points`` (N, D) nearest ``target`` (D,)."""
+    start, step = points[:-1], np.diff(points, axis=0)
+    length2 = np.einsum("ij,ij->i", step, step)
+    t = np.clip(np.einsum("ij,ij->i", target - start, step) / np.maximum(length2, 1e-24), 0, 1)
+    d = np.linalg.norm(start + t[:, None] * step - target, axis=1)
+    i = int(np.argmin(d))
+    return float(s[i] + t[i] * (s[i + 1] - s[i]))
+
+
+def _point_at(points: np.ndarray, s: np.ndarray, arc_um: float) -> np.ndarray:
+    """The point at arc length ``arc_um`` along the polyline (clipped to its ends)."""
+    arc = float(np.clip(arc_um, 0.0, s[-1]))
+    return np.array([np.interp(arc, s, column) for column in points.T])
