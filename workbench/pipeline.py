@@ -1,4 +1,4 @@
-"""The main job on a dataset: calibrate its rig, detect and plan every bond, score the truth.
+"""The main job on a dataset: calibrate its rig, detect and plan every bond, score, study.
 
 Each stage takes paths, skips work whose artifact already exists (unless ``overwrite``),
 writes one artifact and returns its path; `run_pipeline` only chains them.
@@ -7,6 +7,7 @@ writes one artifact and returns its path; `run_pipeline` only chains them.
 from __future__ import annotations
 
 import logging
+import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from recon.detect import DetectConfig
 from recon.jsonio import load_json, write_json
 from workbench.detection import detect_dataset
 from workbench.evaluate import evaluate_results
+from workbench.study.run import run_study
 from workbench.synth.calibration_scene import synth_calibration
 
 log = logging.getLogger("fiberbond.pipeline")
@@ -36,6 +38,7 @@ class PipelineOutputs:
     calibration_check: Path  # calibration_check.json: solved vs the dataset's calibration
     detections: Path  # folder of <id>.json results and summary.json
     evaluation: Path | None  # evaluation.json: results against the truth (None without truth)
+    study: Path  # report.html of the study (morphology table, plots) of every bond
 
 
 def calibration_sequence_stage(dataset_dir: Path, *, workers: int) -> Path:
@@ -92,6 +95,21 @@ def evaluation_stage(dataset_dir: Path, detections: Path, out: Path) -> Path | N
     return write_json(out, evaluate_results(dataset_dir / "dataset.json", detections))
 
 
+def study_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
+    """Study every bond with the solved calibration: table, summary, plots, ``report.html``."""
+    if overwrite:
+        shutil.rmtree(out / "rows", ignore_errors=True)
+    outputs = run_study(
+        dataset_dir / "dataset.json",
+        out,
+        config=DetectConfig(),
+        preprocess=PreprocessConfig(),
+        grasp=GraspParams(),
+        calib_path=calib,
+    )
+    return outputs.report
+
+
 def run_pipeline(
     dataset_dir: str | Path, out_dir: str | Path, *, workers: int = 2, overwrite: bool = False
 ) -> PipelineOutputs:
@@ -105,12 +123,14 @@ def run_pipeline(
     check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
     detections = detection_stage(dataset_dir, calib, out_dir / "detect", overwrite=overwrite)
     evaluation = evaluation_stage(dataset_dir, detections, out_dir / "evaluation.json")
+    study = study_stage(dataset_dir, calib, out_dir / "study", overwrite=overwrite)
     return PipelineOutputs(
         sequence=sequence,
         calib=calib,
         calibration_check=check,
         detections=detections,
         evaluation=evaluation,
+        study=study,
     )
 
 

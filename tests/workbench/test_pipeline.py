@@ -26,10 +26,16 @@ def test_pipeline_calibrates_checks_and_skips_finished_work(tmp_path, capsys):
     assert [r["id"] for r in evaluation["bonds"]] == ["b0001", "b0002"]
     assert evaluation["summary"]["legal_agreement"] is not None
     assert f"evaluation:           {out / 'evaluation.json'}" in printed
+    # The study of the same bonds with the solved calibration, ending in its report.
+    assert f"study report:         {out / 'study' / 'report.html'}" in printed
+    study = json.loads((out / "study" / "summary.json").read_text())
+    assert (study["bonds"], study["legal"]) == (2, summary["legal"])
+    row_stamp = (out / "study" / "rows" / "b0001.json").stat().st_mtime_ns
     # A second run reuses the sequence and the solved calibration.
     stamp = (out / "calib.json").stat().st_mtime_ns
     assert main(["pipeline", str(dataset.parent), "--out", str(out), "--workers", "1"]) == 0
     assert (out / "calib.json").stat().st_mtime_ns == stamp
+    assert (out / "study" / "rows" / "b0001.json").stat().st_mtime_ns == row_stamp
 
 
 def test_pipeline_on_a_missing_dataset_fails_with_one_line(tmp_path, capsys):

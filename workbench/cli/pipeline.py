@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the main job on a dataset: render its calibration sequence if it is "
         "missing, solve calib.json from it and compare it with the dataset's calibration, "
         "detect and plan the grasp of every bond with the solved calibration (Table I), and "
-        "score the results against the dataset's truth files.",
+        "score the results against the dataset's truth files; then study every bond "
+        "(morphology table, plots, OUT/study/report.html).",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
@@ -44,6 +45,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"detections:           {outputs.detections}")
     if outputs.evaluation is not None:
         print(f"evaluation:           {outputs.evaluation}")
+    print(f"study report:         {outputs.study}")
     print(f"done in {time.perf_counter() - start:.1f} s")
     errors = load_json(outputs.detections / "summary.json")["errors"]
     return 1 if errors else 0

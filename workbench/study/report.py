@@ -22,11 +22,13 @@ HEAD_COLUMNS = (
     "summed_distance_um", "alpha_deg", "T_star", "total_s",
 )  # fmt: skip
 _UNITS = {c.name: c.unit for c in COLUMNS}
+_DEFINITIONS = {c.name: c.definition for c in COLUMNS}
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 72em; color: #222; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.2em; margin-top: 1.6em; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; text-align: right; }
+td.text { max-width: 34em; }
 th { background: #f0f0f0; } td.text, th.text { text-align: left; }
 .cards { display: flex; gap: 1em; flex-wrap: wrap; }
 .card { border: 1px solid #ccc; border-radius: 6px; padding: 0.6em 1em; min-width: 7em; }
@@ -71,10 +73,11 @@ def render_report(
         "morphology, graspable ones for the plan); std with one degree of freedom.</p>",
         '<div class="scroll">',
         _table(
-            ["column", "unit", "n", "mean", "std", "min", "q25", "median", "q75", "max"],
+            ["column", "unit", "n", "mean", "std", "min", "q25", "median", "q75", "max", "what"],
             [
                 [name, s["unit"], s["n"]]
                 + [s[k] for k in ("mean", "std", "min", "q25", "median", "q75", "max")]
+                + [_DEFINITIONS[name]]
                 for name, s in summary["columns"].items()
                 if s["n"]
             ],
