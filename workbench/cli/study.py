@@ -37,8 +37,8 @@ def load_stage_configs(path: str | None) -> tuple[Any, Any, Any]:
     """The (DetectConfig, PreprocessConfig, GraspParams) of a TOML file (defaults for None)."""
     from grasp.params import load_grasp_params
     from recon.analyse import PreprocessConfig
-    from recon.config import check_toml_tables, config_from_toml
     from recon.detect import load_detect_config
+    from recon.io.config import check_toml_tables, config_from_toml
 
     if path is not None:
         check_toml_tables(path, ("preprocess", "detect", "grasp"))
@@ -94,7 +94,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def summary_line(outputs: Any) -> str:
     """One line on what a study did, and where its table is."""
-    from recon.jsonio import load_json
+    from recon.io.jsonfile import load_json
 
     s = load_json(outputs.summary)
     shown = "n/a" if s["yield"] is None else f"{s['yield']:.1%}"

@@ -21,15 +21,16 @@ from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.validate import match_fibers
 from recon.analyse import PreprocessConfig
-from recon.calib import Calibration, read_calib
-from recon.config import config_to_dict
-from recon.dataset import BondEntry
 from recon.detect import DetectConfig, Detection, detect_bond, detect_params
 from recon.errors import InputError
-from recon.images import read_image
-from recon.truth import Truth, read_truth
+from recon.io.calib import Calibration, read_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import BondEntry
+from recon.io.images import read_image
+from recon.io.result import DetectResult
+from recon.io.truth import Truth, read_truth
 from workbench.evaluate import grasp_valid_on_truth, score_bond
-from workbench.result import DetectResult, result_from_detection
+from workbench.result import result_from_detection
 from workbench.study.morphology import Widths, bond_morphology, fiber_widths, width_samples_um
 
 logger = logging.getLogger("fiberbond.study")

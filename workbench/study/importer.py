@@ -23,10 +23,10 @@ import cv2
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from recon.calib import read_calib
-from recon.dataset import BondEntry, Dataset, write_dataset
 from recon.errors import FormatError, ImageError, InputError
-from recon.images import write_png
+from recon.io.calib import read_calib
+from recon.io.dataset import BondEntry, Dataset, write_dataset
+from recon.io.images import write_png
 
 PAIR_NAME = re.compile(r"^(?P<id>.+)_(?P<camera>C[12])\.(?:png|tiff?)$", re.IGNORECASE)
 CSV_COLUMNS = ("id", "C1", "C2")

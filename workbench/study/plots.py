@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from recon.fileio import replace_atomically
+from recon.io.atomic import replace_atomically
 from recon.reasons import ILLEGAL_REASONS, UNGRASPABLE_REASONS
 from workbench.study.summary import outcome
 

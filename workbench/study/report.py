@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from recon.fileio import write_bytes_atomically
+from recon.io.atomic import write_bytes_atomically
 from workbench.study.table import COLUMNS
 
 HEAD_ROWS = 20

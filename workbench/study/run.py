@@ -16,12 +16,12 @@ from typing import Any
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.calib import read_calib
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig
 from recon.errors import FormatError
-from recon.jsonio import check_format, load_json, require, write_json
-from workbench.result import write_result
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.jsonfile import check_format, load_json, require, write_json
+from recon.io.result import write_result
 from workbench.study.bond import BondOutcome, StudySetup, study_bond
 from workbench.study.plots import write_plots
 from workbench.study.report import render_report, write_report

@@ -20,8 +20,8 @@ import numpy as np
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.validate import check_on_truth, match_fibers
-from recon.calib import Calibration
 from recon.errors import InputError
+from recon.io.calib import Calibration
 from recon.types import Fibers3D
 
 PARAM_NAMES = tuple(f.name for f in dataclasses.fields(GraspParams))

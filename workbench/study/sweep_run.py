@@ -17,13 +17,13 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from grasp.params import GraspParams
-from recon.calib import read_calib
-from recon.dataset import read_dataset
 from recon.errors import InputError
-from recon.fileio import replace_atomically
-from recon.truth import read_truth
+from recon.io.atomic import replace_atomically
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.result import read_result
+from recon.io.truth import read_truth
 from recon.types import Fibers3D
-from workbench.result import read_result
 from workbench.study.plots import write_sweep_plot
 from workbench.study.sweep import (
     SweepBond,

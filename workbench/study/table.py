@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
-from recon.fileio import replace_atomically
+from recon.io.atomic import replace_atomically
 
 Kind = Literal["string", "bool", "int", "float"]
 _ARROW = {"string": pa.string(), "bool": pa.bool_(), "int": pa.int64(), "float": pa.float64()}

@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.dataset import read_dataset
-from recon.images import read_image
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
 from workbench.cli import main
 
 W, H = 64, 48
