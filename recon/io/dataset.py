@@ -61,6 +61,15 @@ class Dataset:
         raise KeyError(bond_id)
 
 
+def bond_id_problem(bond_id: str) -> str | None:
+    """Why ``bond_id`` is not a bond id (`BOND_ID`, no ``..``, not reserved), or None."""
+    if BOND_ID.fullmatch(bond_id) is None:
+        return f"bond id {bond_id!r} is not a safe file name ({BOND_ID.pattern})"
+    if ".." in bond_id or bond_id.casefold() in RESERVED_IDS:
+        return f"bond id {bond_id!r} is not allowed (no '..', not {', '.join(RESERVED_IDS)})"
+    return None
+
+
 def read_dataset(path: str | Path) -> Dataset:
     """Read and validate ``dataset.json``; every named file must exist.
 
@@ -77,11 +86,9 @@ def read_dataset(path: str | Path) -> Dataset:
     seen: dict[str, str] = {}  # case-folded id -> id
     for raw in doc.docs("bonds"):
         bond_id = raw.str("id", pattern=BOND_ID)
-        if ".." in bond_id or bond_id.casefold() in RESERVED_IDS:
-            raise raw.error(
-                f"bond id {bond_id!r} is not allowed (no '..', not {', '.join(RESERVED_IDS)})",
-                "id",
-            )
+        problem = bond_id_problem(bond_id)
+        if problem is not None:
+            raise raw.error(problem, "id")
         folded = bond_id.casefold()
         if folded in seen:
             raise raw.error(
