@@ -25,7 +25,7 @@ from PIL import Image, UnidentifiedImageError
 
 from recon.errors import FormatError, ImageError, InputError
 from recon.io.calib import read_calib
-from recon.io.dataset import BondEntry, Dataset, write_dataset
+from recon.io.dataset import BondEntry, Dataset, bond_id_problem, write_dataset
 from recon.io.images import write_png
 
 PAIR_NAME = re.compile(r"^(?P<id>.+)_(?P<camera>C[12])\.(?:png|tiff?)$", re.IGNORECASE)
@@ -154,19 +154,23 @@ def import_dataset(
 ) -> Path:
     """Write ``out_dir/dataset.json`` with the pairs as 8-bit PNGs and a copy of the calibration.
 
-    Every image's size is checked against the calibration's ``image_size`` (from its header)
-    before anything is written.
+    Every id, and every image's size against the calibration's ``image_size`` (from its
+    header), is checked before anything is written.
 
     Raises
     ------
     InputError
-        An image is missing, unreadable, of another size than the calibration's, or does not
-        fit ``bits``; an id is repeated.
+        An id is not a bond id (`recon.io.dataset.bond_id_problem`) or repeats another
+        ignoring case; an image is missing, unreadable, of another size than the
+        calibration's, or does not fit ``bits``.
     """
     calib = read_calib(calib_path)
     width, height = calib.image_size
     seen: dict[str, str] = {}
     for pair in pairs:
+        problem = bond_id_problem(pair.id)
+        if problem is not None:
+            raise InputError(pair.c1, problem)
         if pair.id.lower() in seen:
             raise InputError(pair.c1, f"bond id {pair.id!r} repeats {seen[pair.id.lower()]!r}")
         seen[pair.id.lower()] = pair.id

@@ -103,3 +103,20 @@ def test_a_csv_lists_pairs_relative_to_itself(tmp_path, calib):
     np.testing.assert_array_equal(read_image(bond.images["C2"]), images[1])
     listing.write_text("name,left,right\nx7,raw/left.png,raw/right.png\n")
     assert main(["dataset", "import", str(listing), "--calib", str(calib), "--out", str(out)]) == 1
+
+
+@pytest.mark.parametrize("bad_id", ["../up", "summary", ".hidden", "a b"])
+def test_ids_that_are_not_safe_file_names_are_refused(tmp_path, calib, capsys, bad_id):
+    src = tmp_path / "raw"
+    src.mkdir()
+    images = _images(8)
+    cv2.imwrite(str(src / "left.png"), images[0])
+    cv2.imwrite(str(src / "right.png"), images[1])
+    listing = tmp_path / "pairs.csv"
+    listing.write_text(
+        f"id,C1,C2\nok1,raw/left.png,raw/right.png\n{bad_id},raw/left.png,raw/right.png\n"
+    )
+    out = tmp_path / "ds"
+    assert main(["dataset", "import", str(listing), "--calib", str(calib), "--out", str(out)]) == 1
+    assert repr(bad_id) in capsys.readouterr().err
+    assert not out.exists()
