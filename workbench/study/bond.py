@@ -146,9 +146,8 @@ def result_row(
         row["summed_distance_um"] = float(grasp["summed_distance_um"])
         for i, beta in enumerate(np.asarray(grasp["beta_deg"]).tolist(), start=1):
             row[f"beta{i}_deg"] = float(beta)
-        slack = grasp.get("slack")
-        if isinstance(slack, int | float) and not isinstance(slack, bool):
-            row["grasp_slack_um"] = float(slack)
+        for key, value in (grasp.get("slack") or {}).items():
+            row[f"slack_{key}"] = float(value)
     if result.alpha_rad is not None:
         row["alpha_deg"] = float(np.degrees(result.alpha_rad))
     for key, column in TIMING_COLUMNS.items():

@@ -59,7 +59,14 @@ COLUMNS: tuple[Column, ...] = (
     Column("beta2_deg", "float", "deg", "β of the south primary grasp point"),
     Column("beta3_deg", "float", "deg", "β of the secondary (west) grasp point"),
     Column("alpha_deg", "float", "deg", "stage turn of Eq. (9), counter-clockwise from above"),
-    Column("grasp_slack_um", "float", "µm", "result.json grasp.slack, where the plan has one"),
+    Column("slack_condition_2_um", "float", "µm", "grasp.slack.condition_2_um of result.json: "
+           "least distance to the bond point minus d_p (primaries) or d_s (secondary)"),
+    Column("slack_condition_3_um", "float", "µm", "grasp.slack.condition_3_um: least distance "
+           "to the other fibre minus d_a"),
+    Column("slack_condition_4_um", "float", "µm", "grasp.slack.condition_4_um: least distance "
+           "to the nearer end minus d_e"),
+    Column("slack_condition_5_deg", "float", "deg", "grasp.slack.condition_5_deg: least γ "
+           "minus β"),
     Column("T_star", "int", "DN", "the iterative threshold's chosen level T* in C1 (III.A)"),
     Column("T_star_c2", "int", "DN", "T* in C2"),
     Column("preprocess_s", "float", "s", "seconds of preprocessing (both views)"),

@@ -63,6 +63,8 @@ def test_the_table_has_a_row_per_bond_and_agrees_with_the_results(study, dataset
         if row["graspable"]:
             assert row["alpha_deg"] == pytest.approx(np.degrees(result["alpha_rad"]))
             assert row["beta1_deg"] == pytest.approx(result["grasp"]["beta_deg"][0])
+            slack = result["grasp"]["slack"]
+            assert row["slack_condition_5_deg"] == slack["condition_5_deg"] >= 0.0
         # the synthetic ribbons are 20-40 µm wide and the bonds' geometry is measured
         assert 10.0 < row["fiber_a_width_um"] < 50.0
         assert abs(row["crossing_angle_err_deg"]) < 10.0
