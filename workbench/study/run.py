@@ -17,10 +17,9 @@ from typing import Any
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig
-from recon.errors import FormatError
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
-from recon.io.jsonfile import check_format, load_json, require, write_json
+from recon.io.jsonfile import Doc, write_json
 from recon.io.result import write_result
 from workbench.study.bond import BondOutcome, StudySetup, study_bond
 from workbench.study.plots import write_plots
@@ -57,16 +56,14 @@ def write_row(path: str | Path, row: dict[str, Any]) -> Path:
 
 def read_row(path: str | Path) -> dict[str, Any]:
     """Read one bond's table row; `FormatError` naming the file for an unknown column."""
-    path = Path(path)
-    doc = load_json(path)
-    check_format(doc, ROW_FORMAT, ROW_MAJOR, path)
-    row = require(doc, "row", path)
-    if not isinstance(row, dict) or "id" not in row:
-        raise FormatError(path, "expected an object with the bond's id", key="row")
-    unknown = sorted(set(row) - set(NAMES))
+    doc = Doc.load(path, ROW_FORMAT, ROW_MAJOR)
+    row = doc.sub("row")
+    if not row.has("id"):
+        raise row.error("expected the bond's id")
+    unknown = sorted(set(row.extra(NAMES)))
     if unknown:
-        raise FormatError(path, f"unknown columns {unknown}", key="row")
-    return row
+        raise doc.error(f"unknown columns {unknown}", "row")
+    return dict(doc.get("row"))
 
 
 def save_outcome(folder: Path, outcome: BondOutcome) -> None:
