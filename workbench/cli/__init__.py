@@ -36,6 +36,7 @@ COMMANDS: dict[str, str] = {
     "calibrate": "solve camera matrices, t_c and the stage axis from a dot-grid sequence",
     "pipeline": "calibrate a dataset's rig, detect and plan every bond, score against truth",
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
+    "review": "render every bond's plan and write a review sheet, or serve the review app",
     "study": "detect and plan every bond, then the morphology table, plots and report",
     "dataset": "make datasets from captured images",
     "sweep_params": "re-plan a dataset's bonds over a grid of grasp parameters",
