@@ -19,7 +19,6 @@ import numpy as np
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from grasp.validate import match_fibers
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, Detection, detect_bond, detect_params
 from recon.errors import InputError
@@ -29,7 +28,8 @@ from recon.io.dataset import BondEntry
 from recon.io.images import read_image
 from recon.io.result import DetectResult
 from recon.io.truth import Truth, read_truth
-from workbench.evaluate import grasp_valid_on_truth, score_bond
+from recon.polyline import match_to_truth
+from workbench.evaluate import grasp_valid_on_truth
 from workbench.result import result_from_detection
 from workbench.study.morphology import Widths, bond_morphology, fiber_widths, width_samples_um
 
@@ -177,9 +177,10 @@ def _widths(detection: Detection, setup: StudySetup) -> Widths:
 def truth_columns(result: DetectResult, row: dict[str, Any], truth: Truth) -> dict[str, Any]:
     """The truth's legality and graspability and, for a bond legal in both, the errors.
 
-    Errors are measured minus true, with the result's fibres named by the truth fibres they
-    lie on (`grasp.validate.match_fibers`); the true morphology is `bond_morphology` of the
-    true centrelines and the true widths are the truth's ``width_um``.
+    Errors are measured minus true, with the result's fibres named after the true ones
+    (`recon.polyline.match_to_truth`, as the evaluation names them); the true morphology is
+    `bond_morphology` of the true centrelines and the true widths are the truth's
+    ``width_um``.
     """
     if result.frame != truth.frame:
         raise InputError(
@@ -195,7 +196,8 @@ def truth_columns(result: DetectResult, row: dict[str, Any], truth: Truth) -> di
     if not (truth.legal and result.legal and result.fibers_um is not None):
         return out
     true_lines = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
-    names = match_fibers(result.fibers_um, true_lines)
+    match = match_to_truth(result.fibers_um, true_lines)
+    names = match.names
     true_m = bond_morphology(true_lines[names["A"]], true_lines[names["B"]], truth.bond_point_um)
     expected = asdict(true_m) | {
         "fiber_a_width_um": truth.fibers[names["A"]].width_um,
@@ -204,7 +206,7 @@ def truth_columns(result: DetectResult, row: dict[str, Any], truth: Truth) -> di
     for column, error in TRUTH_ERRORS:
         if row.get(column) is not None:
             out[error] = float(row[column] - expected[column])
-    out["fiber_dist_um"] = score_bond(result, true_lines["A"], true_lines["B"])[0]
+    out["fiber_dist_um"] = 0.5 * (match.distance_um["A"] + match.distance_um["B"])
     if result.bond_point_um is not None:
         out["bond_point_err_um"] = float(np.linalg.norm(result.bond_point_um - truth.bond_point_um))
     if result.graspable:

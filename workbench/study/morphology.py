@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 from scipy.spatial import KDTree
 
-from recon.polyline import arc_length_um
+from recon.polyline import arc_length_um, point_at_arc_length, project_arc_length_um
 
 TANGENT_HALF_ARC_UM = 50.0
 
@@ -61,19 +61,21 @@ def bond_morphology(
     tangent_half_arc_um : each fibre's tangent at the bond is the chord between the points
         this far along the arc on either side of the bond point (clipped at the ends).
     """
+    half = tangent_half_arc_um
     bond = np.asarray(bond_point_um, dtype=np.float64)
     shapes = []
     for fiber in (fiber_a_um, fiber_b_um):
         points = np.asarray(fiber, dtype=np.float64)
         s = arc_length_um(points)
-        s_bond = _arc_at_closest(points, s, bond)
-        chord = _point_at(points, s, s_bond + tangent_half_arc_um) - _point_at(
-            points, s, s_bond - tangent_half_arc_um
-        )
+        s_bond = float(project_arc_length_um(bond, points)[0])
+        ends = point_at_arc_length(points, s, np.array([s_bond - half, s_bond + half]))
         end_to_end = float(np.linalg.norm(points[-1] - points[0]))
         curl = float(s[-1] / end_to_end - 1.0) if end_to_end > 0 else None
-        z_at_bond = _point_at(points, s, _arc_at_closest(points[:, :2], s, bond[:2]))[2]
-        shapes.append((float(s[-1]), curl, chord[:2], s_bond, float(z_at_bond)))
+        # the height is read where the fibre passes over (or under) the bond point's xy
+        flat = np.c_[points[:, :2], np.zeros(len(points))]
+        s_flat = project_arc_length_um(np.r_[bond[:2], 0.0], flat)[0]
+        z_at_bond = float(np.interp(s_flat, arc_length_um(flat), points[:, 2]))
+        shapes.append((float(s[-1]), curl, (ends[1] - ends[0])[:2], s_bond, z_at_bond))
     (len_a, curl_a, ta, sa, za), (len_b, curl_b, tb, sb, zb) = shapes
     cos = abs(float(ta @ tb)) / max(float(np.linalg.norm(ta) * np.linalg.norm(tb)), 1e-12)
     return Morphology(
@@ -140,19 +142,3 @@ def fiber_widths(samples_a_um: np.ndarray, samples_b_um: np.ndarray) -> Widths:
 
     (mean_a, std_a), (mean_b, std_b) = stats(samples_a_um), stats(samples_b_um)
     return Widths(mean_a, mean_b, std_a, std_b)
-
-
-def _arc_at_closest(points: np.ndarray, s: np.ndarray, target: np.ndarray) -> float:
-    """Arc length of the point of the polyline ``points`` (N, D) nearest ``target`` (D,)."""
-    start, step = points[:-1], np.diff(points, axis=0)
-    length2 = np.einsum("ij,ij->i", step, step)
-    t = np.clip(np.einsum("ij,ij->i", target - start, step) / np.maximum(length2, 1e-24), 0, 1)
-    d = np.linalg.norm(start + t[:, None] * step - target, axis=1)
-    i = int(np.argmin(d))
-    return float(s[i] + t[i] * (s[i + 1] - s[i]))
-
-
-def _point_at(points: np.ndarray, s: np.ndarray, arc_um: float) -> np.ndarray:
-    """The point at arc length ``arc_um`` along the polyline (clipped to its ends)."""
-    arc = float(np.clip(arc_um, 0.0, s[-1]))
-    return np.array([np.interp(arc, s, column) for column in points.T])

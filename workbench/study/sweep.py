@@ -19,7 +19,7 @@ import numpy as np
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 from recon.errors import InputError
 from recon.io.calib import Calibration
 from recon.types import Fibers3D
@@ -34,6 +34,7 @@ class SweepBond:
     id: str
     fibers: Fibers3D
     true_fibers: dict[str, np.ndarray] | None  # "A", "B" -> (N, 3); None without a legal truth
+    true_names: dict[str, str] | None  # reconstructed fibre -> the true one it is (match_to_truth)
     true_bond_point_um: np.ndarray | None  # (3,)
     has_truth: bool  # the dataset has a truth file for this bond (legal or not)
 
@@ -102,10 +103,9 @@ def sweep_combination(
         if not bond.has_truth:
             continue
         checked += 1
-        if bond.true_fibers is None or bond.true_bond_point_um is None:
+        if bond.true_fibers is None or bond.true_names is None or bond.true_bond_point_um is None:
             continue  # a plan on a bond that is truly illegal is an error
-        reconstructed = {"A": bond.fibers.fiber_a_um, "B": bond.fibers.fiber_b_um}
-        claimed = match_fibers(reconstructed, bond.true_fibers)[str(plan.primary_fiber)]
+        claimed = bond.true_names[str(plan.primary_fiber)]
         check = check_on_truth(
             plan.primary, plan.secondary, claimed, bond.true_fibers, bond.true_bond_point_um, params
         )

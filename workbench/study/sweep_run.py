@@ -23,6 +23,7 @@ from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.result import read_result
 from recon.io.truth import read_truth
+from recon.polyline import match_to_truth
 from recon.types import Fibers3D
 from workbench.study.plots import write_sweep_plot
 from workbench.study.sweep import (
@@ -69,13 +70,15 @@ def load_sweep_bonds(dataset_path: str | Path, results_dir: str | Path) -> list[
         fibers = Fibers3D(
             result.frame, result.fibers_um["A"], result.fibers_um["B"], result.bond_point_um
         )
-        true_fibers = true_bond = None
+        true_fibers = true_names = true_bond = None
         if entry.truth is not None:
             truth = read_truth(entry.truth)
             if truth.legal:
                 true_fibers = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
+                true_names = match_to_truth(result.fibers_um, true_fibers).names
                 true_bond = truth.bond_point_um
-        bonds.append(SweepBond(entry.id, fibers, true_fibers, true_bond, entry.truth is not None))
+        bonds.append(SweepBond(entry.id, fibers, true_fibers, true_names, true_bond,
+                               entry.truth is not None))  # fmt: skip
     return bonds
 
 
