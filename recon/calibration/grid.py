@@ -4,12 +4,23 @@ A grid is ``n_x`` by ``n_y`` dots at ``pitch_um``; dot ``(i, j)`` sits at ``(i, 
 in the grid's own plane. The origin dot ``(0, 0)`` is larger than the others and the dot
 ``(1, 0)`` is left out, which fixes the origin and both axes (no symmetry of the lattice maps
 that pattern onto itself), whatever the layout and however the grid is turned in the image.
+
+The grids are glued to the gripper jaws (seed paper, Section II.A), so an image also shows the
+jaw (a bright body around and partly behind the grid, reaching out of view), other grippers,
+dust and uneven light. Dots are therefore found by their contrast against their own local
+surround, not a global background: the surround is the image's grey opening by a square wider
+than the origin dot, which keeps every bright structure wider than that (a jaw, its edges, a
+gradient) and removes the dots. Candidate blobs are kept when their size fits the grid's
+projected dot or origin diameter (the scale is measured from the image: dots of one size whose
+neighbours sit pitch / diameter of their diameters away) and their shape is round, convex and
+fills its enclosing circle; the lattice is then fitted to those candidates alone, and every
+other blob is ignored and listed.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import cv2
@@ -54,12 +65,32 @@ TARGET_LAYOUT = GridLayout(7, 7, pitch_um=400.0)
 class DetectorConfig:
     """Settings of the dot detector."""
 
-    threshold_sigma: float = 8.0
-    """Dot threshold above the background, in background noise standard deviations."""
+    threshold_sigma: float = 6.0
+    """Blob threshold above the local surround, in image noise standard deviations."""
     min_threshold_dn: float = 12.0
-    """Smallest dot threshold above the background, grey levels (DN)."""
-    origin_area_ratio: float = 1.8
-    """A dot this many times the median dot area is the origin mark."""
+    """Smallest blob threshold above the local surround, grey levels (DN)."""
+    size_tolerance: float = 0.25
+    """Largest relative deviation of a blob's diameter from the dot's or the origin's."""
+    min_fill: float = 0.78
+    """Smallest share of its smallest enclosing circle a dot fills (a square fills 0.64)."""
+    min_convexity: float = 0.9
+    """Smallest ratio of a dot's area to that of its convex hull."""
+    min_axis_ratio: float = 0.7
+    """Smallest ratio of a dot's minor to major axis (second moments)."""
+    max_missing_dots: int = 2
+    """Dots of the layout that may be hidden (by dust or a glint) inside the view."""
+
+
+BlobReason = Literal["border", "size", "shape", "off-lattice"]
+
+
+@dataclass(frozen=True)
+class IgnoredBlob:
+    """A bright blob that is not a dot of the grid, and why."""
+
+    centre_px: tuple[float, float]
+    diameter_px: float  # diameter of the disc of the blob's half-contrast area
+    reason: BlobReason
 
 
 @dataclass(frozen=True)
@@ -73,6 +104,9 @@ class GridDetection:
     index: np.ndarray  # (K, 2) int grid index (i, j) of each dot
     homography: np.ndarray  # (3, 3) grid plane µm -> pixels; NaN when rejected
     fit_rms_px: float  # RMS distance of the dots from the fitted homography
+    ignored: tuple[IgnoredBlob, ...] = field(default=())  # blobs that are not the grid's dots
+    missing: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    """(M, 2) indices of layout dots not seen (hidden inside the view)."""
 
     @property
     def found(self) -> bool:
@@ -80,16 +114,26 @@ class GridDetection:
         return self.reason is None
 
 
+@dataclass(frozen=True)
+class _Blob:
+    centre: np.ndarray  # (2,) background-subtracted intensity-weighted centroid
+    diameter_px: float
+    fill: float
+    convexity: float
+    axis_ratio: float
+    border: bool
+
+
 def detect_grid(
     image: np.ndarray, layout: GridLayout, *, config: DetectorConfig | None = None
 ) -> GridDetection:
-    """Find the dot grid of ``layout`` in a greyscale image (bright dots on a dark background).
+    """Find the dot grid of ``layout`` in a greyscale image (bright dots on a darker surround).
 
-    Dot centres are background-subtracted intensity-weighted centroids; the origin pixel is the
-    image of grid point (0, 0) under the homography fitted to all dots, which averages the
-    centroid noise of every dot. The grid is rejected, with a reason, when no dot is found, a
-    dot touches the border or the layout reaches out of view, the origin mark is missing or
-    repeated, or the dots do not form exactly this layout.
+    Dot centres are intensity-weighted centroids of the contrast above the local surround; the
+    origin pixel is the image of grid point (0, 0) under the homography fitted to all dots,
+    which averages the centroid noise of every dot. The grid is rejected, with a reason, when
+    no grid-like dots are found, the layout reaches out of view, the origin mark is missing,
+    two grids fit, or the dots do not form this layout.
 
     Parameters
     ----------
@@ -99,71 +143,100 @@ def detect_grid(
 
     Returns
     -------
-    GridDetection, with ``reason`` None when the grid was found.
+    GridDetection, with ``reason`` None when the grid was found; ``ignored`` lists the blobs
+    that were not taken as the grid's dots, with why.
     """
     config = config or DetectorConfig()
     img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError(f"expected a greyscale (H, W) image, got shape {img.shape}")
-    sample = img[::4, ::4].astype(np.float32)
-    background = float(np.median(sample))
-    noise = 1.4826 * float(np.median(np.abs(sample - background)))
-    threshold = background + max(config.threshold_sigma * noise, config.min_threshold_dn)
-    mask = (img > threshold).astype(np.uint8)
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    candidates = np.flatnonzero(areas >= 5) + 1
-    if candidates.size == 0:
-        return _rejected("no-dots", "no bright dots above the threshold")
+    img = img.astype(np.float32)
     h, w = img.shape
-    # Checked before the size filter: the sliver of a dot cut by the border is small.
-    x0, y0 = stats[candidates, cv2.CC_STAT_LEFT], stats[candidates, cv2.CC_STAT_TOP]
-    x1 = x0 + stats[candidates, cv2.CC_STAT_WIDTH]
-    y1 = y0 + stats[candidates, cv2.CC_STAT_HEIGHT]
-    if np.any((x0 == 0) | (y0 == 0) | (x1 == w) | (y1 == h)):
-        return _rejected("out-of-view", "a dot touches the image border")
-    keep = candidates[areas[candidates - 1] >= 0.15 * np.median(areas[candidates - 1])]
-    centres = np.array([_centroid(img, labels, stats, k, background) for k in keep])
-    dot_areas = areas[keep - 1].astype(np.float64)
-    big = np.flatnonzero(dot_areas > config.origin_area_ratio * np.median(dot_areas))
-    if big.size == 0:
-        if _near_border(centres, (w, h)):
-            return _rejected("out-of-view", "no origin mark, and the grid reaches the border")
-        return _rejected("no-origin", "no dot is large enough to be the origin mark")
-    if big.size > 1:
-        return _rejected("ambiguous", f"{big.size} origin marks")
-    if len(centres) > len(layout.index):
-        return _rejected("ambiguous", f"{len(centres)} dots, the layout has {len(layout.index)}")
-    order = np.r_[big, np.delete(np.arange(len(centres)), big)]
-    centres = centres[order]
-    lattice = _lattice_index(centres)
-    if lattice is None:
-        return _rejected("layout", "the dots do not form a square lattice")
-    index, affine = lattice
-    match = _match_layout(index, layout)
-    if match is None:
-        if _reaches_out_of_view(index, affine, layout, (w, h)):
-            return _rejected("out-of-view", "part of the grid lies outside the image")
-        return _rejected("layout", f"the dot pattern is not a {layout.n_x}x{layout.n_y} grid")
-    index = index @ match.T
-    H, _ = cv2.findHomography(index * layout.pitch_um, centres, 0)
-    if H is None:
-        return _rejected("layout", "no homography fits the dots")
+    # A first look through a wide opening only measures the dots' size in pixels.
+    coarse = _blobs(img, _odd(max(15, w // 10)), 1.0, config)
+    dot_px = _dot_diameter(coarse, layout, config)
+    if dot_px is None:
+        if any(b.border for b in coarse):
+            return _rejected("out-of-view", "no grid inside the image, blobs cut by its border")
+        return _rejected("no-dots", "no round dots a pitch apart of one size")
+    origin_px = dot_px * layout.origin_diameter_um / layout.dot_diameter_um
+    blobs = _blobs(img, _odd(1.4 * origin_px + 7), max(0.7, dot_px / 10), config)
+    ignored: list[IgnoredBlob] = []
+    dots, origins = [], []
+    split = np.sqrt(dot_px * origin_px)  # between the two sizes, on a log scale
+    for k, b in enumerate(blobs):
+        reason = _blob_reason(b, dot_px, origin_px, config)
+        if reason is not None:
+            ignored.append(_ignored(b, reason))
+        elif b.diameter_px < split:
+            dots.append(k)
+        else:
+            origins.append(k)
+    pitch_px = dot_px * layout.pitch_um / layout.dot_diameter_um
+    nodes = np.array(dots + origins, dtype=np.int64)
+    centres = np.array([blobs[k].centre for k in nodes]).reshape(-1, 2)
+    is_origin = np.r_[np.zeros(len(dots), bool), np.ones(len(origins), bool)]
+    fits, failures = [], []
+    for cluster in _clusters(centres, pitch_px):
+        if not is_origin[cluster].any():
+            failures.append(("no-origin", cluster, None))
+            continue
+        for o in cluster[is_origin[cluster]]:
+            outcome = _interpret(centres, cluster, o, layout, pitch_px, (w, h), config)
+            (fits if outcome[0] is None else failures).append(outcome)
+    used = {int(k) for _, cluster, fit in fits for k in (fit.nodes if fit else cluster)}
+    if len(fits) != 1:
+        ignored += [_ignored(blobs[nodes[k]], "off-lattice") for k in range(len(nodes))]
+        if len(fits) > 1:
+            return _rejected("ambiguous", f"{len(fits)} grids of this layout fit", ignored)
+        return _rejected(*_why(failures, centres, pitch_px, (w, h), len(origins)), ignored)
+    _, _, fit = fits[0]
+    assert fit is not None
+    ignored += [
+        _ignored(blobs[nodes[k]], "off-lattice") for k in range(len(nodes)) if k not in used
+    ]
+    index, ids, missing = fit.index, fit.nodes, fit.missing
+    found = centres[ids]
+    # A dot merged with a speck of dust keeps its place on the lattice but not its centre:
+    # drop the worst dot while it lies off the homography of the others, as if hidden.
+    tol_px = max(0.5, 0.02 * pitch_px)
+    while True:
+        H, _ = cv2.findHomography(index * layout.pitch_um, found, 0)
+        if H is None:
+            return _rejected("layout", "no homography fits the dots", ignored)
+        off = np.linalg.norm(_apply_h(H, index * layout.pitch_um) - found, axis=1)
+        worst = int(np.argmax(off))
+        if off[worst] <= tol_px:
+            break
+        if len(missing) >= config.max_missing_dots or tuple(index[worst]) == (0, 0):
+            return _rejected(
+                "layout",
+                f"dot {tuple(index[worst])} lies {off[worst]:.1f} px off the grid",
+                ignored,
+            )
+        ignored.append(_ignored(blobs[nodes[ids[worst]]], "off-lattice"))
+        missing = np.r_[missing, index[worst : worst + 1]].astype(np.int64)
+        index, found = np.delete(index, worst, axis=0), np.delete(found, worst, axis=0)
+        ids = np.delete(ids, worst)
     fitted = _apply_h(H, index * layout.pitch_um)
-    rms = float(np.sqrt(np.mean(np.sum((fitted - centres) ** 2, axis=1))))
+    rms = float(np.sqrt(np.mean(np.sum((fitted - found) ** 2, axis=1))))
     sort = np.lexsort((index[:, 0], index[:, 1]))
     return GridDetection(
         reason=None,
         detail="",
         origin_px=_apply_h(H, np.zeros((1, 2)))[0],
-        dots_px=centres[sort],
+        dots_px=found[sort],
         index=index[sort],
         homography=H / H[2, 2],
         fit_rms_px=rms,
+        ignored=tuple(ignored),
+        missing=missing,
     )
 
 
-def _rejected(reason: GridReason, detail: str) -> GridDetection:
+def _rejected(
+    reason: GridReason, detail: str, ignored: list[IgnoredBlob] | None = None
+) -> GridDetection:
     return GridDetection(
         reason=reason,
         detail=detail,
@@ -172,79 +245,368 @@ def _rejected(reason: GridReason, detail: str) -> GridDetection:
         index=np.zeros((0, 2), dtype=np.int64),
         homography=np.full((3, 3), np.nan),
         fit_rms_px=float("nan"),
+        ignored=tuple(ignored or ()),
     )
 
 
-def _centroid(
-    img: np.ndarray, labels: np.ndarray, stats: np.ndarray, k: int, background: float
-) -> np.ndarray:
-    # Widen the blob by two pixels so the faint blurred rim, cut off by the threshold, still
-    # weighs in; a centroid of only the thresholded pixels is biased by the noisy cut.
-    x, y = stats[k, cv2.CC_STAT_LEFT] - 3, stats[k, cv2.CC_STAT_TOP] - 3
-    x, y = max(x, 0), max(y, 0)
-    xe = min(stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] + 3, img.shape[1])
-    ye = min(stats[k, cv2.CC_STAT_TOP] + stats[k, cv2.CC_STAT_HEIGHT] + 3, img.shape[0])
-    window = img[y:ye, x:xe].astype(np.float64) - background
-    own = cv2.dilate((labels[y:ye, x:xe] == k).astype(np.uint8), np.ones((5, 5), np.uint8))
-    weights = np.where(own > 0, np.clip(window, 0.0, None), 0.0)
-    vv, uu = np.mgrid[y:ye, x:xe]
+def _ignored(blob: _Blob, reason: BlobReason) -> IgnoredBlob:
+    u, v = (round(float(x), 2) for x in blob.centre)
+    return IgnoredBlob((u, v), round(blob.diameter_px, 2), reason)
+
+
+def _odd(size: float) -> int:
+    n = round(size)
+    return n + 1 - n % 2
+
+
+def _blobs(img: np.ndarray, side_px: int, smooth_px: float, config: DetectorConfig) -> list[_Blob]:
+    """Bright blobs standing out of their local surround, measured at half their contrast.
+
+    The surround is the grey opening of the median-filtered image by a ``side_px`` square,
+    lifted by the median of what it leaves in each square block (an opening of noise sits
+    below its mean, more on a bright, noisier jaw than on the dark background). A
+    blob is where the contrast, smoothed by ``smooth_px``, exceeds ``threshold_sigma`` times
+    the block's own noise (its median absolute deviation), and at least ``min_threshold_dn``.
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
+    # A 5x5 median first: it keeps the jaw's edges where they are and takes most of the
+    # noise out of the opening, whose bias grows with the noise (shot noise on a jaw).
+    opened = cv2.morphologyEx(cv2.medianBlur(img, 5), cv2.MORPH_OPEN, kernel)
+    lift, _ = _block_stats(img - opened, side_px)
+    surround = opened + lift
+    smoothed = cv2.GaussianBlur(img - surround, (0, 0), smooth_px)
+    _, spread = _block_stats(smoothed, side_px)
+    threshold = np.maximum(config.threshold_sigma * spread, np.float32(config.min_threshold_dn))
+    mask = (smoothed > threshold).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    h, w = img.shape
+    blobs = []
+    for k in range(1, n):
+        if stats[k, cv2.CC_STAT_AREA] < 5:
+            continue
+        x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
+        bw, bh = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
+        border = x == 0 or y == 0 or x + bw == w or y + bh == h
+        pad = max(8, int(0.5 * max(bw, bh)))
+        x0, y0 = max(x - pad, 0), max(y - pad, 0)
+        x1, y1 = min(x + bw + pad, w), min(y + bh + pad, h)
+        window = np.s_[y0:y1, x0:x1]
+        own = labels[window] == k
+        free = labels[window] == 0
+        blobs.append(
+            _measure(img[window], surround[window], smoothed[window], own, free, (x0, y0), border)
+        )
+    return blobs
+
+
+def _block_stats(values: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """Median and robust spread (1.4826 MAD) of each square block, interpolated, (H, W) each."""
+    h, w = values.shape
+    gh, gw = -(-h // block_px), -(-w // block_px)
+    padded = cv2.copyMakeBorder(
+        values, 0, gh * block_px - h, 0, gw * block_px - w, cv2.BORDER_REFLECT
+    )
+    step = max(1, block_px // 24)  # a few hundred samples per block are plenty
+    cells = padded.reshape(gh, block_px, gw, block_px)[:, ::step, :, ::step]
+    cells = cells.transpose(0, 2, 1, 3).reshape(gh, gw, -1)
+    median = np.median(cells, axis=-1)
+    spread = 1.4826 * np.median(np.abs(cells - median[..., None]), axis=-1)
+
+    def full(grid: np.ndarray) -> np.ndarray:
+        big = cv2.resize(
+            grid.astype(np.float32),
+            (gw * block_px, gh * block_px),
+            interpolation=cv2.INTER_LINEAR,
+        )
+        return big[:h, :w]
+
+    return full(median), full(spread)
+
+
+def _measure(
+    image: np.ndarray,
+    surround: np.ndarray,
+    smoothed: np.ndarray,
+    own: np.ndarray,
+    free: np.ndarray,
+    corner: tuple[int, int],
+    border: bool,
+) -> _Blob:
+    """Centroid (of the dot's coverage), size and shape (smoothed contrast) of one blob.
+
+    ``image`` and ``surround`` are the blob's window of the image and its local surround,
+    ``smoothed`` the smoothed contrast there, ``own`` the blob's pixels and ``free`` those of
+    no blob. The surround is corrected by a plane fitted to the contrast of a ring of free
+    pixels around the blob: an opening flattens a jaw's texture and gradients a little.
+
+    A dot lies in front of the jaw it is glued to: a pixel shows ``c * top + (1 - c) *
+    surround`` for the share ``c`` the dot covers, so ``c`` is the contrast over the dot top's
+    own contrast. Weighting by ``c`` rather than the contrast keeps a dot half on a bright jaw
+    centred; on a flat surround the two weights are proportional.
+    """
+    ring = free & (cv2.dilate(own.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0)
+    ring &= cv2.dilate(own.astype(np.uint8), np.ones((7, 7), np.uint8)) == 0
+    surround = surround + _ring_plane(image - surround, ring)
+    window = image - surround
+    peak = float(np.percentile(smoothed[own], 90))
+    half = own & (smoothed > 0.5 * peak)
+    if half.sum() < 3:
+        half = own
+    # A dot touching a fainter structure (the sliver of a jaw's corner the opening cannot
+    # follow) is one blob at the threshold but not at half its contrast: keep the largest part.
+    n, parts, stats, _ = cv2.connectedComponentsWithStats(half.astype(np.uint8), connectivity=8)
+    if n > 2:
+        half = parts == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    area = float(half.sum())
+    half_u8 = half.astype(np.uint8)
+    contours, _ = cv2.findContours(half_u8, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contour = max(contours, key=len)
+    # Contour points are boundary pixel centres: the edge lies half a pixel further out.
+    _, radius = cv2.minEnclosingCircle(contour)
+    hull = cv2.contourArea(cv2.convexHull(contour))
+    hull_area = hull + 0.5 * cv2.arcLength(cv2.convexHull(contour), True) + np.pi / 4
+    m = cv2.moments(half_u8, binaryImage=True)
+    mu = np.array([[m["mu20"], m["mu11"]], [m["mu11"], m["mu02"]]]) / max(m["m00"], 1.0)
+    ev = np.linalg.eigvalsh(mu)
+    # Widen the half-contrast blob by three pixels so the faint blurred rim still weighs in;
+    # a centroid of only the thresholded pixels is biased by the noisy cut.
+    grown = cv2.dilate(half.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    top = float(np.percentile(image[half], 90))
+    depth = np.maximum(top - surround, 0.25 * float(np.max(top - surround)))
+    weights = np.where(grown, np.clip(window / depth, 0.0, None), 0.0).astype(np.float64)
+    vv, uu = np.mgrid[0 : window.shape[0], 0 : window.shape[1]]
     total = weights.sum()
-    return np.array([(weights * uu).sum() / total, (weights * vv).sum() / total])
+    centre = np.array(
+        [(weights * uu).sum() / total + corner[0], (weights * vv).sum() / total + corner[1]]
+    )
+    return _Blob(
+        centre=centre,
+        diameter_px=float(2 * np.sqrt(area / np.pi)),
+        fill=float(area / (np.pi * (radius + 0.5) ** 2)),
+        convexity=float(min(area / hull_area, 1.0)),
+        axis_ratio=float(np.sqrt(max(ev[0], 0.0) / ev[1])) if ev[1] > 0 else 0.0,
+        border=bool(border),
+    )
 
 
-def _near_border(centres: np.ndarray, size: tuple[int, int]) -> bool:
-    """Whether a dot lies within 1.5 lattice pitches of the image border."""
-    if len(centres) < 2:
-        return False
+def _ring_plane(contrast: np.ndarray, ring: np.ndarray) -> np.ndarray | float:
+    """The plane through the contrast of the ring's pixels (outliers left out), or 0."""
+    vv, uu = np.nonzero(ring)
+    if len(uu) < 12:
+        return 0.0
+    values = contrast[vv, uu].astype(np.float64)
+    design = np.c_[np.ones(len(uu)), uu, vv]
+    keep = np.ones(len(uu), bool)
+    coef = np.zeros(3)
+    for _ in range(3):
+        coef = np.linalg.lstsq(design[keep], values[keep], rcond=None)[0]
+        resid = values - design @ coef
+        spread = 1.4826 * np.median(np.abs(resid[keep])) + 1e-6
+        keep = np.abs(resid) <= 3 * spread
+        if keep.sum() < 12:
+            return 0.0
+    h, w = contrast.shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    return (coef[0] + coef[1] * xx + coef[2] * yy).astype(np.float32)
+
+
+def _is_round(b: _Blob, config: DetectorConfig) -> bool:
+    return (
+        b.fill >= config.min_fill
+        and b.convexity >= config.min_convexity
+        and b.axis_ratio >= config.min_axis_ratio
+    )
+
+
+def _blob_reason(
+    b: _Blob, dot_px: float, origin_px: float, config: DetectorConfig
+) -> BlobReason | None:
+    """Why a blob cannot be a dot or the origin mark, or None when it can."""
+    if b.border:
+        return "border"
+    tol = config.size_tolerance
+    if not any(abs(b.diameter_px / d - 1) <= tol for d in (dot_px, origin_px)):
+        return "size"
+    if not _is_round(b, config):
+        return "shape"
+    return None
+
+
+def _dot_diameter(blobs: list[_Blob], layout: GridLayout, config: DetectorConfig) -> float | None:
+    """The dots' diameter in pixels: round blobs of one size, a pitch of them apart.
+
+    A grid dot has neighbours ``pitch_um / dot_diameter_um`` of its diameters away, of its own
+    size; blobs with two such neighbours vote with their diameter (one, if none has two).
+    """
+    round_ = [b for b in blobs if not b.border and _is_round(b, config)]
+    if len(round_) < 2:
+        return None
+    d = np.array([b.diameter_px for b in round_])
+    c = np.array([b.centre for b in round_])
+    ratio = layout.pitch_um / layout.dot_diameter_um
+    dist = np.linalg.norm(c[None] - c[:, None], axis=2)
+    mean_d = (d[None] + d[:, None]) / 2
+    same = np.abs(np.log(d[None] / d[:, None])) < np.log(1 + config.size_tolerance)
+    spaced = (dist > 0.7 * ratio * mean_d) & (dist < 1.35 * ratio * mean_d)
+    votes = (same & spaced).sum(axis=1)
+    for need in (2, 1):
+        if np.any(votes >= need):
+            return float(np.median(d[votes >= need]))
+    return None
+
+
+def _clusters(centres: np.ndarray, pitch_px: float) -> list[np.ndarray]:
+    """Groups of candidates linked by steps of about one pitch (connected components)."""
+    n = len(centres)
+    if n == 0:
+        return []
     dist = np.linalg.norm(centres[None] - centres[:, None], axis=2)
-    np.fill_diagonal(dist, np.inf)
-    reach = 1.5 * float(np.median(dist.min(axis=1)))
+    link = (dist > 0.7 * pitch_px) & (dist < 1.35 * pitch_px)
+    group = np.arange(n)
+    changed = True
+    while changed:
+        # Label propagation: each node takes the smallest label among its neighbours.
+        nxt = np.minimum(group, np.where(link, group[None, :], n).min(axis=1))
+        changed = bool(np.any(nxt != group))
+        group = nxt[nxt]
+    return [np.flatnonzero(group == g) for g in np.unique(group)]
+
+
+@dataclass(frozen=True)
+class _Fit:
+    nodes: np.ndarray  # candidate numbers of the dots used, in `index` order
+    index: np.ndarray  # (K, 2) their layout indices
+    missing: np.ndarray  # (M, 2) layout indices not seen
+
+
+def _interpret(
+    centres: np.ndarray,
+    cluster: np.ndarray,
+    origin: int,
+    layout: GridLayout,
+    pitch_px: float,
+    size: tuple[int, int],
+    config: DetectorConfig,
+) -> tuple[GridReason | None, np.ndarray, _Fit | None]:
+    """Read a cluster as the layout with ``origin`` as its mark: (reason, cluster, fit)."""
+    others = cluster[cluster != origin]
+    members = np.r_[origin, others]
+    lattice = _lattice_index(centres[members], pitch_px)
+    if lattice is None:
+        return "layout", cluster, None
+    index, affine, keep = lattice
+    members = members[keep]
+    want = {tuple(c) for c in layout.index}
+    margin = 0.5 * pitch_px * layout.origin_diameter_um / layout.pitch_um
+    lo, hi = margin, np.array(size) - 1 - margin
+    fitting, reasons = [], set()
+    for M in _SIGNED_PERMUTATIONS:
+        mapped = index @ M.T
+        hit = np.array([tuple(c) in want for c in mapped])
+        if any(tuple(c) == MISSING_INDEX for c in mapped) or (~hit).sum() > 1:
+            continue
+        seen = {tuple(c) for c in mapped[hit]}
+        absent = np.array([c for c in layout.index if tuple(c) not in seen]).reshape(-1, 2)
+        # Express the absent dots in the detected lattice (M is orthogonal: inverse = M.T).
+        px = np.c_[absent @ M, np.ones(len(absent))] @ affine.T
+        if np.any(px < lo) or np.any(px > hi):
+            reasons.add("out-of-view")
+        elif len(absent) > config.max_missing_dots:
+            reasons.add("layout")
+        else:
+            fitting.append((len(absent), M, hit, absent))
+    if not fitting:
+        return ("out-of-view" if "out-of-view" in reasons else "layout"), cluster, None
+    # The reading with the fewest absent dots; a tie between two readings is no reading.
+    fitting.sort(key=lambda f: f[0])
+    if len(fitting) > 1 and fitting[1][0] == fitting[0][0]:
+        return "ambiguous", cluster, None
+    _, M, hit, absent = fitting[0]
+    return None, cluster, _Fit(members[hit], (index @ M.T)[hit], absent.astype(np.int64))
+
+
+def _why(
+    failures: list[tuple[GridReason | None, np.ndarray, _Fit | None]],
+    centres: np.ndarray,
+    pitch_px: float,
+    size: tuple[int, int],
+    n_origins: int,
+) -> tuple[GridReason, str]:
+    """The reason to report when no cluster reads as the layout: the largest cluster's."""
+    if not failures:
+        return "no-dots", "no dot of the grid's size and shape"
+    reason, cluster, _ = max(failures, key=lambda f: len(f[1]))
+    if reason == "no-origin" and _near_border(centres[cluster], pitch_px, size):
+        return "out-of-view", "no origin mark, and the dots reach the border"
+    detail = {
+        "no-origin": "no dot of the origin mark's size and shape among the grid's dots",
+        "out-of-view": "part of the grid lies outside the image",
+        "ambiguous": "the dots fit the layout in two orientations",
+        "layout": f"the {len(cluster)} dots found do not form the layout",
+    }[reason or "layout"]
+    if reason == "no-origin" and n_origins == 0:
+        detail = "no dot is large enough to be the origin mark"
+    return reason or "layout", detail
+
+
+def _near_border(centres: np.ndarray, pitch_px: float, size: tuple[int, int]) -> bool:
+    """Whether a dot lies within 1.5 lattice pitches of the image border."""
+    reach = 1.5 * pitch_px
     return bool(np.any(centres < reach) or np.any(centres > np.array(size) - 1 - reach))
 
 
-def _lattice_index(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """Integer lattice coordinates of the dots relative to the first one, and the affine fit."""
+def _lattice_index(
+    centres: np.ndarray, pitch_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Integer lattice coordinates of dots relative to the first one (the origin mark).
+
+    Returns the indices of the dots kept (those within 0.3 pitch of a lattice node; the rest
+    lie off the lattice), the (2, 3) affine fit of the lattice, and the mask of dots kept.
+    """
     if len(centres) < 3:
         return None
     diff = centres[None, :, :] - centres[:, None, :]
     dist = np.linalg.norm(diff, axis=2)
-    np.fill_diagonal(dist, np.inf)
-    pitch = float(np.median(dist.min(axis=1)))
-    near = (dist > 0.7 * pitch) & (dist < 1.4 * pitch)
+    near = (dist > 0.7 * pitch_px) & (dist < 1.35 * pitch_px)
     vectors = diff[near]
     if len(vectors) < 2:
         return None
-    ref = vectors[0] / np.linalg.norm(vectors[0])
+    # The first axis: the step direction most steps agree with (modulo a half turn).
+    unit = vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+    agree = np.abs(unit @ unit.T) > np.cos(np.deg2rad(25))
+    ref = unit[int(np.argmax(agree.sum(axis=1)))]
     vectors = np.where((vectors @ ref)[:, None] < 0, -vectors, vectors)
     unit = vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
     first = unit @ ref > np.cos(np.deg2rad(25))
     perp = np.array([-ref[1], ref[0]])
     side = np.abs(unit @ perp) > np.cos(np.deg2rad(25))
-    if not first.any():
-        return None
     a = vectors[first].mean(axis=0)
     if side.any():
         second = vectors[side]
         b = np.where((second @ perp)[:, None] < 0, -second, second).mean(axis=0)
     else:
-        # A single row of dots (the rest out of view): assume the square lattice's other axis.
+        # A single row of dots (the rest hidden): assume the square lattice's other axis.
         b = np.linalg.norm(a) * perp
-    basis = np.stack([a, b], axis=1)  # (2, 2)
-    affine = np.c_[basis, centres[0]]
-    for _ in range(2):
+    affine = np.c_[np.stack([a, b], axis=1), centres[0]]
+    keep = np.ones(len(centres), bool)
+    index = np.zeros((len(centres), 2), dtype=np.int64)
+    for _ in range(3):
         coords = np.linalg.solve(affine[:, :2], (centres - affine[:, 2]).T).T
         index = np.rint(coords).astype(np.int64)
-        if np.max(np.abs(coords - index)) > 0.3:
+        keep = np.max(np.abs(coords - index), axis=1) <= 0.3
+        if not keep[0] or keep.sum() < 3:
             return None
-        if len({tuple(c) for c in index}) != len(index):
-            return None
-        if np.ptp(index[:, 0]) == 0 or np.ptp(index[:, 1]) == 0:
+        if np.ptp(index[keep, 0]) == 0 or np.ptp(index[keep, 1]) == 0:
             break
-        design = np.c_[index, np.ones(len(index))]
-        affine = np.linalg.lstsq(design, centres, rcond=None)[0].T  # (2, 3)
+        design = np.c_[index[keep], np.ones(int(keep.sum()))]
+        affine = np.linalg.lstsq(design, centres[keep], rcond=None)[0].T  # (2, 3)
+    # Two dots on one node: the lattice does not hold them.
+    _, counts = np.unique(index[keep], axis=0, return_counts=True)
+    if np.any(counts > 1):
+        return None
     # Shift the indices so the first dot (the origin mark) is (0, 0), and the fit with them.
     affine[:, 2] += affine[:, :2] @ index[0]
-    return index - index[0], affine
+    return index[keep] - index[0], affine, keep
 
 
 _SIGNED_PERMUTATIONS = [
@@ -252,36 +614,6 @@ _SIGNED_PERMUTATIONS = [
     for m in ([[1, 0], [0, 1]], [[0, 1], [1, 0]])
     for s in itertools.product((1, -1), repeat=2)
 ]
-
-
-def _match_layout(index: np.ndarray, layout: GridLayout) -> np.ndarray | None:
-    """The one lattice symmetry taking the detected indices onto the layout, or None."""
-    want = {tuple(c) for c in layout.index}
-    matches = [M for M in _SIGNED_PERMUTATIONS if {tuple(c) for c in index @ M.T} == want]
-    return matches[0] if len(matches) == 1 else None
-
-
-def _reaches_out_of_view(
-    index: np.ndarray, affine: np.ndarray, layout: GridLayout, size: tuple[int, int]
-) -> bool:
-    """Whether the dots are part of the layout whose other dots would fall outside the image."""
-    have = {tuple(c) for c in index}
-    want = {tuple(c) for c in layout.index}
-    for M in _SIGNED_PERMUTATIONS:
-        mapped = index @ M.T
-        if not {tuple(c) for c in mapped} <= want:
-            continue
-        # Express the layout's dots in the detected lattice (M is orthogonal: inverse = M.T).
-        absent = np.array([c for c in layout.index @ M if tuple(c) not in have])
-        if absent.size == 0:
-            continue
-        px = np.c_[absent, np.ones(len(absent))] @ affine.T
-        outside = (
-            (px[:, 0] < 0) | (px[:, 1] < 0) | (px[:, 0] > size[0] - 1) | (px[:, 1] > size[1] - 1)
-        )
-        if outside.any():
-            return True
-    return False
 
 
 def _apply_h(H: np.ndarray, xy: np.ndarray) -> np.ndarray:

@@ -11,9 +11,12 @@ import numpy as np
 
 from recon.calib import CAMERAS, Calibration, StageAxis, write_calib
 from recon.calibration.dlt import DegenerateError, fit_camera_matrix
+from recon.calibration.flatfield import correct_flat_field
 from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, detect_grid
+from recon.calibration.report import REPORT_NAME, write_report
 from recon.calibration.sequence import (
     CalibrationSequence,
+    FlatFieldFrames,
     StageTurn,
     read_sequence,
 )
@@ -30,12 +33,20 @@ log = logging.getLogger("fiberbond.calibration")
 class CalibrateConfig:
     """Settings of the calibrate stage."""
 
-    threshold_sigma: float = 8.0
-    """Dot threshold above the background, in background noise standard deviations."""
+    threshold_sigma: float = 6.0
+    """Blob threshold above the local surround, in image noise standard deviations."""
     min_threshold_dn: float = 12.0
-    """Smallest dot threshold above the background, grey levels (DN)."""
-    origin_area_ratio: float = 1.8
-    """A dot this many times the median dot area is the grid's origin mark."""
+    """Smallest blob threshold above the local surround, grey levels (DN)."""
+    size_tolerance: float = 0.25
+    """Largest relative deviation of a blob's diameter from the dot's or the origin's."""
+    min_fill: float = 0.78
+    """Smallest share of its smallest enclosing circle a dot fills (a square fills 0.64)."""
+    min_convexity: float = 0.9
+    """Smallest ratio of a dot's area to that of its convex hull."""
+    min_axis_ratio: float = 0.7
+    """Smallest ratio of a dot's minor to major axis (second moments)."""
+    max_missing_dots: int = 2
+    """Dots of a layout that may be hidden (by dust or a glint) inside the view."""
     warn_rms_px: float = 0.2
     """Warn when a camera matrix's RMS reprojection error exceeds this, px (Section V)."""
     min_axis_radius_um: float = 200.0
@@ -46,7 +57,15 @@ class CalibrateConfig:
     @property
     def detector(self) -> DetectorConfig:
         """The dot detector's part of these settings."""
-        return DetectorConfig(self.threshold_sigma, self.min_threshold_dn, self.origin_area_ratio)
+        return DetectorConfig(
+            threshold_sigma=self.threshold_sigma,
+            min_threshold_dn=self.min_threshold_dn,
+            size_tolerance=self.size_tolerance,
+            min_fill=self.min_fill,
+            min_convexity=self.min_convexity,
+            min_axis_ratio=self.min_axis_ratio,
+            max_missing_dots=self.max_missing_dots,
+        )
 
 
 @dataclass(frozen=True)
@@ -78,6 +97,8 @@ class CalibrationReport:
     rejections: tuple[Rejection, ...]
     stage_fit: StageAxisFit | None
     n_images: int
+    detections: dict[Path, GridDetection]  # every image's grid, by path
+    source: Path | None = None  # the sequence.json solved
 
 
 def calibrate_sequence(
@@ -93,15 +114,19 @@ def calibrate_sequence(
     """
     config = config or CalibrateConfig()
     sequence = read_sequence(sequence_dir)
-    jobs: dict[Path, GridLayout] = {}
+    jobs: dict[Path, tuple[GridLayout, str]] = {}  # image -> grid, camera
     for m in sequence.manipulators.values():
         for p in m.positions:
-            jobs.update({path: m.layout for path in p.images.values()})
+            jobs.update({path: (m.layout, cam) for cam, path in p.images.items()})
     t = sequence.target
-    jobs.update({path: t.layout for path in t.pair.values()})
+    jobs.update({path: (t.layout, cam) for cam, path in t.pair.items()})
     for turn in t.turns:
-        jobs.update({path: t.layout for path in turn.images.values()})
-    args = [(path, layout, sequence.image_size, config.detector) for path, layout in jobs.items()]
+        jobs.update({path: (t.layout, cam) for cam, path in turn.images.items()})
+    flat = sequence.flat_field or {}
+    args = [
+        (path, layout, sequence.image_size, config.detector, flat.get(cam))
+        for path, (layout, cam) in jobs.items()
+    ]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             found = list(pool.map(_detect_file, args, chunksize=4))
@@ -120,7 +145,9 @@ def solve_calibration(
 
     Each camera matrix comes from the grid origins in that camera's images and the sensor
     readings (Eq. 1), by normalised DLT refined by LM. The stage axis comes from the target's
-    dots triangulated (Eq. 4) at each stage turn, t_c from the target pair.
+    dots triangulated (Eq. 4) at each stage turn, t_c from the target pair (or, when its grid
+    was rejected, the first turn found in both views). Rejected images are left out; the run
+    fails only when a matrix has too few correspondences left, naming the rejected images.
 
     Parameters
     ----------
@@ -149,8 +176,14 @@ def solve_calibration(
             try:
                 fit = fit_camera_matrix(points, pixels)
             except DegenerateError as exc:
+                lost = [
+                    f"{_relative(p.images[cam], source)} ({d.reason}: {d.detail})"
+                    for p in m.positions
+                    if not (d := detections[p.images[cam]]).found
+                ]
+                names = f"; rejected images: {', '.join(lost)}" if lost else ""
                 raise InputError(
-                    source, f"camera {cam}: {exc.detail}", key=f"manipulators.{frame}"
+                    source, f"camera {cam}: {exc.detail}{names}", key=f"manipulators.{frame}"
                 ) from None
             if fit.rms_px > config.warn_rms_px:
                 log.warning(
@@ -172,14 +205,7 @@ def solve_calibration(
     stage_fit = None
     if target.turns:
         stage_fit = _stage_axis(target.turns, detections, P1, P2, config, source)
-    pair = [detections[target.pair[c]] for c in CAMERAS]
-    for cam, d in zip(CAMERAS, pair, strict=True):
-        if not d.found:
-            raise InputError(
-                source,
-                f"target not found in the {cam} image ({d.reason}: {d.detail})",
-                key=f"target.pair.{cam}",
-            )
+    pair = _target_pair(target.pair, target.turns, detections, source)
     m1, m2 = _common_dots(pair[0], pair[1])
     field = None
     if stage_fit is not None:
@@ -217,6 +243,8 @@ def solve_calibration(
         rejections=tuple(rejections),
         stage_fit=stage_fit,
         n_images=len(detections),
+        detections=dict(detections),
+        source=source,
     )
 
 
@@ -227,14 +255,52 @@ def calibrate(
     config: CalibrateConfig | None = None,
     workers: int = 1,
 ) -> tuple[Path, CalibrationReport]:
-    """Calibrate from a sequence and write ``calib.json`` to ``out``; return its path and report."""
+    """Calibrate from a sequence and write ``calib.json`` to ``out``; return its path and report.
+
+    ``calibration_report.json`` (docs/formats.md), every image's detection with the blobs it
+    ignored, is written beside ``calib.json``.
+    """
     report = calibrate_sequence(sequence_dir, config=config, workers=workers)
-    return write_calib(out, report.calibration), report
+    path = write_calib(out, report.calibration)
+    write_report(Path(path).parent / REPORT_NAME, report, calib=Path(path), config=config)
+    return path, report
 
 
-def _detect_file(args: tuple[Path, GridLayout, tuple[int, int], DetectorConfig]) -> GridDetection:
-    path, layout, size, config = args
-    return detect_grid(read_image(path, size=size), layout, config=config)
+def _detect_file(
+    args: tuple[Path, GridLayout, tuple[int, int], DetectorConfig, FlatFieldFrames | None],
+) -> GridDetection:
+    path, layout, size, config, flat = args
+    image = read_image(path, size=size)
+    if flat is not None:
+        image = correct_flat_field(
+            image, read_image(flat.dark, size=size), read_image(flat.flat, size=size)
+        )
+    return detect_grid(image, layout, config=config)
+
+
+def _target_pair(
+    pair: dict[str, Path],
+    turns: tuple[StageTurn, ...],
+    detections: dict[Path, GridDetection],
+    source: Path | None,
+) -> tuple[GridDetection, GridDetection]:
+    """The target's grids in both views: the pair's, else the first turn found in both."""
+    for images in [pair, *(t.images for t in turns)]:
+        d1, d2 = detections[images["C1"]], detections[images["C2"]]
+        if d1.found and d2.found:
+            if images is not pair:
+                log.warning("target pair rejected; t_c measured at a stage turn instead")
+            return d1, d2
+    lost = [
+        f"{_relative(path, source)} ({d.reason}: {d.detail})"
+        for path in pair.values()
+        if not (d := detections[path]).found
+    ]
+    raise InputError(
+        source,
+        f"the target is found in both views in no image pair; rejected: {', '.join(lost)}",
+        key="target.pair",
+    )
 
 
 def _common_dots(d1: GridDetection, d2: GridDetection) -> tuple[np.ndarray, np.ndarray]:

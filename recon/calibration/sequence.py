@@ -18,7 +18,15 @@ from recon.jsonio import as_array, as_number, as_str, check_format, load_json, r
 
 FORMAT = "fiberbond-sequence"
 MAJOR = 1
-_KNOWN = {"format", "image_size", "manipulators", "target", "tool_offsets", "zoom"}
+_KNOWN = {"format", "image_size", "manipulators", "target", "tool_offsets", "zoom", "flat_field"}
+
+
+@dataclass(frozen=True)
+class FlatFieldFrames:
+    """A camera's dark frame and flat frame, taken with the optics and exposure of its images."""
+
+    dark: Path
+    flat: Path
 
 
 @dataclass(frozen=True)
@@ -65,6 +73,7 @@ class CalibrationSequence:
     target: TargetSequence
     tool_offsets_um: dict[str, np.ndarray] = field(default_factory=dict)  # frame -> (3,)
     zoom: float | None = None
+    flat_field: dict[str, FlatFieldFrames] | None = None  # camera -> frames, when taken
     extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
     source: Path | None = None
 
@@ -115,6 +124,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
         target=target,
         tool_offsets_um=offsets,
         zoom=zoom,
+        flat_field=_flat_field(doc.get("flat_field"), path),
         extra={k: v for k, v in doc.items() if k not in _KNOWN},
         source=path,
     )
@@ -155,7 +165,34 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
         doc["tool_offsets"] = sequence.tool_offsets_um
     if sequence.zoom is not None:
         doc["zoom"] = sequence.zoom
+    if sequence.flat_field is not None:
+        doc["flat_field"] = {
+            cam: rel({"dark": f.dark, "flat": f.flat}) for cam, f in sequence.flat_field.items()
+        }
     return write_json(path, doc)
+
+
+def _flat_field(raw: Any, path: Path) -> dict[str, FlatFieldFrames] | None:
+    """The optional ``flat_field`` key: per camera a dark and a flat frame that must exist."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict) or not raw:
+        raise FormatError(path, "expected an object of cameras", key="flat_field")
+    frames = {}
+    for cam, entry in raw.items():
+        key = f"flat_field.{cam}"
+        if cam not in CAMERAS:
+            raise FormatError(path, f"unknown camera; expected one of {CAMERAS}", key=key)
+        if not isinstance(entry, dict):
+            raise FormatError(path, 'expected {"dark": ..., "flat": ...}', key=key)
+        files = []
+        for name in ("dark", "flat"):
+            rel = as_str(require(entry, name, path, prefix=f"{key}."), path, f"{key}.{name}")
+            if not (path.parent / rel).is_file():
+                raise FormatError(path, f"image {rel!r} does not exist", key=f"{key}.{name}")
+            files.append(path.parent / rel)
+        frames[cam] = FlatFieldFrames(dark=files[0], flat=files[1])
+    return frames
 
 
 def _target(raw: Any, path: Path) -> TargetSequence:

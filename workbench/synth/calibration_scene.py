@@ -6,6 +6,10 @@ in x, y and z, every grid fully inside both views. The test target is a grid on 
 plane (through the stage axis point, perpendicular to the axis), imaged at several stage
 turns about the axis (counter-clockwise seen from above). Dots are rendered with an exact
 area-coverage edge (anti-aliased), blurred by the optics and given shot and read noise.
+
+With `SceneClutter` options the images also show what a real rig does (workbench.synth.clutter):
+a jaw around and partly behind each gripper grid, other grippers, the sample holder's edge,
+dust, and uneven light (stray-light level and gradient, vignetting); the jaw moves with its grid.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from recon.calib import CAMERAS, Calibration, read_calib, write_calib
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, GridLayout
 from recon.calibration.sequence import (
     CalibrationSequence,
+    FlatFieldFrames,
     GridPosition,
     ManipulatorSequence,
     StageTurn,
@@ -31,7 +36,18 @@ from recon.calibration.sequence import (
 from recon.camera import project, triangulate
 from recon.errors import InputError
 from recon.images import write_png
-from workbench.synth.rig import random_rig
+from workbench.synth.clutter import (
+    Body,
+    Lighting,
+    SceneClutter,
+    add_dust,
+    blur,
+    draw_holder_edge,
+    draw_jaw,
+    draw_lighting,
+    draw_other_gripper,
+)
+from workbench.synth.rig import FIELD_OF_VIEW_UM, random_rig
 
 N_POSITIONS = 32
 TURN_ANGLES_DEG = (0.0, 60.0, 120.0, 180.0, 240.0, 300.0)
@@ -46,6 +62,7 @@ class DotPattern:
     layout: GridLayout
     origin_um: np.ndarray  # (3,) µm, the origin dot's centre
     axes: np.ndarray  # (2, 3) orthonormal grid x and y axes in the frame
+    jaw: Body | None = None  # the jaw behind the grid, in the grid's plane (µm from the origin)
 
     @property
     def dots_um(self) -> np.ndarray:
@@ -65,6 +82,12 @@ class ImageStyle:
     """Read noise standard deviation, DN; the background sits at 0 DN (crossed polarisers)."""
     gain_dn: float = 0.5
     """Shot-noise variance per DN of signal."""
+    background_dn: float = 0.0
+    """Stray-light level added everywhere, DN."""
+    gradient_dn: float = 0.0
+    """Rise of the stray light across the image (in a random direction per camera), DN."""
+    vignetting: float = 0.0
+    """Relative fall-off of the illumination at the image corners (0: none)."""
 
 
 @dataclass(frozen=True)
@@ -86,17 +109,34 @@ def render_image(
     rng: np.random.Generator,
     *,
     style: ImageStyle | None = None,
+    clutter: SceneClutter | None = None,
+    lighting: Lighting | None = None,
 ) -> np.ndarray:
     """Render dot patterns as camera P sees them (bright on dark), (H, W) uint8.
 
     Only each pattern's neighbourhood is rasterised: every pixel there is mapped back onto the
     pattern's plane (the plane-to-image homography is exact), and a dot covers it by the
-    pixel-wide linear ramp of its distance to the dot's edge.
+    pixel-wide linear ramp of its distance to the dot's edge. With clutter, a pattern's jaw or
+    uneven lighting the whole frame is composed: stray light, holder edge, other grippers and
+    jaws add up behind the dots, bright dust lies behind them and dark dust in front, then the
+    illumination's gain, the optics' blur and the noise act on everything.
     """
     style = style or ImageStyle()
+    clutter = clutter or SceneClutter()
+    lighting = lighting or Lighting()
+    if clutter.any or lighting != Lighting() or any(p.jaw is not None for p in patterns):
+        return _render_frame(size, P, patterns, rng, style, clutter, lighting)
     width, height = size
     signal = np.zeros((height, width), dtype=np.float32)
-    boxes = [_add_pattern(signal, P, pattern, style) for pattern in patterns]
+    boxes = []
+    for pattern in patterns:
+        covered = _pattern_cover(signal.shape, P, pattern, style)
+        if covered is None:
+            continue
+        cover, (y0, y1, x0, x1), _ = covered
+        patch = cv2.GaussianBlur((style.peak_dn * cover).astype(np.float32), (0, 0), style.blur_px)
+        signal[y0:y1, x0:x1] += patch
+        boxes.append((y0, y1, x0, x1))
     # Away from the dots a pixel is quantised read noise clipped at 0: draw its level from
     # one uniform number by the levels' exact probabilities, four times faster than normals.
     uniform = rng.random((height, width), dtype=np.float32)
@@ -107,7 +147,6 @@ def render_image(
             if p < 1e-9:
                 break
             image += uniform < p
-    boxes = [b for b in boxes if b is not None]
     if boxes:
         y0, x0 = min(b[0] for b in boxes), min(b[2] for b in boxes)
         y1, x1 = max(b[1] for b in boxes), max(b[3] for b in boxes)
@@ -116,6 +155,65 @@ def render_image(
         noise = rng.standard_normal(local.shape, dtype=np.float32)
         image[y0:y1, x0:x1] = np.clip(np.rint(local + sigma * noise), 0, 255).astype(np.uint8)
     return image
+
+
+def _render_frame(
+    size: tuple[int, int],
+    P: np.ndarray,
+    patterns: list[DotPattern],
+    rng: np.random.Generator,
+    style: ImageStyle,
+    clutter: SceneClutter,
+    lighting: Lighting,
+) -> np.ndarray:
+    """Compose the whole frame: light, clutter, jaws, dots; then gain, blur and noise."""
+    width, height = size
+    scene = np.zeros((height, width), dtype=np.float32)
+    stray = lighting.additive(size)
+    if stray is not None:
+        scene += stray
+    covers = [_pattern_cover(scene.shape, P, p, style) for p in patterns]
+    pixel_um = next((c[2] for c in covers if c is not None), FIELD_OF_VIEW_UM / width)
+    if clutter.holder_edge:
+        scene += draw_holder_edge(rng, size, pixel_um)
+    u = np.arange(width, dtype=np.float32)[None, :].repeat(height, axis=0)
+    v = np.arange(height, dtype=np.float32)[:, None].repeat(width, axis=1)
+    dots_px = np.concatenate([project(P, p.dots_um) for p in patterns] or [np.zeros((0, 2))])
+    for _ in range(clutter.other_grippers):
+        body = draw_other_gripper(rng, size, pixel_um, dots_px)
+        if body is not None:
+            scene += body.level(u, v)
+    for pattern in patterns:
+        if pattern.jaw is not None:
+            s, t = _plane_coordinates(P, pattern, u, v)
+            scene += pattern.jaw.level(s, t)
+    n_dark = int(rng.binomial(clutter.dust, 0.3)) if clutter.dust else 0
+    add_dust(scene, rng, clutter.dust - n_dark, pixel_um, dark=False)
+    for covered in covers:
+        if covered is not None:
+            cover, (y0, y1, x0, x1), _ = covered
+            window = scene[y0:y1, x0:x1]
+            c = cover.astype(np.float32)
+            window[...] = window * (1 - c) + np.float32(style.peak_dn) * c
+    add_dust(scene, rng, n_dark, pixel_um, dark=True)
+    gain = lighting.gain(size)
+    if gain is not None:
+        scene *= gain
+    scene = blur(scene, style.blur_px)
+    sigma = np.sqrt(style.read_noise_dn**2 + style.gain_dn * np.maximum(scene, 0))
+    noisy = scene + sigma * rng.standard_normal(scene.shape, dtype=np.float32)
+    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+
+
+def _plane_coordinates(
+    P: np.ndarray, pattern: DotPattern, u: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Grid-plane coordinates (µm from the origin dot) of pixels (u, v), float32."""
+    H = np.c_[P[:, :3] @ pattern.axes.T, P[:, :3] @ pattern.origin_um + P[:, 3]]
+    G = np.linalg.inv(H)
+    G = (G / G[2, 2]).astype(np.float32)
+    w = G[2, 0] * u + G[2, 1] * v + G[2, 2]
+    return (G[0, 0] * u + G[0, 1] * v + G[0, 2]) / w, (G[1, 0] * u + G[1, 1] * v + G[1, 2]) / w
 
 
 def plan_calibration(
@@ -199,6 +297,9 @@ def synth_calibration(
     seed: int = 0,
     scale: float = 1.0,
     workers: int = 1,
+    style: ImageStyle | None = None,
+    clutter: SceneClutter | None = None,
+    flat_field: bool = False,
 ) -> Path:
     """Render a calibration sequence into ``out_dir``; return the path of its sequence.json.
 
@@ -206,6 +307,12 @@ def synth_calibration(
     rig. The true calibration is written beside as ``calib_true.json``; its tool offsets and
     zoom go into sequence.json to be copied into the solved calibration, since grid images
     cannot show them.
+
+    Parameters
+    ----------
+    style : rendering settings; by default a 1 px blur at full size (0.5 px at least).
+    clutter : jaws, other grippers, holder edge and dust to draw (default: none).
+    flat_field : also write each camera's dark and flat frame (``ff/``) into sequence.json.
     """
     out = Path(out_dir)
     rng = np.random.default_rng(seed)
@@ -213,29 +320,46 @@ def synth_calibration(
         truth = _scaled(read_calib(like), scale)
     else:
         truth = random_rig(rng, scale=scale).calibration()
-    style = ImageStyle(blur_px=max(0.5, 1.0 * scale))
+    style = style or ImageStyle(blur_px=max(0.5, 1.0 * scale))
+    clutter = clutter or SceneClutter()
     plan = plan_calibration(truth, rng, style=style)
-    jobs: list[tuple[Path, np.ndarray, DotPattern]] = []  # image, camera matrix, pattern
+    jaws = {f: draw_jaw(GRIPPER_LAYOUTS[f], rng) if clutter.jaws else None for f in plan.grids}
+    lighting = {cam: Lighting() for cam in CAMERAS}
+    if style.background_dn or style.gradient_dn or style.vignetting:
+        lighting = {
+            cam: draw_lighting(
+                rng,
+                truth.image_size,
+                background_dn=style.background_dn,
+                gradient_dn=style.gradient_dn,
+                vignetting=style.vignetting,
+            )
+            for cam in CAMERAS
+        }
+    jobs: list[tuple[Path, str, np.ndarray, DotPattern]] = []  # image, camera, matrix, pattern
     manipulators = {}
     for frame, patterns in plan.grids.items():
         positions = []
         for i, pattern in enumerate(patterns):
+            pattern = replace(pattern, jaw=jaws[frame])
             images = {c: out / frame / f"{c.lower()}_{i:02d}.png" for c in CAMERAS}
-            jobs.extend((path, truth.P[cam][frame], pattern) for cam, path in images.items())
+            jobs.extend((path, cam, truth.P[cam][frame], pattern) for cam, path in images.items())
             positions.append(GridPosition(plan.readings_um[frame][i], images))
         manipulators[frame] = ManipulatorSequence(frame, GRIPPER_LAYOUTS[frame], tuple(positions))
     turns = []
     for k, (angle, pattern) in enumerate(zip(plan.angles_rad, plan.target, strict=True)):
         images = {c: out / "target" / f"{c.lower()}_{k:02d}.png" for c in CAMERAS}
-        jobs.extend((path, truth.P[cam][plan.stage_frame], pattern) for cam, path in images.items())
+        jobs.extend(
+            (path, cam, truth.P[cam][plan.stage_frame], pattern) for cam, path in images.items()
+        )
         turns.append(StageTurn(float(angle), images))
-    for folder in {path.parent for path, _, _ in jobs}:
+    for folder in {path.parent for path, _, _, _ in jobs}:
         folder.mkdir(parents=True, exist_ok=True)
     # One child seed per image, so an image's noise does not depend on the worker drawing it.
     seeds = np.random.SeedSequence(seed).spawn(len(jobs))
     tasks = [
-        (path, truth.image_size, P, [pattern], child, style)
-        for (path, P, pattern), child in zip(jobs, seeds, strict=True)
+        (path, truth.image_size, P, [pattern], child, style, clutter, lighting[cam])
+        for (path, cam, P, pattern), child in zip(jobs, seeds, strict=True)
     ]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -243,18 +367,23 @@ def synth_calibration(
     else:
         for task in tasks:
             _render_file(task)
+    frames = None
+    if flat_field:
+        frames = _write_flat_field(out / "ff", truth.image_size, lighting, style, rng)
     sequence = CalibrationSequence(
         image_size=truth.image_size,
         manipulators=manipulators,
         target=TargetSequence(TARGET_LAYOUT, plan.stage_frame, turns[0].images, tuple(turns)),
         tool_offsets_um=dict(truth.tool_offsets_um),
         zoom=truth.zoom,
+        flat_field=frames,
         extra={
             "synth": {
                 "like": None if like is None else str(like),
                 "seed": seed,
                 "scale": scale,
                 "style": asdict(style),
+                "clutter": asdict(clutter),
                 "sensor_noise_um": SENSOR_NOISE_UM,
             }
         },
@@ -263,16 +392,58 @@ def synth_calibration(
     return write_sequence(out / "sequence.json", sequence)
 
 
+FLAT_LEVEL_DN = 200.0
+FLAT_AVERAGED = 16
+
+
+def _write_flat_field(
+    folder: Path,
+    size: tuple[int, int],
+    lighting: dict[str, Lighting],
+    style: ImageStyle,
+    rng: np.random.Generator,
+) -> dict[str, FlatFieldFrames]:
+    """Each camera's dark frame and flat frame, averaged over 16 exposures as on a rig.
+
+    The flat is a uniformly lit field under the same optics: it carries the vignetting (the
+    gain) but not the stray light, which depends on the scene.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    width, height = size
+    frames = {}
+    for cam, light in lighting.items():
+        gain = light.gain(size)
+        level = np.full((height, width), FLAT_LEVEL_DN, np.float32)
+        if gain is not None:
+            level *= gain
+        sigma = np.sqrt(style.read_noise_dn**2 + style.gain_dn * level) / np.sqrt(FLAT_AVERAGED)
+        flat = level + sigma * rng.standard_normal(level.shape, dtype=np.float32)
+        dark = (
+            style.read_noise_dn
+            / np.sqrt(FLAT_AVERAGED)
+            * rng.standard_normal(level.shape, dtype=np.float32)
+        )
+        paths = FlatFieldFrames(
+            folder / f"{cam.lower()}_dark.png", folder / f"{cam.lower()}_flat.png"
+        )
+        write_png(paths.dark, np.clip(np.rint(dark), 0, 255).astype(np.uint8))
+        write_png(paths.flat, np.clip(np.rint(flat), 0, 255).astype(np.uint8))
+        frames[cam] = paths
+    return frames
+
+
 def _render_file(task: tuple) -> None:
-    path, size, P, patterns, seed, style = task
-    image = render_image(size, P, patterns, np.random.default_rng(seed), style=style)
+    path, size, P, patterns, seed, style, clutter, lighting = task
+    rng = np.random.default_rng(seed)
+    image = render_image(size, P, patterns, rng, style=style, clutter=clutter, lighting=lighting)
     write_png(path, image, compression=PNG_COMPRESSION, rle=True)
 
 
-def _add_pattern(
-    signal: np.ndarray, P: np.ndarray, pattern: DotPattern, style: ImageStyle
-) -> tuple[int, int, int, int] | None:
-    """Add the pattern's dots to ``signal``; return the rows and columns touched, or None."""
+def _pattern_cover(
+    shape: tuple[int, int], P: np.ndarray, pattern: DotPattern, style: ImageStyle
+) -> tuple[np.ndarray, tuple[int, int, int, int], float] | None:
+    """The dots' area coverage of each pixel near the pattern (unblurred), the rows and
+    columns it spans, and the pattern's pixel size in µm; None when it is out of the image."""
     layout = pattern.layout
     H = np.c_[P[:, :3] @ pattern.axes.T, P[:, :3] @ pattern.origin_um + P[:, 3]]
     nodes = layout.index * layout.pitch_um
@@ -281,7 +452,7 @@ def _add_pattern(
     px_per_pitch = np.sqrt(abs(np.linalg.det(np.stack([cell[1] - cell[0], cell[2] - cell[0]]))))
     pix_um = layout.pitch_um / px_per_pitch
     margin = layout.origin_diameter_um / 2 / pix_um + 4 * style.blur_px + 3
-    height, width = signal.shape
+    height, width = shape
     x0, y0 = np.maximum(np.floor(dots_px.min(axis=0) - margin).astype(int), 0)
     x1 = min(int(np.ceil(dots_px[:, 0].max() + margin)) + 1, width)
     y1 = min(int(np.ceil(dots_px[:, 1].max() + margin)) + 1, height)
@@ -300,9 +471,7 @@ def _add_pattern(
     )
     dist = np.hypot(s - i * layout.pitch_um, t - j * layout.pitch_um)
     cover = np.where(r > 0, np.clip((r - dist) / pix_um + 0.5, 0.0, 1.0), 0.0)
-    patch = cv2.GaussianBlur((style.peak_dn * cover).astype(np.float32), (0, 0), style.blur_px)
-    signal[y0:y1, x0:x1] += patch
-    return int(y0), int(y1), int(x0), int(x1)
+    return cover, (int(y0), int(y1), int(x0), int(x1)), float(pix_um)
 
 
 def _in_view(calib: Calibration, frame: str, pattern: DotPattern, style: ImageStyle) -> bool:

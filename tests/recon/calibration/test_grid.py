@@ -1,11 +1,15 @@
 """Dot-grid detection on rendered grids with known true projections."""
 
+from dataclasses import replace
+
+import cv2
 import numpy as np
 import pytest
 
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, GridLayout, detect_grid
 from recon.camera import project
 from workbench.synth.calibration_scene import DotPattern, ImageStyle, render_image
+from workbench.synth.clutter import Body, SceneClutter, draw_jaw, draw_lighting
 from workbench.synth.rig import random_rig
 
 SCALE = 0.5
@@ -132,3 +136,129 @@ def test_grid_without_origin_mark_is_rejected(rig):
     unmarked = GridLayout(layout.n_x, layout.n_y, origin_diameter_um=layout.dot_diameter_um)
     got = detect_grid(_render(rig, [_pattern(rig, unmarked, 45.0)]), layout)
     assert got.reason == "no-origin"
+
+
+# Grids among jaws and clutter, on small crops: the camera matrix is shifted so the crop's
+# top-left pixel is `corner`, and only the crop is rendered.
+CROP = (420, 420)
+
+
+def _crop(rig, pattern, camera="C1"):
+    """Camera matrix of a CROP-sized window centred on the pattern."""
+    P = rig.P(camera, "N")
+    centre = project(P, pattern.dots_um).mean(axis=0)
+    corner = np.rint(centre - np.array(CROP) / 2)
+    T = np.array([[1.0, 0.0, -corner[0]], [0.0, 1.0, -corner[1]], [0.0, 0.0, 1.0]])
+    return T @ P
+
+
+def _half_jaw(layout, level_dn=70.0):
+    """A jaw behind the grid's columns i < n_x / 2, reaching out of view beyond i = 0."""
+    x_edge = layout.pitch_um * (layout.n_x - 1) / 2
+    return Body(
+        normals=np.array([[1.0, 0.0]]),
+        offsets=np.array([x_edge]),
+        level_dn=level_dn,
+        edge=15.0,
+        waves=np.array([[2 * np.pi / 600.0, 0.0, 0.3, 0.1]]),
+    )
+
+
+def _check_against_truth(got, layout, P, pattern, *, hidden=0, dot_px=0.3):
+    """Every dot found at its index (up to `hidden` hidden ones), the origin within 0.1 px."""
+    assert got.found, got.detail
+    want = {tuple(ij): m for ij, m in zip(layout.index, project(P, pattern.dots_um), strict=True)}
+    assert {tuple(ij) for ij in got.index} <= set(want)
+    assert len(got.index) + len(got.missing) == len(want) and len(got.missing) <= hidden
+    err = [
+        np.linalg.norm(m - want[tuple(ij)]) for ij, m in zip(got.index, got.dots_px, strict=True)
+    ]
+    assert max(err) < dot_px
+    assert np.linalg.norm(got.origin_px - project(P, pattern.origin_um[None])[0]) < 0.1
+
+
+@pytest.mark.parametrize("yaw_deg", [20.0, 160.0, 250.0])
+def test_grid_half_on_a_bright_jaw_is_found_with_its_origin_and_axes(rig, yaw_deg):
+    layout = GRIPPER_LAYOUTS["S"]
+    pattern = replace(_pattern(rig, layout, yaw_deg), jaw=_half_jaw(layout))
+    P = _crop(rig, pattern)
+    # Dim dots: on the jaw they stand only 60-80 DN above their surround.
+    style = replace(STYLE, peak_dn=150.0, read_noise_dn=2.0)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(7), style=style)
+    on_jaw = project(P, pattern.dots_um[:1])[0].astype(int)
+    assert image[on_jaw[1] - 12, on_jaw[0]] > 50  # the origin really lies on the jaw
+    _check_against_truth(detect_grid(image, layout), layout, P, pattern)
+
+
+def test_jaw_touching_the_border_does_not_put_the_grid_out_of_view(rig):
+    layout = GRIPPER_LAYOUTS["N"]
+    pattern = replace(_pattern(rig, layout, 75.0), jaw=_half_jaw(layout, level_dn=80.0))
+    P = _crop(rig, pattern)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(8), style=STYLE)
+    # The jaw runs out of the crop: bright pixels on the border, a huge blob cut by it.
+    assert (image[:, 0] > 40).any() or (image[0, :] > 40).any() or (image[-1, :] > 40).any()
+    got = detect_grid(image, layout)
+    _check_against_truth(got, layout, P, pattern)
+
+
+def _stamp(image, centre_px, mask_fn, level_dn=200.0, blur_px=0.6):
+    """Add a blurred bright shape (mask_fn of offsets from centre) to a uint8 image."""
+    vv, uu = np.mgrid[0 : image.shape[0], 0 : image.shape[1]].astype(float)
+    shape = mask_fn(uu - centre_px[0], vv - centre_px[1]).astype(np.float32) * level_dn
+    out = image.astype(np.float32) + cv2.GaussianBlur(shape, (0, 0), blur_px)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def _origin_sized(layout, pixel_um):
+    return layout.origin_diameter_um / 2 / pixel_um
+
+
+@pytest.mark.parametrize("shape", ["square", "ellipse", "peanut"])
+def test_blob_of_the_origin_size_that_is_not_round_is_not_the_origin(rig, shape):
+    layout = GRIPPER_LAYOUTS["W"]
+    unmarked = GridLayout(layout.n_x, layout.n_y, origin_diameter_um=layout.dot_diameter_um)
+    pattern = _pattern(rig, unmarked, 40.0)
+    P = _crop(rig, pattern)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(9), style=STYLE)
+    r = _origin_sized(layout, 6000.0 / rig.image_size[0])
+    # Shapes with the origin mark's area, stamped over the unmarked origin dot.
+    masks = {
+        "square": lambda du, dv: (np.abs(du) <= r * 0.886) & (np.abs(dv) <= r * 0.886),
+        "ellipse": lambda du, dv: (du / (1.41 * r)) ** 2 + (dv / (0.71 * r)) ** 2 <= 1,
+        "peanut": lambda du, dv: (
+            (np.hypot(du - 0.6 * r, dv) <= 0.72 * r) | (np.hypot(du + 0.6 * r, dv) <= 0.72 * r)
+        ),
+    }
+    origin = project(P, pattern.origin_um[None])[0]
+    image = _stamp(image, origin, masks[shape])
+    got = detect_grid(image, layout)
+    assert got.reason == "no-origin", got.detail
+    near = [b for b in got.ignored if np.hypot(*(np.array(b.centre_px) - origin)) < 3]
+    assert [b.reason for b in near] == ["shape"]
+    # The same shape beside a marked grid, on a lattice node: ignored, the grid found.
+    marked = _pattern(rig, layout, 40.0)
+    image = render_image(CROP, P, [marked], np.random.default_rng(9), style=STYLE)
+    beside = project(P, marked.origin_um[None] + marked.layout.pitch_um * -marked.axes[1])[0]
+    got = detect_grid(_stamp(image, beside, masks[shape]), layout)
+    _check_against_truth(got, layout, P, marked)
+    assert any(b.reason == "shape" for b in got.ignored)
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13, 14])
+def test_grid_among_clutter_and_uneven_light_is_found(rig, seed):
+    rng = np.random.default_rng(seed)
+    frame = "NSW"[seed % 3]
+    layout = GRIPPER_LAYOUTS[frame]
+    pattern = replace(
+        _pattern(rig, layout, rng.uniform(0, 360), shift_um=rng.uniform(-800, 800, 2)),
+        jaw=draw_jaw(layout, rng),
+    )
+    style = ImageStyle(blur_px=1.0, read_noise_dn=4.0, gradient_dn=20.0, vignetting=0.3)
+    light = draw_lighting(rng, rig.image_size, background_dn=5.0, gradient_dn=20.0, vignetting=0.3)
+    clutter = SceneClutter(jaws=True, other_grippers=1, holder_edge=True, dust=15)
+    P = rig.P("C1", "N")
+    image = render_image(
+        rig.image_size, P, [pattern], rng, style=style, clutter=clutter, lighting=light
+    )
+    # Dust may hide a dot or two: they are reported missing, never misplaced.
+    _check_against_truth(detect_grid(image, layout), layout, P, pattern, hidden=2, dot_px=0.5)
