@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.calib import CAMERAS, read_calib
 from recon.calibration import calibrate_sequence
 from recon.calibration.compare import compare_calibrations
+from recon.io.calib import CAMERAS, read_calib
 
 SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302)}
 

@@ -10,19 +10,18 @@ from pathlib import Path
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
-from recon.calib import Calibration, read_calib
-from recon.config import config_to_dict
-from recon.dataset import read_dataset
 from recon.detect import DetectConfig, detect_bond, detect_params
 from recon.errors import InputError
-from recon.images import read_image
-from recon.jsonio import write_json
+from recon.io.calib import Calibration, read_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.result import DetectResult, write_result
+from recon.io.summary import DetectSummary, write_summary
 from recon.reconstruct import write_lineset_ply
-from workbench.result import DetectResult, result_from_detection, write_result
+from workbench.result import result_from_detection
 
 logger = logging.getLogger("fiberbond.detection")
-
-SUMMARY_FORMAT = "fiberbond-detect-summary/1"
 
 
 def detect_files(
@@ -131,22 +130,15 @@ def detect_dataset(
             continue
         target.unlink(missing_ok=True)
     seconds = time.perf_counter() - start
-    path = write_json(
+    params = {
+        **detect_params(config, preprocess),
+        **(config_to_dict(grasp) if grasp is not None else {}),
+    }
+    path = write_summary(
         out / "summary.json",
-        {
-            "format": SUMMARY_FORMAT,
-            "dataset": str(Path(dataset_path)),
-            "calib": str(calib.source),
-            "legal": legal,
-            "graspable": graspable,
-            "illegal": illegal,
-            "reasons": reasons,
-            "errors": errors,
-            "params": {
-                **detect_params(config, preprocess),
-                **(config_to_dict(grasp) if grasp is not None else {}),
-            },
-            "seconds": seconds,
-        },
-    )
+        DetectSummary(
+            str(Path(dataset_path)), str(calib.source), legal, graspable, illegal, reasons,
+            errors, params, seconds,
+        ),
+    )  # fmt: skip
     return DatasetSummary(legal, graspable, illegal, errors, reasons, seconds, path)

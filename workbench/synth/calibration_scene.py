@@ -22,20 +22,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from recon.calib import CAMERAS, Calibration, read_calib, write_calib
 from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, GridLayout
-from recon.calibration.sequence import (
+from recon.camera import project, triangulate
+from recon.errors import InputError
+from recon.io.calib import CAMERAS, Calibration, read_calib, write_calib
+from recon.io.dataset import FlatFieldFrames
+from recon.io.images import write_png
+from recon.io.sequence import (
     CalibrationSequence,
-    FlatFieldFrames,
     GridPosition,
     ManipulatorSequence,
     StageTurn,
     TargetSequence,
     write_sequence,
 )
-from recon.camera import project, triangulate
-from recon.errors import InputError
-from recon.images import write_png
 from workbench.synth.clutter import (
     Body,
     Lighting,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from recon.errors import FormatError
-from recon.truth import FiberTruth, Truth, read_truth, write_truth
+from recon.io.truth import FiberTruth, Truth, read_truth, write_truth
 
 
 def _line(start, direction, length_um, step_um=4.0):
@@ -82,9 +82,9 @@ _DELETE = object()
         ("frame", "Q", "expected one of"),
         ("fibers.B", _DELETE, "missing"),
         ("fibers.A.centerline", [[0, 0], [1, 1]], "expected a Nx3 array"),
-        ("fibers.A.centerline", [[0, 0, 0]], "at least two points"),
+        ("fibers.A.centerline", [[0, 0, 0]], "expected at least 2"),
         ("fibers.A.centerline", [[0, 0, 0], [5.5, 0, 0]], "at most 5.0 µm apart"),
-        ("fibers.A.width_um", -3, "positive width"),
+        ("fibers.A.width_um", -3, "expected a number > 0"),
         ("fibers.A.width_um", "wide", "finite number"),
         ("top", "Z", "names no fibre"),
         ("bond_point", [1, 2], "expected a 3 array"),

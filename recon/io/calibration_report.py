@@ -10,11 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recon.calibration.grid import GridDetection
-from recon.config import config_to_dict
-from recon.jsonio import write_json
+from recon.io.config import config_to_dict
+from recon.io.jsonfile import relative_path, write_json
 
 if TYPE_CHECKING:
+    from recon.calibration.grid import GridDetection
     from recon.calibration.run import CalibrateConfig, CalibrationReport
 
 FORMAT = "fiberbond-calibration-report/1"
@@ -33,10 +33,7 @@ def write_report(
     base = path.parent
 
     def rel(p: Path) -> str:
-        try:
-            return Path(p).resolve().relative_to(base.resolve()).as_posix()
-        except ValueError:
-            return str(p)
+        return relative_path(p, base)
 
     doc: dict[str, Any] = {
         "format": FORMAT,
