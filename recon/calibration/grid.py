@@ -152,15 +152,20 @@ def detect_grid(
         raise ValueError(f"expected a greyscale (H, W) image, got shape {img.shape}")
     img = img.astype(np.float32)
     h, w = img.shape
-    # A first look through a wide opening only measures the dots' size in pixels.
-    coarse = _blobs(img, _odd(max(15, w // 10)), 1.0, config)
+    # A first look through a wide opening, at a resolution that keeps a dot over ten pixels
+    # wide in any field these optics give, only measures the dots' size in pixels.
+    f = max(1, w // 1200)
+    small = cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA) if f > 1 else img
+    coarse = _blobs(small, _odd(max(15, w // (10 * f))), 1.0, config)
     dot_px = _dot_diameter(coarse, layout, config)
+    dot_px = None if dot_px is None else dot_px * f
     if dot_px is None:
         if any(b.border for b in coarse):
             return _rejected("out-of-view", "no grid inside the image, blobs cut by its border")
         return _rejected("no-dots", "no round dots a pitch apart of one size")
     origin_px = dot_px * layout.origin_diameter_um / layout.dot_diameter_um
-    blobs = _blobs(img, _odd(1.4 * origin_px + 7), max(0.7, dot_px / 10), config)
+    area = np.pi / 4 * np.array([0.3 * dot_px**2, 4 * origin_px**2])
+    blobs = _blobs(img, _odd(1.4 * origin_px + 7), max(0.7, dot_px / 10), config, area)
     ignored: list[IgnoredBlob] = []
     dots, origins = [], []
     split = np.sqrt(dot_px * origin_px)  # between the two sizes, on a log scale
@@ -259,7 +264,13 @@ def _odd(size: float) -> int:
     return n + 1 - n % 2
 
 
-def _blobs(img: np.ndarray, side_px: int, smooth_px: float, config: DetectorConfig) -> list[_Blob]:
+def _blobs(
+    img: np.ndarray,
+    side_px: int,
+    smooth_px: float,
+    config: DetectorConfig,
+    area_px: np.ndarray | None = None,
+) -> list[_Blob]:
     """Bright blobs standing out of their local surround, measured at half their contrast.
 
     The surround is the grey opening of the median-filtered image by a ``side_px`` square,
@@ -267,11 +278,14 @@ def _blobs(img: np.ndarray, side_px: int, smooth_px: float, config: DetectorConf
     below its mean, more on a bright, noisier jaw than on the dark background). A
     blob is where the contrast, smoothed by ``smooth_px``, exceeds ``threshold_sigma`` times
     the block's own noise (its median absolute deviation), and at least ``min_threshold_dn``.
+    Blobs whose area lies outside ``area_px`` (smallest, largest) are only sized, not measured.
     """
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
     # A 5x5 median first: it keeps the jaw's edges where they are and takes most of the
     # noise out of the opening, whose bias grows with the noise (shot noise on a jaw).
-    opened = cv2.morphologyEx(cv2.medianBlur(img, 5), cv2.MORPH_OPEN, kernel)
+    # In 8 bits: OpenCV's morphology is several times faster on bytes than on floats.
+    img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    opened = cv2.morphologyEx(cv2.medianBlur(img8, 5), cv2.MORPH_OPEN, kernel).astype(np.float32)
     lift, _ = _block_stats(img - opened, side_px)
     surround = opened + lift
     smoothed = cv2.GaussianBlur(img - surround, (0, 0), smooth_px)
@@ -282,11 +296,16 @@ def _blobs(img: np.ndarray, side_px: int, smooth_px: float, config: DetectorConf
     h, w = img.shape
     blobs = []
     for k in range(1, n):
-        if stats[k, cv2.CC_STAT_AREA] < 5:
+        a = stats[k, cv2.CC_STAT_AREA]
+        if a < 5:
             continue
         x, y = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
         bw, bh = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
         border = x == 0 or y == 0 or x + bw == w or y + bh == h
+        if area_px is not None and not area_px[0] <= a <= area_px[1]:
+            centre = np.array([x + bw / 2, y + bh / 2], dtype=np.float64)
+            blobs.append(_Blob(centre, float(2 * np.sqrt(a / np.pi)), 0.0, 0.0, 0.0, border))
+            continue
         pad = max(8, int(0.5 * max(bw, bh)))
         x0, y0 = max(x - pad, 0), max(y - pad, 0)
         x1, y1 = min(x + bw + pad, w), min(y + bh + pad, h)

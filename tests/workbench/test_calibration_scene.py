@@ -1,5 +1,6 @@
 """Synthetic calibration sequences: geometry of the plan, pixels of the rendered images."""
 
+import json
 import math
 
 import cv2
@@ -18,6 +19,7 @@ from workbench.synth.calibration_scene import (
     render_image,
     synth_calibration,
 )
+from workbench.synth.clutter import Lighting, SceneClutter, draw_jaw
 from workbench.synth.rig import random_rig
 
 
@@ -146,3 +148,53 @@ def test_same_seed_same_bytes_whatever_the_workers(tmp_path):
     ):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert (a / "N/c1_00.png").read_bytes() != (c / "N/c1_00.png").read_bytes()
+
+
+def test_jaw_lies_behind_its_grid_and_reaches_out_of_view(rig):
+    P = rig.P("C1", "N")
+    layout = GRIPPER_LAYOUTS["N"]
+    centre = rig.to_frame("N", np.zeros((1, 3)))[0]
+    jaw = draw_jaw(layout, np.random.default_rng(5))
+    pattern = DotPattern(layout, centre, np.eye(3)[:2], jaw=jaw)
+    quiet = ImageStyle(blur_px=0.6, read_noise_dn=0.0, gain_dn=0.0)
+    image = render_image(rig.image_size, P, [pattern], np.random.default_rng(0), style=quiet)
+    bright = (image > 25) & (image < 100)
+    # A body of jaw grey (40-80 DN, with its texture), cut by the image border.
+    assert bright.sum() > 2000
+    border = np.r_[bright[0], bright[-1], bright[:, 0], bright[:, -1]]
+    assert border.any()
+    assert 30 < np.median(image[bright]) < 90
+    # Dots cover the jaw: their centres are as bright as without it.
+    u, v = np.rint(project(P, pattern.dots_um)).astype(int).T
+    assert np.all(image[v, u] > 0.9 * quiet.peak_dn)
+
+
+def test_lighting_gain_and_gradient():
+    size = (80, 60)
+    light = Lighting(background_dn=5, gradient_dn=20, vignetting=0.3, centre_px=(40, 30))
+    stray = light.additive(size)
+    gain = light.gain(size)
+    assert stray is not None and gain is not None
+    assert stray.min() == pytest.approx(5) and stray.max() == pytest.approx(25)
+    assert gain[30, 40] == pytest.approx(1.0) and gain.min() == pytest.approx(0.7, abs=1e-3)
+    assert Lighting().additive(size) is None and Lighting().gain(size) is None
+
+
+def test_cluttered_sequence_with_flat_field_frames(tmp_path):
+    clutter = SceneClutter(jaws=True, other_grippers=1, holder_edge=True, dust=5)
+    style = ImageStyle(blur_px=0.6, read_noise_dn=2.0, gradient_dn=10.0, vignetting=0.3)
+    out = synth_calibration(
+        tmp_path / "seq", seed=2, scale=0.2, style=style, clutter=clutter, flat_field=True
+    )
+    sequence = read_sequence(out)
+    assert sequence.flat_field is not None and set(sequence.flat_field) == set(CAMERAS)
+    flat = cv2.imread(str(sequence.flat_field["C1"].flat), cv2.IMREAD_UNCHANGED)
+    # The flat carries the vignetting: darker at the corners than at the centre.
+    h, w = flat.shape
+    assert flat[h // 2, w // 2] > 190 and flat[0, 0] < 0.85 * flat[h // 2, w // 2]
+    image = cv2.imread(
+        str(sequence.manipulators["S"].positions[3].images["C2"]), cv2.IMREAD_UNCHANGED
+    )
+    assert np.median(image) > 2  # stray light and jaws: no longer a black frame
+    doc = json.loads(out.read_text())
+    assert doc["synth"]["clutter"]["jaws"] is True and doc["synth"]["style"]["vignetting"] == 0.3

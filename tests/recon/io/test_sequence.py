@@ -121,3 +121,29 @@ def test_not_json(folder):
     with pytest.raises(FormatError, match="not valid JSON") as info:
         read_sequence(folder)
     assert info.value.path == folder / "sequence.json"
+
+
+def test_flat_field_frames_round_trip_and_must_exist(folder):
+    (folder / "ff").mkdir()
+    for name in ("c1_dark", "c1_flat"):
+        cv2.imwrite(str(folder / "ff" / f"{name}.png"), np.zeros((6, 8), np.uint8))
+    path = _edit(
+        folder,
+        lambda d: d.update(flat_field={"C1": {"dark": "ff/c1_dark.png", "flat": "ff/c1_flat.png"}}),
+    )
+    seq = read_sequence(path)
+    assert seq.flat_field is not None and set(seq.flat_field) == {"C1"}
+    assert seq.flat_field["C1"].flat == folder / "ff" / "c1_flat.png"
+    assert "flat_field" not in seq.extra
+    write_sequence(folder / "again.json", seq)
+    assert json.loads((folder / "again.json").read_text())["flat_field"]["C1"]["dark"] == (
+        "ff/c1_dark.png"
+    )
+    path = _edit(folder, lambda d: d["flat_field"]["C1"].update(flat="ff/none.png"))
+    with pytest.raises(FormatError, match="does not exist") as info:
+        read_sequence(path)
+    assert info.value.key == "flat_field.C1.flat"
+    path = _edit(folder, lambda d: d["flat_field"].update(C3=d["flat_field"]["C1"]))
+    with pytest.raises(FormatError) as info:
+        read_sequence(path)
+    assert info.value.key == "flat_field.C3"

@@ -1,5 +1,9 @@
 """``synth-calibration`` then ``calibrate``, end to end through the CLI on a reduced scale."""
 
+import json
+import shutil
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -54,6 +58,31 @@ def test_calibrate_writes_calib_and_prints_the_report(run, capsys):
     report = solved.extra["calibration_report"]
     assert report["rejected_images"] == [{"image": "S/c2_04.png", "reason": "no-dots"}]
     assert report["config"]["warn_rms_px"] == 0.2
+    # Beside calib.json, every image's detection: the rejected one with why.
+    full = json.loads((calib_path.parent / "calibration_report.json").read_text())
+    assert full["format"] == "fiberbond-calibration-report/1"
+    assert full["images"] == 3 * 64 + 2 * 6 and full["rejected"] == 1
+    by_image = {d["image"]: d for d in full["detections"]}
+    lost = by_image[str(Path("seq") / "S" / "c2_04.png")]
+    assert lost["found"] is False and lost["reason"] == "no-dots"
+    kept = by_image[str(Path("seq") / "N" / "c1_00.png")]
+    assert kept["found"] is True and kept["dots"] == 17 and kept["missing"] == []
+
+
+def test_too_few_correspondences_fail_naming_the_rejected_images(run, tmp_path, capsys):
+    seq, _ = run
+    copy = tmp_path / "seq"
+    shutil.copytree(seq, copy)
+    for k in range(27):
+        path = copy / "N" / f"c1_{k:02d}.png"
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(path), np.zeros_like(image))
+    out = tmp_path / "calib.json"
+    assert main(["calibrate", str(copy), "--out", str(out), "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "camera C1" in err and "5 correspondences" in err
+    assert "N/c1_00.png (no-dots" in err and "N/c1_26.png" in err and "N/c1_27.png" not in err
+    assert not out.exists()
 
 
 def test_missing_sequence_is_a_clear_error(tmp_path, capsys):
