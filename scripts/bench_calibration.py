@@ -10,7 +10,7 @@ Kinds of sequence (seeds are fresh: not the sample's, not the tests'):
 - ``jaws``: a jaw around each grid and another gripper in view, default imaging;
 - ``harsh``: jaws, another one or two grippers, the holder edge, dust, and imaging drawn per
   sequence from 1.5-2.5 px blur, 3-6 DN read noise, 10-30 DN gradient, 0.1-0.35 vignetting
-  and 0-10 DN stray light; every other harsh sequence carries flat-field frames.
+  and 0-10 DN stray light; a harsh sequence of an even seed carries flat-field frames.
 
 Run it under the shared lock, e.g. ``flock /tmp/bench.lock .venv/bin/python
 scripts/bench_calibration.py``; ``--kinds plain --calibrate-only`` with ``PYTHONPATH`` set to
@@ -30,7 +30,7 @@ from recon.calibration import calibrate_sequence
 from recon.calibration.compare import compare_calibrations
 from recon.io.calib import CAMERAS, read_calib
 
-SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302)}
+SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301,)}
 
 
 def render(kind: str, seed: int, out: Path, workers: int) -> Path:

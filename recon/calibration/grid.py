@@ -20,7 +20,7 @@ other blob is ignored and listed.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import cv2
@@ -157,15 +157,22 @@ def detect_grid(
     f = max(1, w // 1200)
     small = cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA) if f > 1 else img
     coarse = _blobs(small, _odd(max(15, w // (10 * f))), 1.0, config)
-    dot_px = _dot_diameter(coarse, layout, config)
-    dot_px = None if dot_px is None else dot_px * f
-    if dot_px is None:
+    scale = _dot_diameter(coarse, layout, config)
+    if scale is None:
         if any(b.border for b in coarse):
             return _rejected("out-of-view", "no grid inside the image, blobs cut by its border")
         return _rejected("no-dots", "no round dots a pitch apart of one size")
+    dot_px, voters = scale[0] * f, scale[1] * f
     origin_px = dot_px * layout.origin_diameter_um / layout.dot_diameter_um
+    pitch_px = dot_px * layout.pitch_um / layout.dot_diameter_um
+    # Only the part of the image a grid through the voting dots can reach is searched.
+    reach = (np.hypot(layout.n_x - 1, layout.n_y - 1) + 1.5) * pitch_px
+    x0, y0 = np.maximum(np.floor(voters.min(axis=0) - reach).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(voters.max(axis=0) + reach).astype(int) + 1, (w, h))
     area = np.pi / 4 * np.array([0.3 * dot_px**2, 4 * origin_px**2])
-    blobs = _blobs(img, _odd(1.4 * origin_px + 7), max(0.7, dot_px / 10), config, area)
+    side = _odd(1.4 * origin_px + 7)
+    blobs = _blobs(img[y0:y1, x0:x1], side, max(0.7, dot_px / 10), config, area)
+    blobs = [replace(b, centre=b.centre + np.array([x0, y0])) for b in blobs]
     ignored: list[IgnoredBlob] = []
     dots, origins = [], []
     split = np.sqrt(dot_px * origin_px)  # between the two sizes, on a log scale
@@ -177,7 +184,6 @@ def detect_grid(
             dots.append(k)
         else:
             origins.append(k)
-    pitch_px = dot_px * layout.pitch_um / layout.dot_diameter_um
     nodes = np.array(dots + origins, dtype=np.int64)
     centres = np.array([blobs[k].centre for k in nodes]).reshape(-1, 2)
     is_origin = np.r_[np.zeros(len(dots), bool), np.ones(len(origins), bool)]
@@ -451,11 +457,14 @@ def _blob_reason(
     return None
 
 
-def _dot_diameter(blobs: list[_Blob], layout: GridLayout, config: DetectorConfig) -> float | None:
+def _dot_diameter(
+    blobs: list[_Blob], layout: GridLayout, config: DetectorConfig
+) -> tuple[float, np.ndarray] | None:
     """The dots' diameter in pixels: round blobs of one size, a pitch of them apart.
 
     A grid dot has neighbours ``pitch_um / dot_diameter_um`` of its diameters away, of its own
     size; blobs with two such neighbours vote with their diameter (one, if none has two).
+    Returns the diameter and the (N, 2) centres of the blobs that voted.
     """
     round_ = [b for b in blobs if not b.border and _is_round(b, config)]
     if len(round_) < 2:
@@ -470,7 +479,7 @@ def _dot_diameter(blobs: list[_Blob], layout: GridLayout, config: DetectorConfig
     votes = (same & spaced).sum(axis=1)
     for need in (2, 1):
         if np.any(votes >= need):
-            return float(np.median(d[votes >= need]))
+            return float(np.median(d[votes >= need])), c[votes >= 1]
     return None
 
 

@@ -99,3 +99,7 @@ def test_bad_flags_are_usage_errors(tmp_path):
     with pytest.raises(SystemExit) as info:
         main(["calibrate", str(tmp_path), "--workers", "0"])
     assert info.value.code == 2
+    for flag, value in (("--vignetting", "1.5"), ("--dust", "-2"), ("--noise-dn", "-1")):
+        with pytest.raises(SystemExit) as info:
+            main(["synth-calibration", str(tmp_path), flag, value])
+        assert info.value.code == 2
