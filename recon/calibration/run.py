@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -10,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from recon.calibration.dlt import DegenerateError, fit_camera_matrix
-from recon.calibration.flatfield import correct_flat_field
 from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, detect_grid
 from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
 from recon.camera import pixel_size_um, project, triangulate
 from recon.errors import InputError
+from recon.flatfield import FlatField, read_flat_field
 from recon.io.calib import CAMERAS, Calibration, StageAxis, write_calib
 from recon.io.calibration_report import REPORT_NAME, write_report
 from recon.io.config import config_to_dict
@@ -272,10 +273,14 @@ def _detect_file(
     path, layout, size, config, flat = args
     image = read_image(path, size=size)
     if flat is not None:
-        image = correct_flat_field(
-            image, read_image(flat.dark, size=size), read_image(flat.flat, size=size)
-        )
+        image = _flat_field(flat.dark, flat.flat, size).correct(image, path=path)
     return detect_grid(image, layout, config=config)
+
+
+@functools.lru_cache(maxsize=2)
+def _flat_field(dark: Path, flat: Path, size: tuple[int, int]) -> FlatField:
+    """A camera's correction, read once per process (every image of it uses the same)."""
+    return read_flat_field(dark, flat, size=size)
 
 
 def _target_pair(

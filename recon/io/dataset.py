@@ -104,11 +104,11 @@ def read_dataset(path: str | Path) -> Dataset:
         bonds=tuple(bonds),
         extra=doc.extra(_KNOWN),
         source=doc.path,
-        flat_field=read_flat_field(doc.sub("flat_field")) if doc.has("flat_field") else None,
+        flat_field=flat_field_frames(doc.sub("flat_field")) if doc.has("flat_field") else None,
     )
 
 
-def read_flat_field(doc: Doc) -> dict[str, FlatFieldFrames]:
+def flat_field_frames(doc: Doc) -> dict[str, FlatFieldFrames]:
     """The ``flat_field`` object of a dataset or calibration sequence: camera -> frames."""
     cameras = doc.names(CAMERAS, what="camera")
     if not cameras:

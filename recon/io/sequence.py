@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from recon.io.calib import CAMERAS, FRAMES, read_image_size, read_tool_offsets_and_zoom
-from recon.io.dataset import FlatFieldFrames, read_flat_field
+from recon.io.dataset import FlatFieldFrames, flat_field_frames
 from recon.io.jsonfile import Doc, relative_path, write_json
 
 if TYPE_CHECKING:
@@ -105,7 +105,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
         zoom=zoom,
         extra=doc.extra(_KNOWN),
         source=path,
-        flat_field=read_flat_field(doc.sub("flat_field")) if doc.has("flat_field") else None,
+        flat_field=flat_field_frames(doc.sub("flat_field")) if doc.has("flat_field") else None,
     )
 
 

@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from recon.calibration import calibrate_sequence
 from recon.calibration.grid import GRIPPER_LAYOUTS
 from recon.camera import pixel_size_um, project
 from recon.io.calib import CAMERAS, read_calib, write_calib
@@ -198,3 +199,7 @@ def test_cluttered_sequence_with_flat_field_frames(tmp_path):
     assert np.median(image) > 2  # stray light and jaws: no longer a black frame
     doc = json.loads(out.read_text())
     assert doc["synth"]["clutter"]["jaws"] is True and doc["synth"]["style"]["vignetting"] == 0.3
+    # Calibrated through the flat field: a few images may lose their grid to the clutter.
+    report = calibrate_sequence(out, workers=1)
+    assert len(report.rejections) < 0.15 * report.n_images
+    assert all(m.rms_px < 0.2 for m in report.matrices)
