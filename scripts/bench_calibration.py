@@ -100,6 +100,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--cache", type=Path, default=Path("/tmp/fiberbond_calib_bench"))
     parser.add_argument("--kinds", nargs="+", default=list(SEEDS), choices=list(SEEDS))
+    parser.add_argument(
+        "--only", nargs="+", default=None, help="sequence names to run, e.g. jaws_7201"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--render-only", action="store_true")
     parser.add_argument("--calibrate-only", action="store_true")
@@ -108,6 +111,8 @@ def main() -> None:
     for kind in args.kinds:
         for seed in SEEDS[kind]:
             out = args.cache / f"{kind}_{seed}"
+            if args.only is not None and out.name not in args.only:
+                continue
             if args.calibrate_only:
                 sequences.append(out / "sequence.json")
             else:

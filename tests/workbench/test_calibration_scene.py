@@ -185,7 +185,7 @@ def test_cluttered_sequence_with_flat_field_frames(tmp_path):
     clutter = SceneClutter(jaws=True, other_grippers=1, holder_edge=True, dust=5)
     style = ImageStyle(blur_px=0.6, read_noise_dn=2.0, gradient_dn=10.0, vignetting=0.3)
     out = synth_calibration(
-        tmp_path / "seq", seed=2, scale=0.2, style=style, clutter=clutter, flat_field=True
+        tmp_path / "seq", seed=2, scale=0.3, style=style, clutter=clutter, flat_field=True
     )
     sequence = read_sequence(out)
     assert sequence.flat_field is not None and set(sequence.flat_field) == set(CAMERAS)
