@@ -25,6 +25,7 @@ from recon.errors import FormatError, InputError
 from recon.io.calib import read_calib
 from recon.io.dataset import Dataset, read_dataset
 from recon.io.jsonfile import load_json, write_json
+from recon.io.summary import read_summary
 from workbench.review import sheet
 from workbench.review.bond import gather_bond
 from workbench.review.decisions import latest_decisions
@@ -35,7 +36,6 @@ from workbench.review.scene import export_interactive, render_views, scene_geome
 
 logger = logging.getLogger("fiberbond.review")
 
-SUMMARY_FORMAT = "fiberbond-detect-summary/1"
 THUMB_PX = 240
 
 
@@ -75,26 +75,27 @@ def locate_inputs(
     for candidate in (source, source / "results", source / "detect"):
         if (candidate / "summary.json").is_file():
             summary_path = candidate / "summary.json"
-            summary = load_json(summary_path)
-            if summary.get("format") == SUMMARY_FORMAT:
-                break
+            try:
+                summary = read_summary(summary_path)
+            except FormatError as exc:
+                if exc.key == "format":  # some other tool's summary.json: look further
+                    continue
+                raise
+            break
     else:
         raise InputError(
             source,
             "no detection results here: expected summary.json of `detect --dataset` in it, "
             "or in its results/ (a study) or detect/ (a pipeline run)",
         )
-    dataset_path = dataset or _resolve(summary_path, summary, "dataset")
+    dataset_path = dataset or _resolve(summary_path, summary.dataset, "dataset")
     if dataset_path.is_dir():
         dataset_path = dataset_path / "dataset.json"
-    calib = _resolve(summary_path, summary, "calib")
+    calib = _resolve(summary_path, summary.calib, "calib")
     return ReviewInputs(candidate, read_dataset(dataset_path), calib, multiview_dir)
 
 
-def _resolve(summary_path: Path, summary: dict[str, Any], key: str) -> Path:
-    value = summary.get(key)
-    if not isinstance(value, str):
-        raise FormatError(summary_path, "expected a path", key=key)
+def _resolve(summary_path: Path, value: str, key: str) -> Path:
     for base in (Path.cwd(), summary_path.parent):
         if (base / value).exists():
             return base / value
