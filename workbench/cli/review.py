@@ -29,6 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--dataset", default=None, help="the results' dataset (default: their summary.json's)"
     )
     parser.add_argument(
+        "--calib",
+        default=None,
+        help="their calibration (default: their summary's, or the dataset's)",
+    )
+    parser.add_argument(
         "--multiview", default=None, help="cross-check folder holding <id>/multiview.json"
     )
     parser.add_argument(
@@ -77,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         workers=args.workers or default_workers(),
         overwrite=args.overwrite,
         dataset=None if args.dataset is None else Path(args.dataset),
+        calib=None if args.calib is None else Path(args.calib),
         multiview_dir=None if args.multiview is None else Path(args.multiview),
     )
     print(f"review sheet: {index}")
@@ -86,6 +92,8 @@ def _run(args: argparse.Namespace) -> int:
     from workbench.review.run import locate_inputs
 
     inputs = locate_inputs(
-        Path(args.source), dataset=None if args.dataset is None else Path(args.dataset)
+        Path(args.source),
+        dataset=None if args.dataset is None else Path(args.dataset),
+        calib=None if args.calib is None else Path(args.calib),
     )
     return serve(out, inputs, host=args.host, port=args.port, reviewer=args.reviewer)

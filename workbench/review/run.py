@@ -25,6 +25,7 @@ from recon.errors import FormatError, InputError
 from recon.io.calib import read_calib
 from recon.io.dataset import Dataset, read_dataset
 from recon.io.jsonfile import load_json, write_json
+from recon.io.summary import read_summary
 from workbench.review import sheet
 from workbench.review.bond import gather_bond
 from workbench.review.decisions import latest_decisions
@@ -35,7 +36,6 @@ from workbench.review.scene import export_interactive, render_views, scene_geome
 
 logger = logging.getLogger("fiberbond.review")
 
-SUMMARY_FORMAT = "fiberbond-detect-summary/1"
 THUMB_PX = 240
 
 
@@ -64,41 +64,56 @@ class ReviewInputs:
 
 
 def locate_inputs(
-    source: Path, *, dataset: Path | None = None, multiview_dir: Path | None = None
+    source: Path,
+    *,
+    dataset: Path | None = None,
+    calib: Path | None = None,
+    multiview_dir: Path | None = None,
 ) -> ReviewInputs:
-    """Find the results under ``source``: a ``detect --dataset`` folder, a study or a pipeline.
+    """Find the results under ``source``: a ``detect --dataset`` folder, a pipeline run's
+    ``detect/`` or a study's ``results/``.
 
-    The results' ``summary.json`` names the dataset and calibration they were made with;
-    ``dataset`` overrides the former (a relative path is tried from the working directory,
-    then from the results folder).
+    A ``detect --dataset`` folder's ``summary.json`` names the dataset and calibration its
+    results were made with (a relative path is tried from the working directory, then from
+    the folder); ``dataset`` and ``calib`` override them. A study's results need ``dataset``;
+    their calibration is the dataset's own unless ``calib`` is given.
     """
-    for candidate in (source, source / "results", source / "detect"):
+    for candidate in (source, source / "detect", source / "results"):
         if (candidate / "summary.json").is_file():
-            summary_path = candidate / "summary.json"
-            summary = load_json(summary_path)
-            if summary.get("format") == SUMMARY_FORMAT:
-                break
-    else:
-        raise InputError(
-            source,
-            "no detection results here: expected summary.json of `detect --dataset` in it, "
-            "or in its results/ (a study) or detect/ (a pipeline run)",
-        )
-    dataset_path = dataset or _resolve(summary_path, summary, "dataset")
-    if dataset_path.is_dir():
-        dataset_path = dataset_path / "dataset.json"
-    calib = _resolve(summary_path, summary, "calib")
-    return ReviewInputs(candidate, read_dataset(dataset_path), calib, multiview_dir)
+            try:
+                summary = read_summary(candidate / "summary.json")
+            except FormatError:
+                continue  # a study's own summary.json, not a detection summary
+            dataset_path = dataset or _resolve(candidate, summary.dataset, "dataset")
+            calib_path = calib or _resolve(candidate, summary.calib, "calib")
+            return _inputs(candidate, dataset_path, calib_path, multiview_dir)
+    if any((source / "results").glob("*.json")):
+        if dataset is None:
+            raise InputError(
+                source, "a study's results: name their dataset with --dataset", key="--dataset"
+            )
+        return _inputs(source / "results", dataset, calib, multiview_dir)
+    raise InputError(
+        source,
+        "no detection results here: expected summary.json of `detect --dataset` in it or in "
+        "its detect/ (a pipeline run), or a study's results/",
+    )
 
 
-def _resolve(summary_path: Path, summary: dict[str, Any], key: str) -> Path:
-    value = summary.get(key)
-    if not isinstance(value, str):
-        raise FormatError(summary_path, "expected a path", key=key)
-    for base in (Path.cwd(), summary_path.parent):
+def _inputs(
+    results: Path, dataset: Path, calib: Path | None, multiview_dir: Path | None
+) -> ReviewInputs:
+    data = read_dataset(dataset / "dataset.json" if dataset.is_dir() else dataset)
+    return ReviewInputs(results, data, calib or data.calib, multiview_dir)
+
+
+def _resolve(folder: Path, value: str, key: str) -> Path:
+    for base in (Path.cwd(), folder):
         if (base / value).exists():
             return base / value
-    raise FormatError(summary_path, f"names a path that does not exist: {value}", key=key)
+    raise FormatError(
+        folder / "summary.json", f"names a path that does not exist: {value}", key=key
+    )
 
 
 def review_results(
@@ -109,6 +124,7 @@ def review_results(
     workers: int,
     overwrite: bool = False,
     dataset: Path | None = None,
+    calib: Path | None = None,
     multiview_dir: Path | None = None,
 ) -> Path:
     """Render every bond of the results under ``source`` into ``out``; return the sheet's path.
@@ -117,7 +133,7 @@ def review_results(
     ``overwrite``). A bond that cannot be reviewed (a missing image, say) gets a row with its
     error; the others go on.
     """
-    inputs = locate_inputs(source, dataset=dataset, multiview_dir=multiview_dir)
+    inputs = locate_inputs(source, dataset=dataset, calib=calib, multiview_dir=multiview_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
         _Job(inputs.results_dir / f"{e.id}.json", e.id, inputs, out, config, overwrite)

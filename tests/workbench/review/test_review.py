@@ -265,3 +265,20 @@ def test_an_unreadable_image_is_a_row_with_its_error(results, tmp_path):
     text = index.read_text(encoding="utf-8")
     assert "error" in text and "c1.png" in text
     assert (tmp_path / "out" / "bonds" / "b0001" / "top.png").is_file()
+
+
+def test_a_study_folder_is_reviewed_with_its_dataset_named(results, tmp_path, capsys):
+    dataset, detect = results
+    study = tmp_path / "study"
+    (study / "results").mkdir(parents=True)
+    for path in detect.glob("b*.json"):
+        (study / "results" / path.name).write_bytes(path.read_bytes())
+    (study / "summary.json").write_text('{"format": "fiberbond-study-summary/1"}')
+    out = tmp_path / "out"
+    code = main(["review", str(study), "--out", str(out), "--gif-frames", "0", "--no-interactive"])
+    err = capsys.readouterr().err
+    assert code == 1 and "--dataset" in err
+    code = main(["review", str(study), "--out", str(out), "--dataset", str(dataset),
+                 "--gif-frames", "0", "--no-interactive", "--width-px", "200"])  # fmt: skip
+    assert code == 0 and "review sheet:" in capsys.readouterr().out
+    assert (out / "bonds" / "b0001" / "top.png").is_file()
