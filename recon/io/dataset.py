@@ -111,11 +111,12 @@ def read_dataset(path: str | Path) -> Dataset:
         bonds=tuple(bonds),
         extra=doc.extra(_KNOWN),
         source=doc.path,
-        flat_field=_flat_field(doc.sub("flat_field")) if doc.has("flat_field") else None,
+        flat_field=flat_field_frames(doc.sub("flat_field")) if doc.has("flat_field") else None,
     )
 
 
-def _flat_field(doc: Doc) -> dict[str, FlatFieldFrames]:
+def flat_field_frames(doc: Doc) -> dict[str, FlatFieldFrames]:
+    """The ``flat_field`` object of a dataset or calibration sequence: camera -> frames."""
     cameras = doc.names(CAMERAS, what="camera")
     if not cameras:
         raise doc.error("expected frames for at least one camera")

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from recon.io.calib import CAMERAS, FRAMES, read_image_size, read_tool_offsets_and_zoom
+from recon.io.dataset import FlatFieldFrames, flat_field_frames
 from recon.io.jsonfile import Doc, relative_path, write_json
 
 if TYPE_CHECKING:
@@ -19,7 +20,7 @@ if TYPE_CHECKING:
 
 FORMAT = "fiberbond-sequence"
 MAJOR = 1
-_KNOWN = {"format", "image_size", "manipulators", "target", "tool_offsets", "zoom"}
+_KNOWN = {"format", "image_size", "manipulators", "target", "tool_offsets", "zoom", "flat_field"}
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ class CalibrationSequence:
     zoom: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)  # unknown keys, kept on rewrite
     source: Path | None = None
+    flat_field: dict[str, FlatFieldFrames] | None = None  # camera -> frames; None: not given
 
 
 def read_sequence(path: str | Path) -> CalibrationSequence:
@@ -103,6 +105,7 @@ def read_sequence(path: str | Path) -> CalibrationSequence:
         zoom=zoom,
         extra=doc.extra(_KNOWN),
         source=path,
+        flat_field=flat_field_frames(doc.sub("flat_field")) if doc.has("flat_field") else None,
     )
 
 
@@ -139,6 +142,10 @@ def write_sequence(path: str | Path, sequence: CalibrationSequence) -> Path:
         doc["tool_offsets"] = sequence.tool_offsets_um
     if sequence.zoom is not None:
         doc["zoom"] = sequence.zoom
+    if sequence.flat_field is not None:
+        doc["flat_field"] = {
+            cam: rel({"dark": f.dark, "flat": f.flat}) for cam, f in sequence.flat_field.items()
+        }
     return write_json(path, doc)
 
 

@@ -82,8 +82,10 @@ def locate_inputs(
         if (candidate / "summary.json").is_file():
             try:
                 summary = read_summary(candidate / "summary.json")
-            except FormatError:
-                continue  # a study's own summary.json, not a detection summary
+            except FormatError as exc:
+                if exc.key == "format":  # a study's own summary.json: look further
+                    continue
+                raise
             dataset_path = dataset or _resolve(candidate, summary.dataset, "dataset")
             calib_path = calib or _resolve(candidate, summary.calib, "calib")
             return _inputs(candidate, dataset_path, calib_path, multiview_dir)
