@@ -31,6 +31,57 @@ class FiberCandidates:
     secondary: np.ndarray  # (K,) bool, member of X_sec (Eq. 7)
 
 
+@dataclass(frozen=True)
+class Uncertainty:
+    """1-sigma reconstruction uncertainty of a bond, µm, as `recon.types.Fibers3D` holds it."""
+
+    fiber_a_um: np.ndarray  # (N,) per vertex of A
+    fiber_b_um: np.ndarray  # (M,) per vertex of B
+    bond_point_um: float
+
+
+@dataclass(frozen=True)
+class Margin:
+    """How far Conditions 2-5 are tightened: ``k`` sigma of the local uncertainty plus a fixed
+    ``fixed_um``; Condition 5's γ by ``angle_deg``. Zero everywhere is the paper's plan."""
+
+    k: float = 0.0
+    fixed_um: float = 0.0
+    own_sigma_um: np.ndarray | None = None  # (N,) per vertex of the fibre
+    other_sigma_um: float = 0.0  # typical (median) uncertainty of the other fibre
+    bond_sigma_um: float = 0.0
+    angle_deg: float = 0.0
+
+
+def plan_margins(params: GraspParams, uncertainty: Uncertainty | None) -> tuple[Margin, Margin]:
+    """The margins of fibre A and of B for ``params.margin`` ("auto" or "fixed").
+
+    "auto" tightens a condition by ``margin_k`` times the combined 1-sigma uncertainty of the
+    two points it compares (Condition 2: the point and the bond point; 3: the point and the
+    other fibre; 4: the point and its fibre's nearer end); without an uncertainty (true
+    fibres) it tightens nothing. "fixed" tightens every distance by ``margin_um``. γ is
+    tightened by the turn of a grasp section whose ends move sideways by the margin in
+    opposite directions, atan(2 m / l_grasp).
+    """
+    if params.margin == "fixed":
+        m = params.margin_um
+        angle = float(np.rad2deg(np.arctan2(2 * m, params.l_grasp_um)))
+        fixed = Margin(fixed_um=m, angle_deg=angle)
+        return fixed, fixed
+    if uncertainty is None:
+        return Margin(), Margin()
+    k = params.margin_k
+    sa, sb = uncertainty.fiber_a_um, uncertainty.fiber_b_um
+    typical = float(np.median(np.r_[sa, sb]))
+    angle = float(np.rad2deg(np.arctan2(2 * k * typical, params.l_grasp_um)))
+    bond = uncertainty.bond_point_um
+
+    def margin(own: np.ndarray, other: np.ndarray) -> Margin:
+        return Margin(k, 0.0, own, float(np.median(other)), bond, angle)
+
+    return margin(sa, sb), margin(sb, sa)
+
+
 def fiber_candidates(
     fiber_um: np.ndarray,
     other_um: np.ndarray,
@@ -38,6 +89,7 @@ def fiber_candidates(
     params: GraspParams,
     *,
     spacing_um: float,
+    margin: Margin | None = None,
 ) -> FiberCandidates:
     """Build X_prim and X_sec of Eqs. (6)-(7) for one fibre of the bond.
 
@@ -56,7 +108,9 @@ def fiber_candidates(
     bond_point_um : (3,) the bond point M_b.
     params : the thresholds.
     spacing_um : resampling step.
+    margin : how far each condition is tightened (`plan_margins`); None for the paper's.
     """
+    margin = margin or Margin()
     s_own = arc_length_um(fiber_um)
     s = np.linspace(0.0, s_own[-1], max(int(np.ceil(s_own[-1] / spacing_um)), 1) + 1)
     points = point_at(fiber_um, s_own, s)
@@ -65,10 +119,23 @@ def fiber_candidates(
         np.linalg.norm(points - fiber_um[0], axis=1),
         np.linalg.norm(points - fiber_um[-1], axis=1),
     )
+    own_sigma = (
+        np.zeros(len(s))
+        if margin.own_sigma_um is None
+        else np.interp(s, s_own, margin.own_sigma_um)
+    )
+    end_sigma = (
+        0.0 if margin.own_sigma_um is None
+        else np.where(s <= s_own[-1] / 2, margin.own_sigma_um[0], margin.own_sigma_um[-1])
+    )  # fmt: skip
+    tight_bond = margin.k * np.hypot(own_sigma, margin.bond_sigma_um) + margin.fixed_um
+    tight_adjacent = margin.k * np.hypot(own_sigma, margin.other_sigma_um) + margin.fixed_um
+    tight_end = margin.k * np.hypot(own_sigma, end_sigma) + margin.fixed_um
+    d_a = params.d_a_um + tight_adjacent
     adjacent = nearest_distance_um(points, resample(other_um, spacing_um))
-    near = np.flatnonzero((adjacent >= params.d_a_um) & (adjacent < params.d_a_um + spacing_um / 2))
+    near = np.flatnonzero((adjacent >= d_a) & (adjacent < d_a + spacing_um / 2))
     adjacent[near] = polyline_distance_um(points[near], other_um)
-    common = (end_distance >= params.d_e_um) & (adjacent >= params.d_a_um)
+    common = (end_distance >= params.d_e_um + tight_end) & (adjacent >= d_a)
     s_bond = project_arc_length_um(bond_point_um, fiber_um)[0]
     return FiberCandidates(
         points_um=points,
@@ -76,8 +143,8 @@ def fiber_candidates(
         bond_distance_um=bond_distance,
         side=np.sign(s - s_bond).astype(np.int8),
         chord_rad=chord_angle_rad(fiber_um, s_own, s, params.l_grasp_um),
-        primary=common & (bond_distance >= params.d_p_um),
-        secondary=common & (bond_distance >= params.d_s_um),
+        primary=common & (bond_distance >= params.d_p_um + tight_bond),
+        secondary=common & (bond_distance >= params.d_s_um + tight_bond),
     )
 
 

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Literal
 
 from recon.errors import InputError
 from recon.io.config import config_from_toml
 
 SECTION = "grasp"
+
+
+THRESHOLD_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
+"""The Table I thresholds (the rest of `GraspParams` is the planning margin)."""
 
 
 @dataclass(frozen=True)
@@ -27,10 +32,21 @@ class GraspParams:
     """Least distance from a grasp point to the nearer end of its fibre, Condition 4 (µm)."""
     d_a_um: float = 500.0
     """Least distance from a grasp point to any point of the other fibre, Condition 3 (µm)."""
+    margin: Literal["auto", "fixed"] = "auto"
+    """How Conditions 2-5 are tightened against reconstruction error: "auto", by ``margin_k``
+    times the local uncertainty of the reconstruction; "fixed", by ``margin_um`` everywhere."""
+    margin_k: float = 1.0
+    """Multiple of the local 1-sigma uncertainty that "auto" tightens each condition by."""
+    margin_um: float = 0.0
+    """Tightening (µm) of Conditions 2-4 with "fixed"; 0 gives the paper's literal plan."""
 
     def __post_init__(self) -> None:
+        if self.margin not in ("auto", "fixed"):
+            raise InputError(None, f"expected 'auto' or 'fixed', got {self.margin!r}", key="margin")
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "margin":
+                continue
             if not value >= 0.0:
                 raise InputError(None, f"expected a number >= 0, got {value!r}", key=f.name)
         if self.gamma_deg > 90.0:

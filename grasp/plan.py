@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -16,7 +16,7 @@ from grasp.align import (
     rotation_z,
     turn_points,
 )
-from grasp.conditions import beta_deg, condition_margins
+from grasp.conditions import Uncertainty, beta_deg, condition_margins
 from grasp.params import GraspParams
 from grasp.search import DEFAULT_SPACING_UM, search_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
@@ -90,7 +90,12 @@ def plan_grasp(
             None, f"fibres are in frame {fibers.frame!r}; alignment needs frame N or a calibration"
         )
     outcome = search_grasp(
-        fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params, spacing_um=spacing_um
+        fibers.fiber_a_um,
+        fibers.fiber_b_um,
+        fibers.bond_point_um,
+        params,
+        spacing_um=spacing_um,
+        uncertainty=uncertainty_of(fibers),
     )
     choice = outcome.choice
     if choice is None:
@@ -170,6 +175,13 @@ def plan_grasp(
     )
 
 
+def uncertainty_of(fibers: Fibers3D) -> Uncertainty | None:
+    """The reconstruction's uncertainty for the search's margin (None if it has none)."""
+    if fibers.sigma_a_um is None or fibers.sigma_b_um is None or fibers.sigma_bond_um is None:
+        return None
+    return Uncertainty(fibers.sigma_a_um, fibers.sigma_b_um, fibers.sigma_bond_um)
+
+
 def reference_graspable(
     fiber_a_um: np.ndarray,
     fiber_b_um: np.ndarray,
@@ -178,12 +190,15 @@ def reference_graspable(
 ) -> bool:
     """Answer truth.json's ``graspable``: do the conditions hold on the true centrelines?
 
+    The paper's literal conditions: no margin, whatever ``params`` says.
+
     Parameters
     ----------
     fiber_a_um, fiber_b_um : (N, 3), (M, 3) true centrelines; bond_point_um : (3,).
     params : thresholds, Table I by default.
     """
-    outcome = search_grasp(fiber_a_um, fiber_b_um, bond_point_um, params or GraspParams())
+    literal = replace(params or GraspParams(), margin="fixed", margin_um=0.0)
+    outcome = search_grasp(fiber_a_um, fiber_b_um, bond_point_um, literal)
     return outcome.choice is not None
 
 

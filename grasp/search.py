@@ -15,7 +15,7 @@ from typing import Literal
 
 import numpy as np
 
-from grasp.conditions import FiberCandidates, fiber_candidates
+from grasp.conditions import FiberCandidates, Uncertainty, fiber_candidates, plan_margins
 from grasp.geometry import line_angle_between_rad
 from grasp.params import GraspParams
 from recon.reasons import Reason
@@ -51,11 +51,14 @@ def search_grasp(
     params: GraspParams,
     *,
     spacing_um: float = DEFAULT_SPACING_UM,
+    uncertainty: Uncertainty | None = None,
 ) -> SearchOutcome:
     """Find the grasp with the smallest summed distance to the bond point (Conditions 1-5).
 
     Both ways round are tried (A primary with B secondary, then B with A); the best of the two
-    wins, A on a tie.
+    wins, A on a tie. Conditions 2-5 are tightened by the margin of ``params``
+    (`grasp.conditions.plan_margins`, from the reconstruction's ``uncertainty``); among the
+    combinations that hold under the tightened conditions the smallest summed distance wins.
 
     Parameters
     ----------
@@ -63,6 +66,7 @@ def search_grasp(
     bond_point_um : (3,) the bond point M_b.
     params : Table I thresholds.
     spacing_um : the fibres are resampled at most this far apart; grasp points are vertices.
+    uncertainty : the reconstruction's per-vertex uncertainty, for ``margin = "auto"``.
 
     Returns
     -------
@@ -70,7 +74,9 @@ def search_grasp(
     both sides of the bond, ``no-secondary-point`` when no such fibre's partner has secondary
     candidates, ``no-straight-combination`` when no combination satisfies Condition 5.
     """
-    return _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_pruned)
+    return _search(
+        fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_pruned, uncertainty
+    )
 
 
 def search_grasp_brute_force(
@@ -88,12 +94,15 @@ def search_grasp_brute_force(
     return _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_brute_force)
 
 
-def _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in) -> SearchOutcome:
+def _search(
+    fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in, uncertainty=None
+) -> SearchOutcome:
     bond = np.asarray(bond_point_um, dtype=np.float64)
     a = np.asarray(fiber_a_um, dtype=np.float64)
     b = np.asarray(fiber_b_um, dtype=np.float64)
-    cand_a = fiber_candidates(a, b, bond, params, spacing_um=spacing_um)
-    cand_b = fiber_candidates(b, a, bond, params, spacing_um=spacing_um)
+    margin_a, margin_b = plan_margins(params, uncertainty)
+    cand_a = fiber_candidates(a, b, bond, params, spacing_um=spacing_um, margin=margin_a)
+    cand_b = fiber_candidates(b, a, bond, params, spacing_um=spacing_um, margin=margin_b)
     both: list[tuple[Literal["A", "B"], FiberCandidates, FiberCandidates]] = [
         ("A", cand_a, cand_b),
         ("B", cand_b, cand_a),
@@ -108,7 +117,7 @@ def _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in) 
     ways = [w for w in ways if np.any(w[2].secondary)]
     if not ways:
         return SearchOutcome(None, "no-secondary-point")
-    gamma_rad = np.deg2rad(params.gamma_deg)
+    gamma_rad = np.deg2rad(max(params.gamma_deg - margin_a.angle_deg, 0.0))
     best_total = np.inf
     choice = None
     for name, prim, sec in ways:

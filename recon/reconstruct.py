@@ -15,11 +15,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
-from recon.camera import triangulate
+from recon.camera import project, triangulate
 from recon.correspond import FiberCorrespondence, local_linear
 from recon.io.atomic import replace_atomically
-from recon.polyline import closest_approach, resample
+from recon.polyline import arc_length_um, closest_approach, resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
@@ -67,7 +68,15 @@ def smooth_fiber(
     return out
 
 
-def build_fiber(
+CORRELATION_PX = 3.0
+"""Samples (px of arc) over which skeleton noise stays correlated: the 2D smoothing's ~2 sigma."""
+DISPARITY_PX = 0.4
+"""RMS disparity error of a skeleton pixel pair: 1/sqrt(12) px of quantisation in each view."""
+
+
+def point_uncertainty_um(
+    raw_um: np.ndarray,
+    smooth_um: np.ndarray,
     corr: FiberCorrespondence,
     P1: np.ndarray,
     P2: np.ndarray,
@@ -75,10 +84,58 @@ def build_fiber(
     *,
     pixel_size_um: float,
 ) -> np.ndarray:
-    """Triangulate, smooth and resample one fibre; (N, 3) µm, at most ``spacing_um`` apart."""
+    """1-sigma uncertainty of each smoothed point of a fibre, from its triangulation, (K,) µm.
+
+    Three terms in quadrature, each a Gaussian-weighted local mean over the smoothing length
+    of z (the noisier coordinate): the spread of the triangulated points about the local fit,
+    as the standard error of that fit (its effective sample count divided by
+    `CORRELATION_PX`); the reprojection residual of the matched pixel pairs (Eq. 4 solved in
+    least squares: pairs off each other's epipolar line leave one), in µm on the sample plane;
+    and `DISPARITY_PX` times the point's move for one pixel of disparity (the depth a pixel
+    pair cannot resolve, about 10 µm per pixel with cameras 8-15 degrees apart), which the
+    smoothing does not average away where the skeleton is biased over a fibre width.
+    """
+    step = float(np.median(np.diff(corr.s1_px))) if len(corr.s1_px) > 1 else 1.0
+    sigma = max(config.smooth_z_um / pixel_size_um / max(step, 1e-9), 1.0)
+    spread2 = gaussian_filter1d(np.sum((raw_um - smooth_um) ** 2, axis=1), sigma, mode="nearest")
+    independent = 2.0 * np.sqrt(np.pi) * sigma * step / CORRELATION_PX
+    r1 = np.sum((project(P1, raw_um) - corr.m1_px) ** 2, axis=1)
+    r2 = np.sum((project(P2, raw_um) - corr.m2_px) ** 2, axis=1)
+    reprojection2 = gaussian_filter1d((r1 + r2) / 2, sigma, mode="nearest") * pixel_size_um**2
+    # Disparity runs along the epipolar line, close to a column or a row of C2: the larger
+    # of the moves for one pixel along u and along v is the move for one pixel of disparity.
+    per_px = np.max(
+        [
+            np.linalg.norm(triangulate(P1, P2, corr.m1_px, corr.m2_px + step) - raw_um, axis=1)
+            for step in (np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+        ],
+        axis=0,
+    )
+    disparity2 = gaussian_filter1d((DISPARITY_PX * per_px) ** 2, sigma, mode="nearest")
+    return np.sqrt(spread2 / max(independent, 1.0) + reprojection2 + disparity2)
+
+
+def build_fiber(
+    corr: FiberCorrespondence,
+    P1: np.ndarray,
+    P2: np.ndarray,
+    config: ReconstructConfig,
+    *,
+    pixel_size_um: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Triangulate, smooth and resample one fibre, at most ``spacing_um`` apart.
+
+    Returns
+    -------
+    (N, 3) µm points and (N,) µm their uncertainty (`point_uncertainty_um`).
+    """
     raw = triangulate_fiber(corr, P1, P2)
     smooth = smooth_fiber(raw, corr.s1_px, config, um_per_s=pixel_size_um)
-    return resample(smooth, config.spacing_um)
+    sigma = point_uncertainty_um(raw, smooth, corr, P1, P2, config, pixel_size_um=pixel_size_um)
+    points = resample(smooth, config.spacing_um)
+    s_smooth = arc_length_um(smooth)
+    s_points = np.linspace(0.0, s_smooth[-1], len(points))
+    return points, np.interp(s_points, s_smooth, sigma)
 
 
 def reconstruct_fibers(
@@ -92,10 +149,22 @@ def reconstruct_fibers(
     pixel_size_um: float,
 ) -> Fibers3D:
     """Build A (from C1's F) and B (from F') and their bond point in ``frame`` (III.C)."""
-    a = build_fiber(corr_a, P1, P2, config, pixel_size_um=pixel_size_um)
-    b = build_fiber(corr_b, P1, P2, config, pixel_size_um=pixel_size_um)
+    a, sigma_a = build_fiber(corr_a, P1, P2, config, pixel_size_um=pixel_size_um)
+    b, sigma_b = build_fiber(corr_b, P1, P2, config, pixel_size_um=pixel_size_um)
     bond_point, _ = closest_approach(a, b)
-    return Fibers3D(frame=frame, fiber_a_um=a, fiber_b_um=b, bond_point_um=bond_point)
+    # The bond point is the midpoint of the two fibres' nearest points.
+    ia = int(np.argmin(np.linalg.norm(a - bond_point, axis=1)))
+    ib = int(np.argmin(np.linalg.norm(b - bond_point, axis=1)))
+    sigma_bond = 0.5 * float(np.hypot(sigma_a[ia], sigma_b[ib]))
+    return Fibers3D(
+        frame=frame,
+        fiber_a_um=a,
+        fiber_b_um=b,
+        bond_point_um=bond_point,
+        sigma_a_um=sigma_a,
+        sigma_b_um=sigma_b,
+        sigma_bond_um=sigma_bond,
+    )
 
 
 def end_points(fibers: Fibers3D) -> np.ndarray:

@@ -26,9 +26,16 @@ class BondSkeleton2D:
 
 @dataclass(frozen=True)
 class Fibers3D:
-    """The two fibres of a bond reconstructed in one manipulator frame (µm)."""
+    """The two fibres of a bond reconstructed in one manipulator frame (µm).
+
+    The ``sigma_*`` are the reconstruction's 1-sigma uncertainty per vertex and of the bond
+    point (`recon.reconstruct.point_uncertainty_um`); None where unknown (e.g. true fibres).
+    """
 
     frame: str
     fiber_a_um: np.ndarray  # (N, 3) float64, A from fibre F of C1, end to end, <= 5 µm apart
     fiber_b_um: np.ndarray  # (M, 3) float64, B from fibre F' of C1
     bond_point_um: np.ndarray  # (3,)
+    sigma_a_um: np.ndarray | None = None  # (N,) µm
+    sigma_b_um: np.ndarray | None = None  # (M,) µm
+    sigma_bond_um: float | None = None

@@ -12,7 +12,9 @@ opposite sides of the true bond point, every condition within 10 µm / 2 degrees
 plan has its stage move and gripper targets, the move is applied to the true fibres
 (`grasp.align.apply_stage_move`, about the dataset calibration's stage axis) and each target's
 jaw centre (target plus tool offset, in its gripper's frame) is measured against the true fibre
-it should close on: ``target_on_fiber_um``, the largest of the three distances.
+it should close on: ``target_on_fiber_um``, the largest of the three distances. Recall is the
+share of truly graspable bonds (the literal conditions on the truth) with a plan;
+``graspable_turned_away`` counts those reconstructed legal but refused, mostly by the margin.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from scipy.spatial import KDTree
 
 from grasp.align import apply_stage_move
 from grasp.geometry import polyline_distance_um
-from grasp.params import GraspParams
+from grasp.params import THRESHOLD_KEYS, GraspParams
 from grasp.transfer import stage_axis_um, transfer_points
 from grasp.validate import check_on_truth, match_fibers
 from recon.errors import InputError
@@ -34,8 +36,6 @@ from recon.io.dataset import read_dataset
 from recon.io.result import DetectResult, read_result
 from recon.io.truth import Truth, read_truth
 from recon.polyline import resample
-
-GRASP_PARAM_KEYS = ("gamma_deg", "l_grasp_um", "d_p_um", "d_s_um", "d_e_um", "d_a_um")
 
 
 def symmetric_mean_distance_um(a_um: np.ndarray, b_um: np.ndarray) -> float:
@@ -67,7 +67,7 @@ def grasp_valid_on_truth(result: DetectResult, truth: Truth) -> bool:
         raise ValueError("result has no grasp plan")
     true = {name: truth.fibers[name].centerline_um for name in ("A", "B")}
     claimed = match_fibers(result.fibers_um, true)[result.grasp["primary_fiber"]]
-    params = GraspParams(**{k: result.params[k] for k in GRASP_PARAM_KEYS if k in result.params})
+    params = GraspParams(**{k: result.params[k] for k in THRESHOLD_KEYS if k in result.params})
     check = check_on_truth(
         np.asarray(result.grasp["primary"]),
         np.asarray(result.grasp["secondary"]),
@@ -175,6 +175,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         r for r in legal_truth if r["truth_graspable"] is not None and r["graspable"] is not None
     ]
     planned = [r for r in rows if "grasp_valid" in r]
+    truly = [r for r in legal_truth if r["truth_graspable"]]
     jaws = np.array([r["target_on_fiber_um"] for r in rows if "target_on_fiber_um" in r])
 
     def q(values: np.ndarray, p: float) -> float | None:
@@ -198,6 +199,8 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             sum(r["graspable"] == r["truth_graspable"] for r in graded), len(graded)
         ),
         "grasp_validity": share(sum(r["grasp_valid"] for r in planned), len(planned)),
+        "graspable_recall": share(sum(bool(r["graspable"]) for r in truly), len(truly)),
+        "graspable_turned_away": sum(r["legal"] and r["graspable"] is False for r in truly),
         "targets_checked": int(jaws.size),
         "target_on_fiber_um_median": q(jaws, 50),
         "target_on_fiber_um_p90": q(jaws, 90),

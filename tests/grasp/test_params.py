@@ -16,6 +16,9 @@ def test_defaults_are_table_one():
         "d_s_um": 350.0,
         "d_e_um": 100.0,
         "d_a_um": 500.0,
+        "margin": "auto",
+        "margin_k": 1.0,
+        "margin_um": 0.0,
     }
 
 

@@ -216,3 +216,31 @@ def test_slack_of_a_hand_built_bond_is_the_hand_computed_one():
         assert result.slack[key] == pytest.approx(value, abs=1e-3), key
     doc = grasp_to_json(result)
     assert doc is not None and doc["slack"] == result.slack
+
+
+def _on_the_edge(sigma_um: float | None = None) -> Fibers3D:
+    """A (x from -600 to 600 µm) under B (along y, 10 µm up): A's only admissible vertices, at
+    x = ±500 (Condition 3 needs |x| >= 499.9), are exactly d_e = 100 µm from its ends."""
+    a = np.c_[np.linspace(-600.0, 600.0, 241), np.zeros(241), np.zeros(241)]
+    b = np.c_[np.zeros(401), np.linspace(-1000.0, 1000.0, 401), np.full(401, 10.0)]
+    if sigma_um is None:
+        return Fibers3D("N", a, b, np.array([0.0, 0.0, 5.0]))
+    return Fibers3D("N", a, b, np.array([0.0, 0.0, 5.0]), np.full(len(a), sigma_um),
+                    np.full(len(b), sigma_um), sigma_um)  # fmt: skip
+
+
+def test_a_plan_on_a_conditions_edge_is_refused_with_a_margin_and_accepted_without():
+    literal = plan_grasp(_on_the_edge(), GraspParams(margin="fixed", margin_um=0.0), None)
+    assert literal.graspable and literal.slack is not None
+    assert literal.slack["condition_4_um"] == pytest.approx(0.0, abs=1e-9)
+    fixed = plan_grasp(_on_the_edge(), GraspParams(margin="fixed", margin_um=0.5), None)
+    assert not fixed.graspable and fixed.reason == "no-secondary-point"  # B primary: A has none
+    # "auto" tightens by k sigma of the reconstruction, and by nothing on fibres without one.
+    assert plan_grasp(_on_the_edge(), GraspParams(), None).graspable
+    auto = plan_grasp(_on_the_edge(sigma_um=2.0), GraspParams(margin_k=1.0), None)
+    assert not auto.graspable and auto.reason == "no-secondary-point"
+    assert plan_grasp(_on_the_edge(sigma_um=2.0), GraspParams(margin_k=0.0), None).graspable
+    # The truth's answer stays literal whatever the margin asked for.
+    edge = _on_the_edge()
+    strict = GraspParams(margin="fixed", margin_um=50.0)
+    assert reference_graspable(edge.fiber_a_um, edge.fiber_b_um, edge.bond_point_um, strict)

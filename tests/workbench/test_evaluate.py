@@ -76,6 +76,9 @@ def test_evaluation_of_known_errors_on_the_sample(tmp_path):
     agree = sum(g is False for g in graded)  # every hand-made or missing result is ungraspable
     assert summary["graspable_agreement"] == pytest.approx(agree / n_legal)
     assert summary["grasp_validity"] is None  # no plan called graspable
+    assert summary["graspable_recall"] == 0.0
+    turned = [read_truth(e.truth).graspable for e in (first, second)]
+    assert summary["graspable_turned_away"] == sum(bool(g) for g in turned)
 
 
 def test_targets_are_scored_on_the_true_fibres_after_the_stage_move(tmp_path):
@@ -93,8 +96,11 @@ def test_targets_are_scored_on_the_true_fibres_after_the_stage_move(tmp_path):
     )
     assert result.stage_move is not None
     write_result(tmp_path / f"{entry.id}.json", result)
-    row = next(r for r in evaluate_results(SAMPLE / "dataset.json", tmp_path)["bonds"]
-               if r["id"] == entry.id)  # fmt: skip
+    report = evaluate_results(SAMPLE / "dataset.json", tmp_path)
+    row = next(r for r in report["bonds"] if r["id"] == entry.id)
+    truly = sum(bool(read_truth(e.truth).graspable) for e in dataset.bonds)
+    assert report["summary"]["graspable_recall"] == pytest.approx(1 / truly)
+    assert report["summary"]["graspable_turned_away"] == 0  # the others have no result
     assert row["grasp_valid"] and row["target_on_fiber_um"] < 0.1
     # A turn the plan did not predict leaves the jaws off the fibres.
     wrong = replace(result, stage_move={**result.stage_move, "alpha_rad": plan.alpha_rad + 0.2})

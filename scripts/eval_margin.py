@@ -1,0 +1,175 @@
+"""Grasp validity against yield for planning margins, on a dataset with ground truth.
+
+Each bond whose truth is legal is detected once (`recon.detect.detect_bond`, default settings)
+and planned with every margin asked for (`grasp.plan.plan_grasp`): ``0`` is the paper's literal
+plan, ``auto`` tightens each condition by k times the reconstruction's local uncertainty
+(``auto:K`` for another k), a number is a fixed margin in µm. Reported per margin:
+
+- yield: share of the legal bonds with a plan;
+- validity: share of the plans whose points lie within 15 µm of the true fibre they claim,
+  with the primaries on opposite sides of the true bond point and Conditions 2-5 holding on
+  the true centrelines exactly (``strict``) or within the evaluation's 10 µm / 2 degrees;
+- recall: share of the truly graspable bonds (truth ``graspable``, the literal conditions on
+  the true centrelines) with a plan, and how many of them this margin turns away.
+
+    .venv/bin/python scripts/eval_margin.py DATASET --margins 0 auto 5 10 --plot docs/x.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
+from grasp.validate import check_on_truth, match_fibers
+from recon.analyse import PreprocessConfig
+from recon.detect import DetectConfig, detect_bond
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.truth import read_truth
+
+
+@dataclass(frozen=True)
+class _Plan:
+    planned: bool
+    strict: bool | None  # None without a plan
+    tolerant: bool | None
+    binding: str | None  # the condition that fails on the truth, for an invalid plan
+
+
+def _params(margin: str) -> GraspParams:
+    if margin.startswith("auto"):
+        k = float(margin.split(":", 1)[1]) if ":" in margin else GraspParams().margin_k
+        return GraspParams(margin="auto", margin_k=k)
+    return GraspParams(margin="fixed", margin_um=float(margin))
+
+
+def _score(fibers, truth, params: GraspParams) -> _Plan:
+    plan = plan_grasp(fibers, params, None)  # frame N: the turn and targets are not scored
+    if not plan.graspable or plan.primary is None or plan.secondary is None:
+        return _Plan(False, None, None, None)
+    true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
+    claimed = match_fibers({"A": fibers.fiber_a_um, "B": fibers.fiber_b_um}, true)[
+        str(plan.primary_fiber)
+    ]
+    literal = replace(params, margin="fixed", margin_um=0.0)
+    args = (plan.primary, plan.secondary, claimed, true, truth.bond_point_um, literal)
+    strict = check_on_truth(*args, tol_um=0.0, tol_deg=0.0)
+    tolerant = check_on_truth(*args)
+    binding = None
+    if not strict.valid:
+        m = strict.margins
+        worst = {
+            "on-fibre": 15.0 - float(strict.on_fiber_um.max()),
+            "2": float(m.bond_um.min()),
+            "3": float(m.adjacent_um.min()),
+            "4": float(m.end_um.min()),
+            "5": float(m.straight_deg.min()),
+            "sides": 0.0 if m.opposite_sides else -1.0,
+        }
+        binding = min(worst, key=lambda key: worst[key])
+    return _Plan(True, strict.valid, tolerant.valid, binding)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("dataset", help="dataset folder or its dataset.json")
+    parser.add_argument("--margins", nargs="+", default=["0", "auto", "5", "10"])
+    parser.add_argument("--plot", default=None, help="write validity against yield here (PNG)")
+    parser.add_argument("--json", default=None, help="write the table as JSON here")
+    parser.add_argument("--limit", type=int, default=None, help="first N bonds only")
+    args = parser.parse_args(argv)
+    path = Path(args.dataset)
+    dataset = read_dataset(path / "dataset.json" if path.is_dir() else path)
+    calib = read_calib(dataset.calib)
+    settings = {m: _params(m) for m in args.margins}
+    rows = []
+    for n, entry in enumerate(dataset.bonds[: args.limit]):
+        if entry.truth is None:
+            continue
+        truth = read_truth(entry.truth)
+        if not truth.legal:
+            continue
+        images = [read_image(entry.images[c], size=calib.image_size) for c in ("C1", "C2")]
+        fibers = detect_bond(*images, calib, DetectConfig(), PreprocessConfig()).fibers
+        row = {"id": entry.id, "graspable": bool(truth.graspable), "legal": fibers is not None}
+        for margin, params in settings.items():
+            row[margin] = None if fibers is None else _score(fibers, truth, params)
+        rows.append(row)
+        print(f"{n + 1}/{len(dataset.bonds)} {entry.id}", file=sys.stderr, flush=True)
+    table = []
+    graspable = [r for r in rows if r["graspable"]]
+    for margin in settings:
+        plans = [r[margin] for r in rows if r[margin] is not None and r[margin].planned]
+        strict = sum(bool(p.strict) for p in plans)
+        tolerant = sum(bool(p.tolerant) for p in plans)
+        kept = sum(r[margin] is not None and r[margin].planned for r in graspable)
+        binding: dict[str, int] = {}
+        for p in plans:
+            if p.binding:
+                binding[p.binding] = binding.get(p.binding, 0) + 1
+        table.append(
+            {
+                "margin": margin,
+                "bonds": len(rows),
+                "plans": len(plans),
+                "yield": len(plans) / len(rows) if rows else None,
+                "validity_strict": strict / len(plans) if plans else None,
+                "validity_tolerant": tolerant / len(plans) if plans else None,
+                "recall": kept / len(graspable) if graspable else None,
+                "turned_away": len(graspable) - kept,
+                "invalid_by_condition": binding,
+            }
+        )
+    print(f"{len(rows)} truly legal bonds, {len(graspable)} truly graspable; {dataset.name}")
+    print("| margin | plans | yield | validity (strict) | validity (10 µm / 2°) | recall | "
+          "graspable turned away | invalid plans by failing condition |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for t in table:
+        print(
+            f"| {t['margin']} | {t['plans']} | {100 * (t['yield'] or 0):.1f} % | "
+            f"{100 * (t['validity_strict'] or 0):.1f} % | "
+            f"{100 * (t['validity_tolerant'] or 0):.1f} % | {100 * (t['recall'] or 0):.1f} % | "
+            f"{t['turned_away']} | {json.dumps(t['invalid_by_condition'])} |"
+        )
+    if args.json:
+        Path(args.json).write_text(json.dumps(table, indent=1), encoding="utf-8")
+    if args.plot:
+        _plot(table, Path(args.plot))
+    return 0
+
+
+def _plot(table: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.6), dpi=100)
+    x = [100 * t["yield"] for t in table]
+    for key, style, label in (
+        ("validity_strict", "o-", "strict (conditions exactly)"),
+        ("validity_tolerant", "s--", "within 10 µm / 2°"),
+    ):
+        y = [100 * t[key] for t in table]
+        ax.plot(x, y, style, label=label)
+        if key == "validity_strict":
+            for xi, yi, t in zip(x, y, table, strict=True):
+                ax.annotate(t["margin"], (xi, yi), textcoords="offset points", xytext=(4, -10))
+    ax.axhline(99.0, color="grey", lw=0.8, ls=":")
+    ax.set_xlabel("yield (% of legal bonds planned)")
+    ax.set_ylabel("validity on the true fibres (%)")
+    ax.set_title("Grasp plans: validity against yield by margin", fontsize=10)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
