@@ -52,8 +52,9 @@ class PreprocessConfig:
     """Tips shorter than this (µm, about a fibre width) are spurs and are pruned."""
     direction_um: float = 50.0
     """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
-    gap_rule: GapRule = "angle"
-    """Branch points of one crossing at most W/sin(angle) apart ("angle") or W ("paper")."""
+    gap_rule: GapRule = "width"
+    """Branch points of one crossing at most the diagonal of the fibres' overlap apart, from
+    their measured widths and crossing angle ("width"), W/sin(angle) ("angle") or W ("paper")."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,7 @@ def analyse_image(
         max_width_px=config.W_um / pixel_size_um,
         direction_px=config.direction_um / pixel_size_um,
         gap_rule=config.gap_rule,
+        binary=binary,
     )
     t5 = time.perf_counter()
     times["sort"] = t5 - t4

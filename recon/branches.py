@@ -9,10 +9,18 @@ The paper's limit W suits crossings near 90 degrees. Two fibres of width w cross
 angle theta leave their skeleton's two branch points about w / sin(theta) apart (measured on
 synthetic bonds: 64 µm at 40 degrees for 35 µm fibres), so shallow crossings of wide fibres
 fail it. ``gap_rule="angle"`` allows W / sin(theta), at most 2 W (theta >= 30 degrees), with
-theta the angle between F and F' from the branch directions. The workbench's default is the
-angle rule (`recon.analyse.PreprocessConfig.gap_rule`): it is the paper's W read as a width
-for crossings that are not perpendicular; the paper's literal limit rejected 12-15 % of legal
-synthetic bonds (all shallow crossings) and stays available as ``gap_rule="paper"``.
+theta the angle between F and F' from the branch directions. Its cap still fails shallower
+crossings of wide fibres (a 26 degree crossing of 34 and 24 µm fibres had its branch points
+110-115 µm apart). ``gap_rule="width"``, the workbench's default
+(`recon.analyse.PreprocessConfig.gap_rule`), bounds the distance by the overlap itself: two
+bands of widths w1 and w2 crossing at theta overlap in a parallelogram of sides w2 / sin(theta)
+and w1 / sin(theta), and both branch points lie in it, so they are at most its long diagonal
+apart, sqrt(a^2 + b^2 + 2 a b |cos theta|), with the widths measured on the mask (twice the
+distance transform along each fibre's arms, clear of the crossing and of the tips) and theta
+from the branch directions (no less than `MIN_WIDTH_RULE_DEG`), times `WIDTH_RULE_SLACK`;
+never less than W. The paper's
+literal limit rejected 12-15 % of legal synthetic bonds (all shallow crossings) and stays
+available as ``gap_rule="paper"``.
 
 "Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
 ``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from
@@ -29,6 +37,7 @@ import logging
 from typing import Literal
 
 import numpy as np
+from scipy import ndimage
 
 from recon.reasons import Reason
 from recon.skeleton import SkeletonGraph, path_length_px
@@ -36,7 +45,13 @@ from recon.types import BondSkeleton2D
 
 logger = logging.getLogger("fiberbond.branches")
 
-GapRule = Literal["paper", "angle"]
+GapRule = Literal["paper", "angle", "width"]
+MIN_WIDTH_RULE_DEG = 15.0
+"""The width rule's bound stops growing below this crossing angle (it grows as 1/sin)."""
+WIDTH_RULE_SLACK = 1.3
+"""Factor on the overlap's diagonal: thinning can leave a branch point past the notch corner,
+and a mask thresholded high is narrower than the fibre (measured: gaps up to 0.96 of the
+diagonal on synthetic bonds, 1.2 on blurred test strokes with peaked profiles)."""
 
 
 def sort_branches(
@@ -45,6 +60,7 @@ def sort_branches(
     max_width_px: float,
     direction_px: float,
     gap_rule: GapRule = "paper",
+    binary: np.ndarray | None = None,
 ) -> tuple[Reason | None, BondSkeleton2D | None]:
     """Check a skeleton graph is a legal bond and split it into B1..B4 (B5) and F, F' (Eq. 5).
 
@@ -54,7 +70,9 @@ def sort_branches(
     max_width_px : the maximum fibre width W in pixels (Table I: 50 µm).
     direction_px : arc length along each branch at which its direction is measured (px).
     gap_rule : how far apart the branch points of one crossing may be: ``"paper"``, W;
-        ``"angle"``, W / sin(crossing angle), at most 2 W (module docstring).
+        ``"angle"``, W / sin(crossing angle), at most 2 W; ``"width"``, the diagonal of the
+        overlap of the two fibres' measured widths (module docstring).
+    binary : (H, W) bool, the mask that was thinned; needed by ``"width"``.
 
     Returns
     -------
@@ -88,6 +106,13 @@ def sort_branches(
     if gap_rule == "angle":
         sin = abs(np.sin(_crossing_angle(arms, direction_px)))
         limit = max_width_px / max(sin, 0.5)
+    elif gap_rule == "width":
+        if binary is None:
+            raise ValueError('gap_rule "width" needs the binary mask')
+        width_f, width_g = fibre_widths_px(binary, [path for _, path in arms], direction_px)
+        theta = _crossing_angle(arms, direction_px)
+        diagonal = overlap_diagonal_px(width_f, width_g, theta)
+        limit = max(max_width_px, WIDTH_RULE_SLACK * diagonal)
     if len(_groups(graph.nodes_px[junctions], limit)) != 1:
         return "branch-points", None
     internal = [
@@ -117,6 +142,39 @@ def sort_branches(
         crossing_px=np.asarray(crossing, np.float64).copy(),
     )
     return None, bond
+
+
+def overlap_diagonal_px(width_f_px: float, width_g_px: float, angle_rad: float) -> float:
+    """Long diagonal of the overlap of two bands crossing at ``angle_rad`` (module docstring)."""
+    sin = max(abs(np.sin(angle_rad)), np.sin(np.deg2rad(MIN_WIDTH_RULE_DEG)))
+    cos = np.sqrt(1.0 - sin**2)
+    a, b = width_g_px / sin, width_f_px / sin
+    return float(np.sqrt(a * a + b * b + 2 * a * b * cos))
+
+
+def fibre_widths_px(
+    binary: np.ndarray, arms_px: list[np.ndarray], direction_px: float
+) -> tuple[float, float]:
+    """Widths of F (arms 1 and 3) and F' (arms 2 and 4) from the mask's distance transform, px.
+
+    Along each arm, from ``direction_px`` past its branch point to ``direction_px`` short of its
+    free end (clear of the crossing and of the tapering tip; the whole arm if it is shorter),
+    the centreline's distance to the background is about half the width plus half a pixel.
+    """
+    rows = np.flatnonzero(binary.any(axis=1))
+    cols = np.flatnonzero(binary.any(axis=0))
+    lo = np.array([cols[0], rows[0]])
+    crop = binary[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    distance = ndimage.distance_transform_edt(np.pad(crop, 1))[1:-1, 1:-1]
+    widths = []
+    for path in arms_px:
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        keep = (arc >= direction_px) & (arc <= arc[-1] - direction_px)
+        inner = path[keep] if np.count_nonzero(keep) >= 3 else path
+        u = np.clip(np.round(inner[:, 0]).astype(int) - lo[0], 0, crop.shape[1] - 1)
+        v = np.clip(np.round(inner[:, 1]).astype(int) - lo[1], 0, crop.shape[0] - 1)
+        widths.append(2.0 * float(np.median(distance[v, u])) - 1.0)
+    return 0.5 * (widths[0] + widths[2]), 0.5 * (widths[1] + widths[3])
 
 
 def _groups(points: np.ndarray, max_dist: float) -> list[list[int]]:

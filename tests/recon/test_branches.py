@@ -1,10 +1,12 @@
 """Legality and clockwise branch sorting (III.B, Eq. 5) on hand-made skeletons."""
 
 import numpy as np
+import pytest
 
-from recon.branches import sort_branches
+from recon.analyse import PreprocessConfig, analyse_image
+from recon.branches import fibre_widths_px, overlap_diagonal_px, sort_branches
 from recon.skeleton import skeleton_graph
-from tests.recon._images import skeleton_from_polylines
+from tests.recon._images import render, skeleton_from_polylines
 
 SHAPE = (200, 200)
 
@@ -165,3 +167,47 @@ def test_three_close_branch_points_merge_into_one_crossing():
     assert _near(g[0], c + np.array([-60, 60])) and _near(g[-1], c + np.array([60, -60]))
     for fibre in (f, g):
         assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
+
+
+def _strokes_at_25_deg(t_junction: bool, seed: int) -> np.ndarray:
+    """Fibres 14 and 10 px wide (34 and 24.5 µm at 2.45 µm/px) crossing at 25 degrees; with
+    ``t_junction`` the second starts on the first instead of crossing it."""
+    centre = np.array([350.0, 250.0])
+
+    def line(angle_deg: float, back: float, forward: float) -> np.ndarray:
+        d = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
+        return np.linspace(centre - back * d, centre + forward * d, 200)
+
+    second = line(25.0, 0.0, 300.0) if t_junction else line(25.0, 300.0, 300.0)
+    rng = np.random.default_rng(seed)
+    return render([line(0.0, 300.0, 300.0), second], [14.0, 10.0], rng, shape=(500, 700),
+                  n_specks=0)  # fmt: skip
+
+
+def test_a_25_degree_crossing_of_known_widths_is_legal_and_a_t_junction_is_not():
+    for seed in range(3):
+        crossing = _strokes_at_25_deg(False, seed)
+        width = analyse_image(crossing, PreprocessConfig(gap_rule="width"), pixel_size_um=2.45)
+        assert width.reason is None and width.bond is not None
+        assert len(width.bond.branch_points_px) == 2
+        # Its branch points are further apart than the angle rule's cap of 2 W allows.
+        gap = np.linalg.norm(np.diff(width.bond.branch_points_px, axis=0))
+        assert gap > 2 * 50.0 / 2.45
+        angle = analyse_image(crossing, PreprocessConfig(gap_rule="angle"), pixel_size_um=2.45)
+        assert angle.reason == "branch-points"
+        tee = _strokes_at_25_deg(True, seed)
+        assert analyse_image(tee, PreprocessConfig(), pixel_size_um=2.45).reason is not None
+
+
+def test_widths_come_from_the_mask_and_bound_the_overlap():
+    mask = np.zeros((100, 200), bool)
+    mask[40:51, :] = True  # 11 px wide along u
+    arm = np.c_[np.arange(100.0, 200.0), np.full(100, 45.0)]
+    widths = fibre_widths_px(mask, [arm, arm, arm, arm], direction_px=10.0)
+    assert widths == pytest.approx((11.0, 11.0), abs=0.01)
+    # Two bands 10 px wide at right angles overlap in a 10 x 10 square: diagonal 10 sqrt(2).
+    assert overlap_diagonal_px(10.0, 10.0, np.pi / 2) == pytest.approx(10 * np.sqrt(2))
+    # At 30 degrees the rhombus has sides 20 and its long diagonal is 2 * 20 cos(15°).
+    assert overlap_diagonal_px(10.0, 10.0, np.deg2rad(30)) == pytest.approx(
+        40 * np.cos(np.deg2rad(15))
+    )

@@ -1,0 +1,101 @@
+"""Legal agreement of the branch-point rules (gap_rule) on a dataset with ground truth.
+
+Only the per-view analysis runs (`recon.analyse.analyse_image`: threshold, skeleton, legality;
+no correspondence or 3D), once per rule and view; a bond is legal when both views are. Reported
+per rule: agreement with the truth's ``legal``, truly legal bonds accepted by crossing angle
+(the angle between the true centrelines at the bond point, in xy), and illegal bonds rejected
+by case.
+
+    .venv/bin/python scripts/eval_legality.py DATASET --rules paper angle width
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from recon.analyse import PreprocessConfig, analyse_image
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.images import read_image
+from recon.io.truth import Truth, read_truth
+
+BINS_DEG = (20, 30, 40, 60, 90)
+
+
+def crossing_angle_deg(truth: Truth) -> float:
+    """Acute xy angle between fibres A and B near the true bond point (over ±100 µm)."""
+    directions = []
+    for name in ("A", "B"):
+        line = truth.fibers[name].centerline_um
+        near = line[np.linalg.norm(line - truth.bond_point_um, axis=1) <= 100.0]
+        if len(near) < 2:
+            near = line
+        d = near[-1, :2] - near[0, :2]
+        directions.append(d / np.linalg.norm(d))
+    cos = abs(float(directions[0] @ directions[1]))
+    return float(np.rad2deg(np.arccos(min(cos, 1.0))))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("dataset", help="dataset folder or its dataset.json")
+    parser.add_argument("--rules", nargs="+", default=["paper", "angle", "width"])
+    parser.add_argument("--json", default=None, help="write the rows as JSON here")
+    args = parser.parse_args(argv)
+    path = Path(args.dataset)
+    dataset = read_dataset(path / "dataset.json" if path.is_dir() else path)
+    calib = read_calib(dataset.calib)
+    pixel_um = calib.pixel_size_um()
+    rows = []
+    for n, entry in enumerate(dataset.bonds):
+        if entry.truth is None:
+            continue
+        truth = read_truth(entry.truth)
+        images = [read_image(entry.images[c], size=calib.image_size) for c in ("C1", "C2")]
+        row = {"id": entry.id, "case": truth.case, "legal": truth.legal}
+        if truth.legal:
+            row["angle_deg"] = crossing_angle_deg(truth)
+        for rule in args.rules:
+            config = replace(PreprocessConfig(), gap_rule=rule)
+            reasons = [analyse_image(i, config, pixel_size_um=pixel_um).reason for i in images]
+            row[rule] = next((r for r in reasons if r is not None), None)
+        rows.append(row)
+        print(f"{n + 1}/{len(dataset.bonds)} {entry.id}", file=sys.stderr, flush=True)
+    legal = [r for r in rows if r["legal"]]
+    illegal = [r for r in rows if not r["legal"]]
+    cases = sorted({str(r["case"]) for r in illegal})
+    print(f"{len(rows)} bonds: {len(legal)} legal, {len(illegal)} illegal; {dataset.name}")
+    bins = list(itertools.pairwise(BINS_DEG))
+    head = ["rule", "agreement", "legal accepted"]
+    head += [f"{lo}-{hi}°" for lo, hi in bins] + ["illegal rejected"] + cases
+    print("| " + " | ".join(head) + " |")
+    print("|" + " --- |" * len(head))
+
+    def share(part: list[dict], rule: str, want_legal: bool) -> str:
+        if not part:
+            return "-"
+        ok = sum((r[rule] is None) == want_legal for r in part)
+        return f"{100 * ok / len(part):.1f} % ({ok}/{len(part)})"
+
+    for rule in args.rules:
+        agree = sum((r[rule] is None) == r["legal"] for r in rows)
+        cells = [rule, f"{100 * agree / len(rows):.1f} %", share(legal, rule, True)]
+        for lo, hi in bins:
+            cells.append(share([r for r in legal if lo <= r["angle_deg"] < hi], rule, True))
+        cells.append(share(illegal, rule, False))
+        cells += [share([r for r in illegal if r["case"] == c], rule, False) for c in cases]
+        print("| " + " | ".join(cells) + " |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
