@@ -165,7 +165,7 @@ def fibre_widths_px(
     cols = np.flatnonzero(binary.any(axis=0))
     lo = np.array([cols[0], rows[0]])
     crop = binary[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
-    distance = ndimage.distance_transform_edt(np.pad(crop, 1))[1:-1, 1:-1]
+    distance = np.asarray(ndimage.distance_transform_edt(np.pad(crop, 1)))[1:-1, 1:-1]
     widths = []
     for path in arms_px:
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
