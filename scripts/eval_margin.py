@@ -13,6 +13,9 @@ plan, ``auto`` tightens each condition by k times the reconstruction's local unc
   the true centrelines) with a plan, and how many of them this margin turns away.
 
     .venv/bin/python scripts/eval_margin.py DATASET --margins 0 auto 5 10 --plot docs/x.png
+
+Long runs split: ``--bonds 0:55 --rows-out part1.jsonl`` (and so on) in parallel, then
+``--rows-in part*.jsonl`` tabulates them.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from grasp.params import GraspParams
@@ -76,20 +79,11 @@ def _score(fibers, truth, params: GraspParams) -> _Plan:
     return _Plan(True, strict.valid, tolerant.valid, binding)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("dataset", help="dataset folder or its dataset.json")
-    parser.add_argument("--margins", nargs="+", default=["0", "auto", "5", "10"])
-    parser.add_argument("--plot", default=None, help="write validity against yield here (PNG)")
-    parser.add_argument("--json", default=None, help="write the table as JSON here")
-    parser.add_argument("--limit", type=int, default=None, help="first N bonds only")
-    args = parser.parse_args(argv)
-    path = Path(args.dataset)
-    dataset = read_dataset(path / "dataset.json" if path.is_dir() else path)
+def _detect_rows(dataset, bonds, settings, rows_out) -> list[dict]:
+    """Detect each truly legal bond once and score its plan for every margin."""
     calib = read_calib(dataset.calib)
-    settings = {m: _params(m) for m in args.margins}
     rows = []
-    for n, entry in enumerate(dataset.bonds[: args.limit]):
+    for n, entry in enumerate(bonds):
         if entry.truth is None:
             continue
         truth = read_truth(entry.truth)
@@ -101,7 +95,40 @@ def main(argv: list[str] | None = None) -> int:
         for margin, params in settings.items():
             row[margin] = None if fibers is None else _score(fibers, truth, params)
         rows.append(row)
-        print(f"{n + 1}/{len(dataset.bonds)} {entry.id}", file=sys.stderr, flush=True)
+        if rows_out:
+            plain = {k: asdict(v) if isinstance(v, _Plan) else v for k, v in row.items()}
+            with open(rows_out, "a", encoding="utf-8") as out:
+                out.write(json.dumps(plain) + "\n")
+        print(f"{n + 1}/{len(bonds)} {entry.id}", file=sys.stderr, flush=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("dataset", help="dataset folder or its dataset.json")
+    parser.add_argument("--margins", nargs="+", default=["0", "auto", "5", "10"])
+    parser.add_argument("--plot", default=None, help="write validity against yield here (PNG)")
+    parser.add_argument("--json", default=None, help="write the table as JSON here")
+    parser.add_argument("--bonds", default=None, help="a slice START:STOP of the bonds only")
+    parser.add_argument("--rows-out", default=None, help="append each bond's row here (JSONL)")
+    parser.add_argument(
+        "--rows-in", nargs="+", default=None, help="tabulate these row files; detect nothing"
+    )
+    args = parser.parse_args(argv)
+    path = Path(args.dataset)
+    dataset = read_dataset(path / "dataset.json" if path.is_dir() else path)
+    settings = {m: _params(m) for m in args.margins}
+    if args.rows_in:
+        rows = [
+            {k: _Plan(**v) if isinstance(v, dict) else v for k, v in json.loads(line).items()}
+            for name in args.rows_in
+            for line in Path(name).read_text(encoding="utf-8").splitlines()
+            if line.strip()
+        ]
+    else:
+        start, _, stop = (args.bonds or ":").partition(":")
+        chosen = dataset.bonds[int(start or 0) : int(stop) if stop else None]
+        rows = _detect_rows(dataset, chosen, settings, args.rows_out)
     table = []
     graspable = [r for r in rows if r["graspable"]]
     for margin in settings:
