@@ -17,8 +17,9 @@ bands of widths w1 and w2 crossing at theta overlap in a parallelogram of sides 
 and w1 / sin(theta), and both branch points lie in it, so they are at most its long diagonal
 apart, sqrt(a^2 + b^2 + 2 a b |cos theta|), with the widths measured on the mask (twice the
 distance transform along each fibre's arms, clear of the crossing and of the tips) and theta
-from the branch directions (no less than `MIN_WIDTH_RULE_DEG`), times `WIDTH_RULE_SLACK`;
-never less than W. The paper's
+from the branch directions (no less than `MIN_WIDTH_RULE_DEG`), both widths taken as the
+wider one's (a dim fibre's mask is narrower than the fibre), times `WIDTH_RULE_SLACK`; never
+less than W. The paper's
 literal limit rejected 12-15 % of legal synthetic bonds (all shallow crossings) and stays
 available as ``gap_rule="paper"``.
 
@@ -48,10 +49,10 @@ logger = logging.getLogger("fiberbond.branches")
 GapRule = Literal["paper", "angle", "width"]
 MIN_WIDTH_RULE_DEG = 15.0
 """The width rule's bound stops growing below this crossing angle (it grows as 1/sin)."""
-WIDTH_RULE_SLACK = 1.3
+WIDTH_RULE_SLACK = 1.5
 """Factor on the overlap's diagonal: thinning can leave a branch point past the notch corner,
 and a mask thresholded high is narrower than the fibre (measured: gaps up to 0.96 of the
-diagonal on synthetic bonds, 1.2 on blurred test strokes with peaked profiles)."""
+diagonal on synthetic bonds, 1.3 on blurred test strokes with peaked profiles)."""
 
 
 def sort_branches(
@@ -111,7 +112,9 @@ def sort_branches(
             raise ValueError('gap_rule "width" needs the binary mask')
         width_f, width_g = fibre_widths_px(binary, [path for _, path in arms], direction_px)
         theta = _crossing_angle(arms, direction_px)
-        diagonal = overlap_diagonal_px(width_f, width_g, theta)
+        # A dim fibre is thresholded narrower than it is; the overlap is as wide as the wider.
+        wider = max(width_f, width_g)
+        diagonal = overlap_diagonal_px(wider, wider, theta)
         limit = max(max_width_px, WIDTH_RULE_SLACK * diagonal)
     if len(_groups(graph.nodes_px[junctions], limit)) != 1:
         return "branch-points", None

@@ -18,9 +18,9 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from recon.camera import project, triangulate
-from recon.correspond import FiberCorrespondence, local_linear
+from recon.correspond import FiberCorrespondence
 from recon.io.atomic import replace_atomically
-from recon.polyline import arc_length_um, closest_approach, resample
+from recon.polyline import arc_length_um, closest_approach, local_linear, resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
