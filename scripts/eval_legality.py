@@ -48,13 +48,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("dataset", help="dataset folder or its dataset.json")
     parser.add_argument("--rules", nargs="+", default=["paper", "angle", "width"])
     parser.add_argument("--json", default=None, help="write the rows as JSON here")
+    parser.add_argument("--bonds", default=None, help="a slice START:STOP of the bonds only")
+    parser.add_argument(
+        "--rows-in", nargs="+", default=None, help="tabulate these JSON row files; analyse nothing"
+    )
     args = parser.parse_args(argv)
     path = Path(args.dataset)
     dataset = read_dataset(path / "dataset.json" if path.is_dir() else path)
-    calib = read_calib(dataset.calib)
+    if args.rows_in:
+        rows = [r for name in args.rows_in for r in json.loads(Path(name).read_text("utf-8"))]
+    else:
+        start, _, stop = (args.bonds or ":").partition(":")
+        chosen = dataset.bonds[int(start or 0) : int(stop) if stop else None]
+        rows = _analyse_rows(chosen, read_calib(dataset.calib), args.rules)
+    _report(rows, args.rules, dataset.name)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1), encoding="utf-8")
+    return 0
+
+
+def _analyse_rows(bonds, calib, rules) -> list[dict]:
+    """Each bond's truth and, per rule, the first view's illegal reason (None: legal)."""
     pixel_um = calib.pixel_size_um()
     rows = []
-    for n, entry in enumerate(dataset.bonds):
+    for n, entry in enumerate(bonds):
         if entry.truth is None:
             continue
         truth = read_truth(entry.truth)
@@ -62,16 +79,20 @@ def main(argv: list[str] | None = None) -> int:
         row = {"id": entry.id, "case": truth.case, "legal": truth.legal}
         if truth.legal:
             row["angle_deg"] = crossing_angle_deg(truth)
-        for rule in args.rules:
+        for rule in rules:
             config = replace(PreprocessConfig(), gap_rule=rule)
             reasons = [analyse_image(i, config, pixel_size_um=pixel_um).reason for i in images]
             row[rule] = next((r for r in reasons if r is not None), None)
         rows.append(row)
-        print(f"{n + 1}/{len(dataset.bonds)} {entry.id}", file=sys.stderr, flush=True)
+        print(f"{n + 1}/{len(bonds)} {entry.id}", file=sys.stderr, flush=True)
+    return rows
+
+
+def _report(rows: list[dict], rules: list[str], name: str) -> None:
     legal = [r for r in rows if r["legal"]]
     illegal = [r for r in rows if not r["legal"]]
     cases = sorted({str(r["case"]) for r in illegal})
-    print(f"{len(rows)} bonds: {len(legal)} legal, {len(illegal)} illegal; {dataset.name}")
+    print(f"{len(rows)} bonds: {len(legal)} legal, {len(illegal)} illegal; {name}")
     bins = list(itertools.pairwise(BINS_DEG))
     head = ["rule", "agreement", "legal accepted"]
     head += [f"{lo}-{hi}°" for lo, hi in bins] + ["illegal rejected"] + cases
@@ -84,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         ok = sum((r[rule] is None) == want_legal for r in part)
         return f"{100 * ok / len(part):.1f} % ({ok}/{len(part)})"
 
-    for rule in args.rules:
+    for rule in rules:
         agree = sum((r[rule] is None) == r["legal"] for r in rows)
         cells = [rule, f"{100 * agree / len(rows):.1f} %", share(legal, rule, True)]
         for lo, hi in bins:
@@ -92,9 +113,6 @@ def main(argv: list[str] | None = None) -> int:
         cells.append(share(illegal, rule, False))
         cells += [share([r for r in illegal if r["case"] == c], rule, False) for c in cases]
         print("| " + " | ".join(cells) + " |")
-    if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1), encoding="utf-8")
-    return 0
 
 
 if __name__ == "__main__":
