@@ -21,6 +21,13 @@ def bond(tmp_path_factory):
     return out
 
 
+def _literal(tmp_path):
+    """The paper's literal plan: this half-size bond's plan sits within the auto margin."""
+    config = tmp_path / "literal.toml"
+    config.write_text('[grasp]\nmargin = "fixed"\nmargin_um = 0.0\n', encoding="utf-8")
+    return config
+
+
 def _detect(bond, out, *extra):
     images = [bond / "b0001" / "c1.png", bond / "b0001" / "c2.png"]
     return main(
@@ -38,7 +45,7 @@ def _detect(bond, out, *extra):
 
 def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, capsys):
     out = tmp_path / "result.json"
-    assert _detect(bond, out) == 0
+    assert _detect(bond, out, "--config", _literal(tmp_path)) == 0
     assert "graspable" in capsys.readouterr().out
     result = read_result(out)
     assert result.legal and result.graspable and result.reason is None
@@ -91,7 +98,7 @@ def test_a_misspelt_grasp_key_is_an_error_naming_it(bond, tmp_path, capsys):
 def test_the_stage_move_of_the_result_puts_each_jaw_on_its_true_fibre(bond, tmp_path):
     """Executed from result.json alone on the true bond: shift, turn, then the targets."""
     out = tmp_path / "result.json"
-    assert _detect(bond, out) == 0
+    assert _detect(bond, out, "--config", _literal(tmp_path)) == 0
     result = read_result(out)
     assert result.grasp is not None and result.stage_move is not None
     rig = synth_rig(0, scale=0.5)

@@ -16,7 +16,11 @@ def results(tmp_path_factory):
     root = tmp_path_factory.mktemp("review")
     dataset = root / "ds"
     synth_dataset(dataset, n=2, seed=0, scale=0.5, cases=("legal", "t-junction"))
-    assert main(["detect", "--dataset", str(dataset), "--out", str(root / "detect")]) == 0
+    # The paper's literal plan: the legal bond's plan lies within the default "auto" margin.
+    literal = root / "literal.toml"
+    literal.write_text('[grasp]\nmargin = "fixed"\nmargin_um = 0.0\n', encoding="utf-8")
+    out = str(root / "detect")
+    assert main(["detect", "--dataset", str(dataset), "--out", out, "--config", str(literal)]) == 0
     return dataset, root / "detect"
 
 
