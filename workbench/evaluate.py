@@ -36,7 +36,6 @@ from recon.io.truth import Truth, read_truth
 from recon.polyline import match_to_truth, polyline_distance_um
 
 
-
 def score_bond(result: DetectResult, true_a: np.ndarray, true_b: np.ndarray) -> tuple[float, ...]:
     """(fibre distance µm, distance of A, of B) under the naming of `match_to_truth`."""
     if result.fibers_um is None:
