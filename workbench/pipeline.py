@@ -7,6 +7,7 @@ writes one artifact and returns its path; `run_pipeline` only chains them.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from recon.io.calibration_check import (
     read_calibration_check,
     write_calibration_check,
 )
-from recon.io.dataset import read_dataset
+from recon.io.dataset import FlatFieldFrames, read_dataset
 from recon.io.jsonfile import load_json, write_json
 from recon.io.summary import read_summary
 from workbench.detection import detect_dataset
@@ -59,11 +60,21 @@ def calibration_sequence_stage(dataset_dir: Path, *, workers: int) -> Path:
     return synth_calibration(sequence_dir, like=dataset.calib, seed=SEQUENCE_SEED, workers=workers)
 
 
-def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: bool) -> Path:
-    """Solve ``calib.json`` from a calibration sequence (Section II.C), unless already there."""
+def calibration_stage(
+    sequence: Path,
+    out: Path,
+    *,
+    workers: int,
+    overwrite: bool,
+    flat_field: Mapping[str, FlatFieldFrames] | None = None,
+) -> Path:
+    """Solve ``calib.json`` from a calibration sequence (Section II.C), unless already there.
+
+    ``flat_field`` (the dataset's dark and flat frames) corrects the sequence's images first.
+    """
     if out.is_file() and not overwrite:
         return out
-    path, _ = calibrate(sequence, out, workers=workers)
+    path, _ = calibrate(sequence, out, workers=workers, flat_field=flat_field)
     return path
 
 
@@ -104,7 +115,11 @@ def run_pipeline(
     dataset = read_dataset(dataset_dir / "dataset.json")
     sequence = calibration_sequence_stage(dataset_dir, workers=workers)
     calib = calibration_stage(
-        sequence, out_dir / "calib.json", workers=workers, overwrite=overwrite
+        sequence,
+        out_dir / "calib.json",
+        workers=workers,
+        overwrite=overwrite,
+        flat_field=dataset.flat_field,
     )
     check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
     detections = detection_stage(dataset_dir, calib, out_dir / "detect", overwrite=overwrite)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,8 +16,10 @@ from recon.calibration.grid import DetectorConfig, GridDetection, GridLayout, de
 from recon.calibration.stage import StageAxisFit, fit_stage_axis, measure_t_c
 from recon.camera import pixel_size_um, project, triangulate
 from recon.errors import InputError
+from recon.flatfield import FlatField, read_flat_field
 from recon.io.calib import CAMERAS, Calibration, StageAxis, write_calib
 from recon.io.config import config_to_dict
+from recon.io.dataset import FlatFieldFrames
 from recon.io.images import read_image
 from recon.io.sequence import (
     CalibrationSequence,
@@ -81,7 +85,11 @@ class CalibrationReport:
 
 
 def calibrate_sequence(
-    sequence_dir: str | Path, *, config: CalibrateConfig | None = None, workers: int = 1
+    sequence_dir: str | Path,
+    *,
+    config: CalibrateConfig | None = None,
+    workers: int = 1,
+    flat_field: Mapping[str, FlatFieldFrames] | None = None,
 ) -> CalibrationReport:
     """Detect every grid of a sequence and solve the calibration (nothing is written).
 
@@ -90,18 +98,24 @@ def calibrate_sequence(
     sequence_dir : folder holding ``sequence.json``, or the file itself.
     config : stage settings.
     workers : processes detecting grids in parallel.
+    flat_field : camera -> dark and flat frames; those cameras' images are flat-field
+        corrected before anything else (`recon.flatfield`), as the bonds' are.
     """
     config = config or CalibrateConfig()
     sequence = read_sequence(sequence_dir)
-    jobs: dict[Path, GridLayout] = {}
+    jobs: dict[Path, tuple[GridLayout, str]] = {}
     for m in sequence.manipulators.values():
         for p in m.positions:
-            jobs.update({path: m.layout for path in p.images.values()})
+            jobs.update({path: (m.layout, cam) for cam, path in p.images.items()})
     t = sequence.target
-    jobs.update({path: t.layout for path in t.pair.values()})
+    jobs.update({path: (t.layout, cam) for cam, path in t.pair.items()})
     for turn in t.turns:
-        jobs.update({path: t.layout for path in turn.images.values()})
-    args = [(path, layout, sequence.image_size, config.detector) for path, layout in jobs.items()]
+        jobs.update({path: (t.layout, cam) for cam, path in turn.images.items()})
+    frames = flat_field or {}
+    args = [
+        (path, layout, sequence.image_size, config.detector, frames.get(cam))
+        for path, (layout, cam) in jobs.items()
+    ]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             found = list(pool.map(_detect_file, args, chunksize=4))
@@ -226,15 +240,27 @@ def calibrate(
     *,
     config: CalibrateConfig | None = None,
     workers: int = 1,
+    flat_field: Mapping[str, FlatFieldFrames] | None = None,
 ) -> tuple[Path, CalibrationReport]:
     """Calibrate from a sequence and write ``calib.json`` to ``out``; return its path and report."""
-    report = calibrate_sequence(sequence_dir, config=config, workers=workers)
+    report = calibrate_sequence(sequence_dir, config=config, workers=workers, flat_field=flat_field)
     return write_calib(out, report.calibration), report
 
 
-def _detect_file(args: tuple[Path, GridLayout, tuple[int, int], DetectorConfig]) -> GridDetection:
-    path, layout, size, config = args
-    return detect_grid(read_image(path, size=size), layout, config=config)
+def _detect_file(
+    args: tuple[Path, GridLayout, tuple[int, int], DetectorConfig, FlatFieldFrames | None],
+) -> GridDetection:
+    path, layout, size, config, frames = args
+    image = read_image(path, size=size)
+    if frames is not None:
+        image = _flat_field(frames.dark, frames.flat, size).correct(image, path=path)
+    return detect_grid(image, layout, config=config)
+
+
+@functools.lru_cache(maxsize=2)
+def _flat_field(dark: Path, flat: Path, size: tuple[int, int]) -> FlatField:
+    """One camera's correction, read once per process (workers get the frames' paths only)."""
+    return read_flat_field(dark, flat, size=size)
 
 
 def _common_dots(d1: GridDetection, d2: GridDetection) -> tuple[np.ndarray, np.ndarray]:

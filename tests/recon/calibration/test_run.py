@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 from recon.calibration.dlt import fit_camera_matrix
-from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, detect_grid
-from recon.calibration.run import solve_calibration
+from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, DetectorConfig, detect_grid
+from recon.calibration.run import _detect_file, solve_calibration
 from recon.camera import project, triangulate
 from recon.errors import InputError
 from recon.io.calib import CAMERAS
+from recon.io.dataset import FlatFieldFrames
+from recon.io.images import write_png
 from recon.io.sequence import (
     CalibrationSequence,
     GridPosition,
@@ -20,7 +22,12 @@ from recon.io.sequence import (
     StageTurn,
     TargetSequence,
 )
-from workbench.synth.calibration_scene import ImageStyle, plan_calibration, render_image
+from workbench.synth.calibration_scene import (
+    DotPattern,
+    ImageStyle,
+    plan_calibration,
+    render_image,
+)
 from workbench.synth.rig import random_rig
 
 
@@ -127,3 +134,28 @@ def test_poor_readings_warn_above_0_2_px(caplog):
         report = solve_calibration(bad, detections)
     assert all(r.rms_px > 0.2 for r in report.matrices)
     assert caplog.text.count("exceeds 0.200 px") == 2
+
+
+def test_calibration_images_are_flat_field_corrected_before_the_grid_is_found(tmp_path):
+    rig = random_rig(np.random.default_rng(12), scale=0.5)
+    P = rig.P("C1", "N")
+    layout = GRIPPER_LAYOUTS["N"]
+    pattern = DotPattern(layout, rig.to_frame("N", np.zeros((1, 3)))[0], np.eye(3)[:2])
+    clean = render_image(rig.image_size, P, [pattern], np.random.default_rng(3))
+    h, w = clean.shape
+    xx = np.mgrid[0:h, 0:w][1]
+    # Light falling to an eighth across the field over an offset rising from 10 to 70 DN.
+    gain = 0.12 + 0.88 * (1 - xx / w)
+    dark = 10.0 + 60.0 * xx / w
+    seen = np.clip(np.rint(clean * gain + dark), 0, 255).astype(np.uint8)
+    flat = np.clip(np.rint(200.0 * gain + dark), 0, 254).astype(np.uint8)
+    images = {"seen": seen, "clean": clean, "dark": np.rint(dark).astype(np.uint8), "flat": flat}
+    paths = {name: write_png(tmp_path / f"{name}.png", im) for name, im in images.items()}
+    frames = FlatFieldFrames(dark=paths["dark"], flat=paths["flat"])
+    size = rig.image_size
+    want = _detect_file((paths["clean"], layout, size, DetectorConfig(), None))
+    got = _detect_file((paths["seen"], layout, size, DetectorConfig(), frames))
+    bare = _detect_file((paths["seen"], layout, size, DetectorConfig(), None))
+    assert want.reason is None and got.reason is None and bare.reason is not None
+    np.testing.assert_array_equal(got.index, want.index)
+    assert np.abs(got.dots_px - want.dots_px).max() < 0.1
