@@ -10,9 +10,13 @@ pixels are set aside:
 2. take the median of each ``cell_um`` square of the binned image, setting aside the pixels
    brighter than the current background by ``mask_k`` noise levels (the fibres, dust and their
    blur halo, dilated by one binned pixel); twice, the first pass without a mask;
-3. cells mostly set aside (a crossing, a large speck) take the weighted mean of their
-   neighbours (normalised convolution), which also smooths the grid;
-4. interpolate the grid bilinearly to full size.
+3. cells mostly set aside (a crossing, a large speck) take the Gaussian-weighted mean of
+   their neighbours' levels (normalised convolution);
+4. interpolate the grid bilinearly between cell centres to full size, continuing it linearly
+   beyond the outer centres.
+
+It is a plain function of the image (`estimate_background`), for bond images and calibration
+images alike; `Background.subtract` takes it off, `Background.level_dn` gives it per pixel.
 
 The noise level is the median absolute deviation (x 1.4826) of full-resolution pixels from that
 background, over a sparse lattice of background pixels: per pixel, so it is the sigma the
