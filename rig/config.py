@@ -7,6 +7,7 @@ is a ``RigConfigError`` naming the file and the key. Example: rig/configs/simula
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -32,6 +33,14 @@ class LinkConfig:
     """Bound on every single read, s."""
     deadline_s: float = 1.0
     """Overall time for one command and its reply, s."""
+
+
+@dataclass(frozen=True)
+class McsLinkConfig(LinkConfig):
+    """The link to the MCS control unit and its size."""
+
+    channels: int = 15
+    """Number of channels of the control unit (``GNC``); every channel index lies below it."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +133,7 @@ class ZoomConfig:
 class RigConfig:
     """The whole platform."""
 
-    mcs: LinkConfig
+    mcs: McsLinkConfig
     """Link to the SmarAct MCS control unit."""
     manipulators: dict[str, ManipulatorConfig]
     """North, south and west manipulators, keyed N, S, W."""
@@ -202,8 +211,22 @@ def _validate(config: RigConfig, path: Path) -> None:
         _check_axis(path, key, a.direction, a.min_um, a.max_um, a.speed_um_s, config.max_speed_um_s)
     r = config.rotary
     _check_axis(path, "rotary", r.direction, r.min_rad, r.max_rad, r.speed_rad_s, MAX_ROTARY_RAD_S)
-    channels = [a.channel for a in linear.values()] + [r.channel]
-    channels += [m.gripper.channel for m in config.manipulators.values()]
+    keyed = {f"{key}.channel": a.channel for key, a in linear.items()} | {
+        "rotary.channel": r.channel
+    }
+    keyed |= {
+        f"manipulators.{n}.gripper.channel": m.gripper.channel
+        for n, m in config.manipulators.items()
+    }
+    n_channels = config.mcs.channels
+    if n_channels < 1:
+        raise RigConfigError(path, f"expected at least 1, got {n_channels}", key="mcs.channels")
+    for key, ch in keyed.items():
+        if not 0 <= ch < n_channels:
+            raise RigConfigError(
+                path, f"channel {ch} outside the controller's 0..{n_channels - 1}", key=key
+            )
+    channels = list(keyed.values())
     if len(set(channels)) != len(channels):
         raise RigConfigError(path, f"channels used twice in {sorted(channels)}", key="channel")
     z = config.zoom
@@ -269,6 +292,9 @@ def _value(value: Any, hint: Any, path: Path, key: str) -> Any:
             raise RigConfigError(path, f"expected {len(args)} values", key=key)
         return tuple(_value(v, a, path, key) for v, a in zip(value, args, strict=True))
     if hint is float and isinstance(value, int | float) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            # TOML has inf and nan; a limit or speed of inf would switch a safety check off.
+            raise RigConfigError(path, f"expected a finite number, got {value!r}", key=key)
         return float(value)
     if hint is int and isinstance(value, int) and not isinstance(value, bool):
         return value

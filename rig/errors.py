@@ -73,6 +73,10 @@ class SafetyError(RigError):
     """The driver refused a command that would break a safety rule; nothing was sent."""
 
 
+class BadTargetError(SafetyError):
+    """A move target that is not a finite number (NaN or infinite): a bug upstream, not a path."""
+
+
 class SoftLimitError(SafetyError):
     """A move target lies outside the axis's soft travel limits."""
 

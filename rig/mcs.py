@@ -16,6 +16,7 @@ from collections.abc import Iterable
 from enum import IntEnum
 
 from rig.errors import (
+    BadTargetError,
     CommandSyntaxError,
     DeviceError,
     DeviceTimeout,
@@ -139,7 +140,7 @@ class McsController:
     Parameters
     ----------
     transport
-        The link (its deadline bounds every command).
+        The link (its deadline bounds every command). A bare LF is sent on it first.
     poll_interval_s
         Pause between ``GS`` polls while waiting for a channel, seconds.
     """
@@ -147,6 +148,8 @@ class McsController:
     def __init__(self, transport: Transport, *, poll_interval_s: float = 0.01) -> None:
         self.transport = transport
         self.poll_interval_s = poll_interval_s
+        # End whatever half line an earlier client left in the controller's input buffer.
+        transport.clear_line(b"\n")
 
     def command(
         self,
@@ -333,14 +336,35 @@ class McsController:
             time.sleep(self.poll_interval_s)
 
     def stop_all(self, channels: Iterable[int]) -> list[int]:
-        """Send ``S`` to every channel, whatever fails; return the channels not acknowledged."""
-        failed = []
-        for ch in channels:
+        """Send ``S`` to every channel at once, whatever fails; return those not acknowledged.
+
+        The stops go out as one burst (the controller queues them) before any reply is awaited,
+        so they all reach the wire at once even from a silent controller; the replies that come
+        within one transport deadline are then matched to their channels.
+        """
+        chans = list(channels)
+        try:
+            replies = self.transport.burst_lines([f":S{ch}" for ch in chans])
+        except RigError as exc:
+            _log.error("stop-all burst failed: %s", exc)
+            return chans
+        acknowledged = set()
+        for reply in replies:
             try:
-                self.stop(ch)
-            except RigError as exc:
-                _log.error("stop of channel %d failed: %s", ch, exc)
-                failed.append(ch)
+                name, values = parse_reply(reply)
+            except ProtocolError:
+                continue
+            if name == "E" and len(values) == 2 and values[1] == 0:
+                acknowledged.add(values[0])
+            elif name == "E" and len(values) == 2:
+                _log.error(
+                    "stop of channel %d refused: %s",
+                    values[0],
+                    error_for(values[1], values[0], f":S{values[0]}"),
+                )
+        failed = [ch for ch in chans if ch not in acknowledged]
+        if failed:
+            _log.error("stop not acknowledged by channels %s", failed)
         return failed
 
 
@@ -430,10 +454,13 @@ class _Axis(ABC):
     def move_to(self, target: float) -> float:
         """Move to ``target`` (soft limits, known position, speed checked); return the position.
 
-        Raises ``SoftLimitError`` or ``PositionUnknownError`` before anything is sent,
+        Raises ``BadTargetError`` (NaN, infinite), ``SoftLimitError`` or
+        ``PositionUnknownError`` before anything is sent,
         ``EndStopError``/``RangeLimitError`` when the axis stopped short of the target.
         """
         lo, hi = self.limits
+        if not math.isfinite(target):
+            raise BadTargetError(f"{self.name}: target {target} {self.unit} is not a number")
         if not lo <= target <= hi:
             raise SoftLimitError(
                 f"{self.name}: target {target:.6g} {self.unit} outside [{lo}, {hi}]"

@@ -8,6 +8,7 @@ other grippers' keep-out boxes before it is commanded.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -22,7 +23,7 @@ from rig.config import (
     ManipulatorConfig,
     RigConfig,
 )
-from rig.errors import RigConfigError, RigError, ZoomMismatchError
+from rig.errors import BadTargetError, RigConfigError, RigError, ZoomMismatchError
 from rig.mcs import Gripper, LinearAxis, McsController, RotaryAxis
 from rig.navitar import NavitarController, NavitarZoom, ZoomTable, check_calibration_zoom
 from rig.safety import KeepOut, check_segment
@@ -158,6 +159,14 @@ class Rig:
         """Synchronous mode, references, speeds and limits, keep-alive, zoom home."""
         with self.guard():
             self.mcs.set_synchronous()
+            found = self.mcs.num_channels()
+            if found < self.config.mcs.channels:
+                raise RigConfigError(
+                    None,
+                    f"the controller has {found} channels, the config expects"
+                    f" {self.config.mcs.channels}",
+                    key="mcs.channels",
+                )
             for axis in [*self.linear_axes(), self.rotary]:
                 self.mcs.find_reference(axis.channel, reference_direction, 0, False)
             # All searches run at once; then each is awaited, checked and configured.
@@ -202,6 +211,8 @@ class Rig:
         m = self.manipulators[manipulator]
         k = AXES.index(axis)
         with self.guard():
+            # Checked before the collision test, which a NaN would fail for the wrong reason.
+            _check_finite(f"{manipulator}.{axis}", [target_um])
             start = m.position_um()
             end = start.copy()
             end[k] = target_um
@@ -213,6 +224,7 @@ class Rig:
         self, manipulator: str, target_um: Sequence[float], *, order: str = "xyz"
     ) -> np.ndarray:
         """Move a manipulator to ``target_um`` (3,) axis by axis in ``order`` (paper: ΔX ΔY ΔZ)."""
+        _check_finite(manipulator, target_um)
         for axis in order:
             self.move_axis(manipulator, axis, float(target_um[AXES.index(axis)]))
         return self.manipulators[manipulator].position_um()
@@ -283,6 +295,12 @@ class Rig:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _check_finite(name: str, target_um: Sequence[float]) -> None:
+    """Refuse a target with a NaN or infinite coordinate before any axis moves."""
+    if not all(math.isfinite(v) for v in target_um):
+        raise BadTargetError(f"{name}: target {list(target_um)} µm is not a number")
 
 
 def _transport(link: LinkConfig, name: str, port: str | None, traffic: TrafficLog) -> Transport:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -103,6 +103,9 @@ class Transport:
         self.deadline_s = deadline_s
         self.traffic = TrafficLog() if traffic is None else traffic
         self._lock = threading.Lock()
+        # Held only while bytes are written, so that a stop burst never interleaves with the
+        # bytes of another thread's command.
+        self._write_lock = threading.RLock()
         self._troubled = False
 
     def mark_troubled(self) -> None:
@@ -138,6 +141,80 @@ class Transport:
                 raise ProtocolError(f"{self.name}: non-ASCII reply {reply!r} to {line!r}") from None
             self.traffic.record(self.name, "<-", text)
             return text
+
+    def burst_lines(
+        self, lines: Sequence[str], *, eol: bytes = b"\n", lock_wait_s: float = 0.02
+    ) -> list[str]:
+        """Send every line at once, then return the reply lines that come within one deadline.
+
+        For stop commands: nothing waits between the lines, so all of them reach the wire
+        within milliseconds even when the device is silent, and the whole call takes at most
+        ``deadline_s`` (plus ``lock_wait_s``). Collection ends early once one reply per line
+        has come. If another thread's command holds the link for longer than ``lock_wait_s``,
+        the lines are written anyway (a reply that thread reads is then lost to this call).
+        """
+        start = time.monotonic()
+        deadline = start + self.deadline_s
+        held = self._lock.acquire(timeout=lock_wait_s)
+        try:
+            if held:
+                self._discard_stale(drain=False)
+            data = b"".join(line.encode("ascii") + eol for line in lines)
+            with self._write_lock:
+                for line in lines:
+                    self.traffic.record(self.name, "->", line)
+                self._write(data, f"{len(lines)} lines", record=False)
+            if not held:
+                held = self._lock.acquire(timeout=max(deadline - time.monotonic(), 0.0))
+                if not held:
+                    self.traffic.record(self.name, "!!", "link busy: no reply collected")
+                    return []
+            replies: list[str] = []
+            buf = bytearray()
+            while len(replies) < len(lines) and (remaining := deadline - time.monotonic()) > 0:
+                try:
+                    self._serial.timeout = min(self.read_timeout_s, remaining)
+                    waiting = self._serial.in_waiting  # type: ignore[attr-defined]
+                    buf += self._serial.read(max(1, min(waiting, 256)))
+                except serial.SerialException as exc:
+                    raise TransportError(f"{self.name}: read failed: {exc}") from exc
+                while eol in buf:
+                    raw, _, rest = bytes(buf).partition(eol)
+                    buf = bytearray(rest)
+                    text = raw.decode("ascii", "replace")
+                    self.traffic.record(self.name, "<-", text)
+                    replies.append(text)
+                if len(buf) > MAX_LINE_BYTES:
+                    self.traffic.record(self.name, "<-", repr(bytes(buf)))
+                    buf.clear()
+            if len(replies) < len(lines):
+                self._troubled = True
+                self.traffic.record(
+                    self.name, "!!", f"{len(lines) - len(replies)} of {len(lines)} unanswered"
+                )
+            return replies
+        finally:
+            if held:
+                self._lock.release()
+
+    def clear_line(self, eol: bytes = b"\n") -> None:
+        """Send a bare line terminator and drop what answers within one read timeout.
+
+        A half line left in the device's input by an earlier client (a killed process) would
+        otherwise be prefixed to this client's first command.
+        """
+        with self._lock:
+            self._write(eol, "(line terminator)")
+            end = time.monotonic() + self.read_timeout_s
+            stale = b""
+            try:
+                while (remaining := end - time.monotonic()) > 0:
+                    self._serial.timeout = remaining
+                    stale += self._serial.read(256)
+            except serial.SerialException as exc:
+                raise TransportError(f"{self.name}: read failed: {exc}") from exc
+            if stale:
+                self.traffic.record(self.name, "!!", f"discarded stale bytes {stale!r}")
 
     def exchange_frame(
         self,
@@ -193,11 +270,13 @@ class Transport:
         if stale:
             self.traffic.record(self.name, "!!", f"discarded stale bytes {stale!r}")
 
-    def _write(self, data: bytes, shown: str) -> None:
-        self.traffic.record(self.name, "->", shown)
+    def _write(self, data: bytes, shown: str, *, record: bool = True) -> None:
         try:
-            self._serial.write(data)
-            self._serial.flush()
+            with self._write_lock:
+                if record:
+                    self.traffic.record(self.name, "->", shown)
+                self._serial.write(data)
+                self._serial.flush()
         except serial.SerialTimeoutException as exc:
             raise DeviceTimeout(f"{self.name}: write of {shown!r} timed out") from exc
         except serial.SerialException as exc:

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from rig.emulate.clock import RealClock, StepClock
 from rig.emulate.mcs import McsEmulator, platform_channels
 from rig.emulate.navitar import NavitarEmulator
-from rig.emulate.serve import EmulatorServer
+from rig.emulate.serve import EmulatorServer, FaultInjector
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,6 +41,33 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="SECONDS",
             help="virtual clock advancing this much per command instead of real time",
         )
+        faults = p.add_argument_group("fault injection (seeded, per reply)")
+        faults.add_argument(
+            "--drop", type=_probability, default=0.0, metavar="P", help="drop a reply"
+        )
+        faults.add_argument(
+            "--garble",
+            type=_probability,
+            default=0.0,
+            metavar="P",
+            help="corrupt a reply (a byte replaced, or cut before its terminator)",
+        )
+        faults.add_argument(
+            "--delay",
+            type=float,
+            default=0.0,
+            metavar="S",
+            help="delay replies by S seconds: every reply not dropped or garbled, or with "
+            "probability --delay-p",
+        )
+        faults.add_argument(
+            "--delay-p",
+            type=_probability,
+            default=None,
+            metavar="P",
+            help="probability of a delayed reply (default: all replies not dropped or garbled)",
+        )
+        faults.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
     demo = sub.add_parser(
         "demo",
         help="run a short session on the simulated rig, log its traffic",
@@ -50,9 +77,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text}")
+    return value
+
+
+def _faults(parser: argparse.ArgumentParser, args: argparse.Namespace) -> FaultInjector | None:
+    """The fault injector the flags ask for, or None when they ask for none."""
+    if args.delay < 0:
+        parser.error(f"--delay must be >= 0 seconds, got {args.delay}")
+    rest = 1.0 - args.drop - args.garble
+    if rest < -1e-12:
+        parser.error("--drop and --garble add up to more than 1")
+    p_delay = (rest if args.delay_p is None else args.delay_p) if args.delay > 0 else 0.0
+    if p_delay > rest + 1e-12:
+        parser.error("--drop, --garble and --delay-p add up to more than 1")
+    if args.drop == args.garble == p_delay == 0.0:
+        return None
+    return FaultInjector(
+        seed=args.seed,
+        p_drop=args.drop,
+        p_delay=p_delay,
+        p_corrupt=args.garble,
+        delay_s=args.delay,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the emulator command line; return the exit code."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.device == "demo":
         from rig.demo import record_demo
 
@@ -63,11 +119,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     device = (
         McsEmulator(platform_channels(), clock) if args.device == "mcs" else NavitarEmulator(clock)
     )
+    faults = _faults(parser, args)
     if args.pty:
-        server = EmulatorServer.on_pty(device)
+        server = EmulatorServer.on_pty(device, faults=faults)
     else:
         host, _, port = args.tcp.rpartition(":")
-        server = EmulatorServer.on_tcp(device, host or "127.0.0.1", int(port))
+        server = EmulatorServer.on_tcp(device, host or "127.0.0.1", int(port), faults=faults)
     print(server.url, flush=True)
     try:
         while True:

@@ -10,6 +10,7 @@ Behaviour and its uncertain points: docs/rig-protocol.md.
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 import re
@@ -23,6 +24,9 @@ HOLD_FOREVER_MS = 60_000
 MAX_SPEED = 100_000_000
 UNLIMITED_SPEED = 20_000_000  # nm/s (or µ°/s) travelled when the speed is set to 0
 INT32 = 2**31 - 1
+MAX_LINE_BYTES = 512
+"""Longest command line taken: the driver's longest line (256 bytes) with as much slack."""
+_log = logging.getLogger("fiberbond.rig.emulate")
 _COMMAND = re.compile(r"^:([A-Z]+)(-?\d+(?:,-?\d+)*)?$")
 
 
@@ -157,6 +161,7 @@ class McsEmulator:
         ]
         self.commands: list[str] = []
         self._buffer = b""
+        self._overlong = False
         self._power_up()
         self._handlers: dict[str, tuple[int, bool, Callable[..., str]]] = {
             "GNC": (0, False, lambda: f":N{len(self.channels)}"),
@@ -199,14 +204,36 @@ class McsEmulator:
         self.last_command_real = time.monotonic()
 
     def feed(self, data: bytes) -> list[tuple[bytes, bytes]]:
-        """Take received bytes; return (request line, reply line) for each complete line."""
+        """Take received bytes; return (request line, reply line) for each complete line.
+
+        A line longer than ``MAX_LINE_BYTES`` is answered with the syntax error once and
+        dropped up to its LF; an empty line (the driver's LF on opening the link) gets no reply.
+        """
         self._buffer += data
         out = []
-        while b"\n" in self._buffer:
-            raw, self._buffer = self._buffer.split(b"\n", 1)
+        while True:
+            raw, eol, rest = self._buffer.partition(b"\n")
+            if len(raw) > MAX_LINE_BYTES:
+                if not self._overlong:
+                    out.append((raw[:MAX_LINE_BYTES], b":E-1,1\n"))
+                self._overlong = not eol
+                self._buffer = rest
+                continue
+            if not eol:
+                break
+            self._buffer = rest
+            if self._overlong:  # the tail of a line already answered
+                self._overlong = False
+                continue
             raw = raw.rstrip(b"\r")
-            out.append((raw, (self.handle(raw.decode("ascii", "replace")) + "\n").encode()))
+            if raw:
+                out.append((raw, (self.handle(raw.decode("ascii", "replace")) + "\n").encode()))
         return out
+
+    def reset_input(self) -> None:
+        """Forget a partly received line (a new client connected, or the old one went away)."""
+        self._buffer = b""
+        self._overlong = False
 
     def tick(self) -> None:
         """Advance motion and the keep-alive watchdog to the clock's time."""
@@ -235,7 +262,11 @@ class McsEmulator:
         if name not in self._handlers:
             return ":E-1,2"
         nargs, per_channel, handler = self._handlers[name]
-        args = [int(v) for v in raw.split(",")] if raw else []
+        texts = raw.split(",") if raw else []
+        # Python refuses int() of more than 4300 digits; any number that long overflows anyway.
+        if any(len(t) > 12 for t in texts):
+            return f":E{int(texts[0]) if per_channel and len(texts[0]) <= 12 else -1},3"
+        args = [int(v) for v in texts]
         ch = args[0] if per_channel and args else -1
         if any(abs(a) > INT32 for a in args):
             return f":E{ch},3"
@@ -245,7 +276,12 @@ class McsEmulator:
             return f":E{ch},6"
         if per_channel and not 0 <= ch < len(self.channels):
             return ":E-1,7"
-        return handler(*args)
+        try:
+            return handler(*args)
+        except Exception:
+            # An emulator bug must not end the session: log it, answer as a refused command.
+            _log.exception("MCS emulator: handler of %r failed", line)
+            return f":E{ch},150"
 
     # --- system commands ---------------------------------------------------------------------
 

@@ -10,9 +10,21 @@ from __future__ import annotations
 import math
 
 from rig.emulate.mcs import Clock
-from rig.navitar import FRAME_BYTES, START, WRITE, encode_frame
 
 PRODUCT_ID = 0x4001
+START = 0xFF
+WRITE = 0x80
+FRAME_BYTES = 7
+
+
+def reply_frame(register: int, value: int) -> bytes:
+    """The controller's answer: 0xFF, register, value as 4 bytes little-endian, checksum.
+
+    Written from the protocol table (docs/rig-protocol.md), not with the driver's encoder, so
+    that a framing mistake in one of them makes the tests fail instead of being mirrored.
+    """
+    body = [START, register & 0x7F] + [(value >> (8 * k)) & 0xFF for k in range(4)]
+    return bytes([*body, (256 - sum(body) % 256) % 256])
 
 
 class _Motor:
@@ -62,6 +74,10 @@ class NavitarEmulator:
         self.frames: list[bytes] = []
         self._buffer = b""
 
+    def reset_input(self) -> None:
+        """Forget a partly received frame (a new client connected)."""
+        self._buffer = b""
+
     def feed(self, data: bytes) -> list[tuple[bytes, bytes]]:
         """Take received bytes; return (request frame, reply frame) for each valid frame."""
         self._buffer += data
@@ -94,8 +110,8 @@ class NavitarEmulator:
         self.tick()
         self.frames.append(frame)
         register, write = frame[1] & 0x7F, bool(frame[1] & WRITE)
-        value = int.from_bytes(frame[2:6], "little", signed=True)
-        return encode_frame(register, self._access(register, value, write))
+        value = int.from_bytes(frame[2:6], "little", signed=True)  # the table's signed 32 bits
+        return reply_frame(register, self._access(register, value, write))
 
     def _access(self, register: int, value: int, write: bool) -> int:
         system = {0x01: PRODUCT_ID, 0x02: 1, 0x03: 20_140_601, 0x04: 3, 0x05: 1}

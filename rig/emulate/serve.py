@@ -1,6 +1,7 @@
 """Serve an emulated device on a pseudo-terminal or a TCP port from a background thread.
 
-A device is anything with ``feed(bytes) -> [(request, reply), ...]`` and ``tick()``. Replies
+A device is anything with ``feed(bytes) -> [(request, reply), ...]``, ``tick()`` and
+``reset_input()`` (forget a partly received request: called for every new connection). Replies
 can pass through a seeded ``FaultInjector`` that drops, delays or corrupts them.
 """
 
@@ -28,6 +29,8 @@ class Device(Protocol):
     def feed(self, data: bytes) -> list[tuple[bytes, bytes]]: ...
 
     def tick(self) -> None: ...
+
+    def reset_input(self) -> None: ...
 
 
 @dataclass
@@ -102,6 +105,9 @@ class EmulatorServer:
         """When True, requests are processed but no reply is sent (a silent device)."""
         self.garble = False
         """When True, every reply is replaced by garbage."""
+        self.received: list[tuple[float, bytes]] = []
+        """Every chunk of bytes received, with its arrival time (``time.time()``, comparable with
+        the UTC stamps of a ``TrafficLog``)."""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._outbox: list[tuple[float, bytes]] = []
@@ -169,7 +175,15 @@ class EmulatorServer:
 
     def _process(self, data: bytes) -> None:
         now = time.monotonic()
-        for request, reply in self.device.feed(data):
+        self.received.append((time.time(), data))
+        try:
+            exchanges = self.device.feed(data)
+        except Exception:
+            # A device bug must not end the serving loop: drop the input, keep serving.
+            _log.exception("emulated device failed on %r", data[:64])
+            self.device.reset_input()
+            return
+        for request, reply in exchanges:
             if self.mute:
                 continue
             if self.garble:
@@ -179,6 +193,12 @@ class EmulatorServer:
             if sent is not None:
                 self._outbox.append((now + delay, sent))
         self._outbox.sort(key=lambda item: item[0])
+
+    def _tick(self) -> None:
+        try:
+            self.device.tick()
+        except Exception:
+            _log.exception("emulated device failed to advance")
 
     def _due(self) -> bytes:
         now = time.monotonic()
@@ -196,11 +216,12 @@ class EmulatorServer:
                 try:
                     data = os.read(master, 4096)
                 except OSError:
-                    # No client has the slave open (EIO): wait for one.
+                    # No client has the slave open (EIO): the next one starts afresh.
+                    self.device.reset_input()
                     time.sleep(TICK_S)
                     continue
                 self._process(data)
-            self.device.tick()
+            self._tick()
             out = self._due()
             if out:
                 os.write(master, out)
@@ -211,9 +232,10 @@ class EmulatorServer:
         while not self._stop.is_set():
             readable, _, _ = select.select([listener], [], [], 0.05)
             if not readable:
-                self.device.tick()
+                self._tick()
                 continue
             conn, _ = listener.accept()
+            self.device.reset_input()
             with conn:
                 self._serve_connection(conn)
 
@@ -228,7 +250,7 @@ class EmulatorServer:
                 if not data:
                     return
                 self._process(data)
-            self.device.tick()
+            self._tick()
             out = self._due()
             if out:
                 try:

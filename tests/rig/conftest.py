@@ -9,7 +9,7 @@ from collections.abc import Iterator, Sequence
 import pytest
 import serial
 
-from rig.emulate.clock import RealClock
+from rig.emulate.clock import StepClock
 from rig.emulate.mcs import McsEmulator, platform_channels
 from rig.emulate.serve import EmulatorServer
 from rig.mcs import McsController
@@ -33,8 +33,8 @@ def check_pairs(port: serial.SerialBase, pairs: Sequence[tuple[bytes, bytes]]) -
 
 @pytest.fixture
 def mcs_emulator() -> McsEmulator:
-    """An MCS emulator of the simulated platform's 15 channels, running 4x faster than real time."""
-    return McsEmulator(platform_channels(), RealClock(scale=4.0))
+    """An MCS emulator of the simulated platform's 15 channels on a 5 ms-per-command clock."""
+    return McsEmulator(platform_channels(), StepClock(0.005))
 
 
 @pytest.fixture

@@ -57,3 +57,26 @@ def test_values_are_checked(tmp_path):
     for old, new, message in cases:
         with pytest.raises(RigConfigError, match=message):
             load_rig_config(_write_replace(tmp_path, old, new))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("min_um = 1000.0", "min_um = -inf", r"key 'xy_x\.min_um': expected a finite number"),
+        ("max_um = 11000.0", "max_um = inf", r"key 'xy_x\.max_um': expected a finite number"),
+        ("speed_um_s = 4000.0", "speed_um_s = nan", r"key 'xy_x\.speed_um_s'"),
+        ("max_rad = 3.3", "max_rad = inf", r"key 'rotary\.max_rad'"),
+    ],
+)
+def test_infinite_or_nan_values_are_refused(tmp_path, old, new, key):
+    with pytest.raises(RigConfigError, match=key):
+        load_rig_config(_write_replace(tmp_path, old, new))
+
+
+def test_channels_outside_the_controller_are_refused(tmp_path):
+    with pytest.raises(RigConfigError, match=r"key 'xy_y\.channel': channel 15 outside .*0\.\.14"):
+        load_rig_config(_write_replace(tmp_path, "channel = 14", "channel = 15"))
+    with pytest.raises(RigConfigError, match=r"key 'rotary\.channel': channel -1"):
+        load_rig_config(_write_replace(tmp_path, "channel = 12", "channel = -1"))
+    with pytest.raises(RigConfigError, match=r"key 'xy_x\.channel': channel 13 outside .*0\.\.10"):
+        load_rig_config(_write_replace(tmp_path, "channels = 15", "channels = 11"))

@@ -26,5 +26,6 @@ def test_demo_traffic_log(tmp_path):
         "(register 0x12 = 13455)",
     ):
         assert expected in text, expected
-    # Every command got its reply: as many lines go out as come back.
-    assert sum(" -> " in x for x in lines) == sum(" <- " in x for x in lines)
+    # The link opens with a bare LF (no reply); then every command got its reply.
+    assert lines[0].endswith("mcs      -> (line terminator)")
+    assert sum(" -> " in x for x in lines[1:]) == sum(" <- " in x for x in lines)

@@ -87,9 +87,9 @@ def test_move_refused_before_reference_and_nothing_sent(mcs, mcs_emulator):
 
 def test_reference_sets_speed_and_limits(mcs, mcs_emulator):
     axis = _axis(mcs)
-    start = time.monotonic()
     axis.reference()
-    assert time.monotonic() - start < 3.0
+    # The search takes 1.5 emulated seconds; the driver sees it end within a few 5 ms polls.
+    assert 1.5 <= mcs_emulator.clock.now() <= 1.55
     assert mcs.physical_position_known(0)
     assert axis.position() == pytest.approx(6000.0)
     assert mcs.speed(0) == 4_000_000
@@ -110,7 +110,7 @@ def test_absolute_and_relative_moves_land_within_50_nm(mcs, mcs_emulator, direct
     assert abs(reached - (direction * 5000.05 - 250.0)) <= 0.05
 
 
-def test_status_goes_through_targeting_to_stopped_or_holding(mcs):
+def test_status_goes_through_targeting_to_stopped_or_holding(mcs, mcs_emulator):
     axis = _axis(mcs, speed_um_s=1000.0)
     axis.reference()
     axis.move_to(7000.0)
@@ -118,8 +118,11 @@ def test_status_goes_through_targeting_to_stopped_or_holding(mcs):
     holding = _axis(mcs, speed_um_s=2000.0, hold_ms=500)
     holding.move_to(6000.0)
     assert holding.last_statuses == [Status.TARGETING, Status.HOLDING]
-    time.sleep(0.6)
-    assert mcs.status(0) == Status.STOPPED
+    held_from = mcs_emulator.clock.now()
+    polls = [mcs.status(0) for _ in range(110)]  # 110 commands of 5 ms: past the 500 ms hold
+    released = held_from + 0.005 * (polls.index(Status.STOPPED) + 1)
+    assert set(polls[: polls.index(Status.STOPPED)]) == {Status.HOLDING}
+    assert 0.5 <= released - held_from <= 0.52
 
 
 def test_soft_limit_refused_before_sending(mcs, mcs_emulator):

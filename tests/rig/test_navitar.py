@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import select
+import threading
 import time
+import tty
+from pathlib import Path
 
 import pytest
 import serial
@@ -135,3 +140,63 @@ def test_calibration_at_another_zoom_is_refused():
         check_calibration_zoom(2.0, 3.0)
     with pytest.raises(ZoomMismatchError, match="no zoom"):
         check_calibration_zoom(None, 2.0)
+
+
+def _doc_transcript() -> list[tuple[bytes, bytes]]:
+    """The (request, reply) frames of the transcript in docs/rig-protocol.md."""
+    text = (Path(__file__).resolve().parents[2] / "docs" / "rig-protocol.md").read_text("utf-8")
+    block = text.split("### Transcript", 1)[1].split("```text\n", 1)[1].split("```", 1)[0]
+    frames = [(line[:2], bytes.fromhex(line[3:23])) for line in block.splitlines()]
+    assert [d for d, _ in frames] == ["->", "<-"] * (len(frames) // 2)
+    return [(frames[i][1], frames[i + 1][1]) for i in range(0, len(frames), 2)]
+
+
+class _Replay:
+    """A pseudo-terminal that answers each expected request with its reply, in order."""
+
+    def __init__(self, pairs: list[tuple[bytes, bytes]]) -> None:
+        self.pairs = list(pairs)
+        self.mismatch: str | None = None
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        self.slave = slave
+        self.path = os.ttyname(slave)
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while self.pairs and self.mismatch is None:
+            request, reply = self.pairs[0]
+            got = b""
+            while len(got) < len(request):
+                ready, _, _ = select.select([self.master], [], [], 2.0)
+                if not ready:
+                    self.mismatch = f"expected {request.hex(' ')}, got only {got.hex(' ')}"
+                    return
+                got += os.read(self.master, len(request) - len(got))
+            if got != request:
+                self.mismatch = f"expected {request.hex(' ')}, got {got.hex(' ')}"
+                return
+            self.pairs.pop(0)
+            os.write(self.master, reply)
+
+    def close(self) -> None:
+        self._thread.join(timeout=3.0)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+def test_driver_against_the_documented_byte_transcript():
+    replay = _Replay(_doc_transcript())
+    try:
+        transport = Transport(replay.path, name="navitar", read_timeout_s=0.05, deadline_s=1.0)
+        z = NavitarZoom(NavitarController(transport, poll_interval_s=0.0), TABLE)
+        assert z.controller.product_id() == 0x4001
+        z.home()
+        assert z.set_magnification(2.0) == pytest.approx(2.0, abs=1e-3)
+        assert z.controller.write(Register.INCREMENT, -100) == -100
+        transport.close()
+    finally:
+        replay.close()
+    assert replay.mismatch is None, replay.mismatch
+    assert replay.pairs == [], f"{len(replay.pairs)} transcript frames never requested"

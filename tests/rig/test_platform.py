@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from rig.config import load_rig_config
-from rig.errors import CollisionError, DeviceTimeout, SoftLimitError, ZoomMismatchError
+from rig.errors import (
+    BadTargetError,
+    CollisionError,
+    DeviceTimeout,
+    RigConfigError,
+    SoftLimitError,
+    ZoomMismatchError,
+)
 from rig.mcs import Status
 from rig.sim import SIMULATED_CONFIG, SimulatedRig
 
@@ -123,3 +130,22 @@ def test_keep_alive_is_fed_while_the_rig_is_open():
         assert sim.rig.mcs.status(0) == Status.STOPPED
         sim.rig.close()
         assert sim.mcs_emulator.keep_alive_ms == 0
+
+
+def test_a_nan_target_is_a_bad_target_and_nothing_moves(sim):
+    rig = sim.rig
+    start = len(sim.mcs_emulator.commands)
+    with pytest.raises(BadTargetError, match="not a number"):
+        rig.move_axis("N", "x", math.nan)
+    with pytest.raises(BadTargetError):
+        rig.move_manipulator("S", (6000.0, math.inf, 6000.0))
+    with pytest.raises(BadTargetError):
+        rig.rotate_stage(math.nan)
+    assert not any(c.startswith((":MPA", ":MAA")) for c in sim.mcs_emulator.commands[start:])
+
+
+def test_a_controller_with_fewer_channels_than_configured_is_refused():
+    config = load_rig_config(SIMULATED_CONFIG)
+    bigger = dataclasses.replace(config, mcs=dataclasses.replace(config.mcs, channels=16))
+    with SimulatedRig(bigger) as sim, pytest.raises(RigConfigError, match="mcs.channels"):
+        sim.rig.initialise()
