@@ -12,7 +12,7 @@ import math
 import re
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from enum import IntEnum
 
 from rig.errors import (
@@ -314,16 +314,21 @@ class McsController:
         """``GGO``: the gripper channel's opening value."""
         return self.command(f"GGO{ch}", expect="GO", channel=ch, n=1)[0]
 
-    def wait_stopped(self, ch: int, timeout_s: float) -> list[Status]:
+    def wait_stopped(
+        self, ch: int, timeout_s: float, *, on_poll: Callable[[], None] | None = None
+    ) -> list[Status]:
         """Poll ``GS`` until channel ``ch`` is stopped or holding; return the statuses seen.
 
-        Raises ``MovementLockedError`` on status 9 and ``DeviceTimeout`` (after stopping the
-        channel) when the channel still moves after ``timeout_s``.
+        ``on_poll`` runs after every poll (to sample a sensor while the channel moves). Raises
+        ``MovementLockedError`` on status 9 and ``DeviceTimeout`` (after stopping the channel)
+        when the channel still moves after ``timeout_s``.
         """
         deadline = time.monotonic() + timeout_s
         seen: list[Status] = []
         while True:
             status = self.status(ch)
+            if on_poll is not None:
+                on_poll()
             if not seen or seen[-1] != status:
                 seen.append(status)
             if status in (Status.STOPPED, Status.HOLDING):
@@ -451,13 +456,20 @@ class _Axis(ABC):
         self._set_native_limits(min(a, b), max(a, b))
         self._configured = True
 
-    def move_to(self, target: float) -> float:
+    def move_to(self, target: float, *, on_poll: Callable[[], None] | None = None) -> float:
         """Move to ``target`` (soft limits, known position, speed checked); return the position.
+
+        ``on_poll`` runs after every status poll while the axis moves.
 
         Raises ``BadTargetError`` (NaN, infinite), ``SoftLimitError`` or
         ``PositionUnknownError`` before anything is sent,
         ``EndStopError``/``RangeLimitError`` when the axis stopped short of the target.
         """
+        self.start_move(target)
+        return self.finish_move(target, on_poll=on_poll)
+
+    def start_move(self, target: float) -> None:
+        """Check ``target`` (as ``move_to``) and command the move without waiting for it."""
         lo, hi = self.limits
         if not math.isfinite(target):
             raise BadTargetError(f"{self.name}: target {target} {self.unit} is not a number")
@@ -474,10 +486,13 @@ class _Axis(ABC):
             self.position()
         self._stale = True
         self._move_native(self._to_native(target))
+
+    def finish_move(self, target: float, *, on_poll: Callable[[], None] | None = None) -> float:
+        """Wait for a move started with ``start_move`` to end; return the position reached."""
         deadline = time.monotonic() + self.move_timeout_s
         while True:
             remaining = max(deadline - time.monotonic(), 0.0)
-            self.last_statuses = self.mcs.wait_stopped(self.channel, remaining)
+            self.last_statuses = self.mcs.wait_stopped(self.channel, remaining, on_poll=on_poll)
             reached = self.position()
             if abs(reached - target) <= self.tolerance:
                 return reached

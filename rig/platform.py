@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -26,7 +26,7 @@ from rig.config import (
 from rig.errors import BadTargetError, RigConfigError, RigError, ZoomMismatchError
 from rig.mcs import Gripper, LinearAxis, McsController, RotaryAxis
 from rig.navitar import NavitarController, NavitarZoom, ZoomTable, check_calibration_zoom
-from rig.safety import KeepOut, check_segment
+from rig.safety import KeepOut, check_region, check_segment
 from rig.transport import TrafficLog, Transport
 
 _log = logging.getLogger("fiberbond.rig.platform")
@@ -206,8 +206,19 @@ class Rig:
             if m.name != exclude
         ]
 
-    def move_axis(self, manipulator: str, axis: str, target_um: float) -> float:
-        """Move one axis of a manipulator after the collision check; return the position."""
+    def move_axis(
+        self,
+        manipulator: str,
+        axis: str,
+        target_um: float,
+        *,
+        on_poll: Callable[[], None] | None = None,
+    ) -> float:
+        """Move one axis of a manipulator after the collision check; return the position.
+
+        ``on_poll`` runs after every status poll while the axis moves (a force sensor read
+        during a pull, say).
+        """
         m = self.manipulators[manipulator]
         k = AXES.index(axis)
         with self.guard():
@@ -218,7 +229,37 @@ class Rig:
             end[k] = target_um
             mover = KeepOut(m.name, m.to_common(start), m.keep_out_half_um)
             check_segment(mover, m.to_common(end), self.keep_outs(exclude=m.name))
-            return m.axes[k].move_to(target_um)
+            return m.axes[k].move_to(target_um, on_poll=on_poll)
+
+    def move_axes_together(self, manipulator: str, targets_um: dict[str, float]) -> np.ndarray:
+        """Move several axes of a manipulator at once (e.g. ``{"x": .., "y": ..}``).
+
+        Each axis runs at its own speed, so the path is not straight: the whole box spanned by
+        the start and the end is checked against the other grippers' boxes (`check_region`)
+        before anything is sent. Returns the position read after the move.
+        """
+        m = self.manipulators[manipulator]
+        with self.guard():
+            _check_finite(manipulator, list(targets_um.values()))
+            start = m.position_um()
+            end = start.copy()
+            for axis, value in targets_um.items():
+                end[AXES.index(axis)] = value
+            corners = np.array(
+                [[(start if bit == "0" else end)[k] for k, bit in enumerate(f"{i:03b}")]
+                 for i in range(8)]
+            )  # fmt: skip
+            mover = KeepOut(m.name, m.to_common(start), m.keep_out_half_um)
+            check_region(
+                mover, np.array([m.to_common(c) for c in corners]), self.keep_outs(exclude=m.name)
+            )
+            started = []
+            for axis, value in targets_um.items():
+                m.axes[AXES.index(axis)].start_move(value)
+                started.append((axis, value))
+            for axis, value in started:
+                m.axes[AXES.index(axis)].finish_move(value)
+            return m.position_um()
 
     def move_manipulator(
         self, manipulator: str, target_um: Sequence[float], *, order: str = "xyz"

@@ -54,3 +54,22 @@ def check_segment(mover: KeepOut, end_um: np.ndarray, others: Sequence[KeepOut])
                 f"gripper {mover.name}: path {np.round(mover.centre_um, 1).tolist()} -> "
                 f"{np.round(end_um, 1).tolist()} µm enters the keep-out box of {other.name}"
             )
+
+
+def check_region(mover: KeepOut, corners_um: np.ndarray, others: Sequence[KeepOut]) -> None:
+    """Raise ``CollisionError`` if ``mover``'s box, anywhere in a region, meets another box.
+
+    For a move of several axes at once: each coordinate runs monotonically from start to end
+    (at its own speed), so the path stays in the box they span; ``corners_um`` (K, 3) are that
+    box's corners mapped into the common frame, and their bounding box, grown by both half
+    extents, is tested against each other box (conservative).
+    """
+    corners = np.asarray(corners_um, float).reshape(-1, 3)
+    for other in others:
+        grow = np.asarray(mover.half_um) + np.asarray(other.half_um)
+        lo, hi = corners.min(axis=0) - grow, corners.max(axis=0) + grow
+        if np.all(other.centre_um >= lo) and np.all(other.centre_um <= hi):
+            raise CollisionError(
+                f"gripper {mover.name}: moving within {np.round(corners.min(0), 1).tolist()} .. "
+                f"{np.round(corners.max(0), 1).tolist()} µm enters the keep-out box of {other.name}"
+            )

@@ -42,3 +42,10 @@ class StepClock:
         """Advance by one step."""
         with self._lock:
             self._t += self.step_s
+
+    def advance(self, seconds: float) -> None:
+        """Let ``seconds`` pass that no command marks (a camera exposure, a computation)."""
+        if seconds < 0:
+            raise ValueError(f"time cannot go back: {seconds} s")
+        with self._lock:
+            self._t += seconds

@@ -55,6 +55,10 @@ class ChannelSpec:
     """Emulated seconds a reference search takes, wherever it starts."""
     settle: int = 20
     """A closed-loop move ends within this many nm (µ°) of its target, uniformly at random."""
+    accel: float = 0.0
+    """Acceleration and deceleration, nm/s² (µ°/s²); 0: the set speed at once."""
+    settle_s: float = 0.0
+    """Closed-loop settling after arriving, s: the channel stays targeting (status 4) that long."""
 
 
 SENSOR_TYPE = {"linear": 1, "rotary": 2, "gripper": 0}
@@ -80,6 +84,7 @@ class _Channel:
         self.t = now
         self.ref_autozero = False
         self.calibrate_until = 0.0
+        self.settle_until: float | None = None
 
     def reading(self) -> int:
         return round(self.p) - self.zero
@@ -87,6 +92,11 @@ class _Channel:
     def advance(self, now: float) -> None:
         dt = max(0.0, now - self.t)
         self.t = now
+        if self.status == 4 and self.settle_until is not None:
+            if now >= self.settle_until:
+                self.settle_until = None
+                self._arrive(now)
+            return
         if self.status in (4, 7, 8):
             step = self.rate * dt
             gap = self.goal - self.p
@@ -94,6 +104,9 @@ class _Channel:
                 self.p = self.goal
                 if self.status == 4:
                     self.p += self.rng.uniform(-self.spec.settle, self.spec.settle)
+                    if self.spec.settle_s > 0:
+                        self.settle_until = now + self.spec.settle_s
+                        return
                 if self.status == 7:
                     self.known = True
                     self.zero = round(self.spec.mark) if self.ref_autozero else 0
@@ -125,9 +138,23 @@ class _Channel:
     def start(self, goal_reading: float, hold_ms: int, now: float) -> None:
         self.goal = goal_reading + self.zero
         self.hold_ms = hold_ms
-        self.rate = float(self.speed or UNLIMITED_SPEED)
+        speed = float(self.speed or UNLIMITED_SPEED)
+        self.rate = _mean_rate(abs(self.goal - self.p), speed, self.spec.accel)
         self.status = 4
+        self.settle_until = None
         self.t = now
+
+
+def _mean_rate(distance: float, speed: float, accel: float) -> float:
+    """Mean speed of a move over ``distance`` with a trapezoidal (or triangular) profile.
+
+    The emulator moves at this constant rate, so a move takes as long as the profile would.
+    """
+    if accel <= 0 or distance <= 0:
+        return speed
+    if distance >= speed**2 / accel:
+        return distance / (distance / speed + speed / accel)
+    return distance / (2.0 * math.sqrt(distance / accel))
 
 
 class McsEmulator:

@@ -106,16 +106,16 @@ def test_ctrl_c_inside_the_guard_stops_all(sim):
 
 def test_silent_controller_times_out_and_leaves_all_axes_stopped():
     config = load_rig_config(SIMULATED_CONFIG)
-    fast = dataclasses.replace(config.mcs, deadline_s=0.1, read_timeout_s=0.02)
+    fast = dataclasses.replace(config.mcs, deadline_s=0.3, read_timeout_s=0.02)
     with SimulatedRig(dataclasses.replace(config, mcs=fast)) as sim:
         rig = sim.rig
         rig.initialise()
         rig.mcs.move_position_absolute(13, 10_000_000, 0)
         sim.mcs_server.mute = True
-        start = time.monotonic()
         with pytest.raises(DeviceTimeout):
             rig.move_axis("N", "x", 9000.0)
-        assert time.monotonic() - start < 15 * 0.1 + 1.0  # the move, then 15 unanswered stops
+        # How fast the stops go out: tests/rig/test_stop_all.py.
+        assert any(x.endswith("15 of 15 unanswered") for x in rig.mcs.transport.traffic.lines)
         time.sleep(0.05)
         assert all(ch.status == 0 for ch in sim.mcs_emulator.channels)
 
@@ -149,3 +149,29 @@ def test_a_controller_with_fewer_channels_than_configured_is_refused():
     bigger = dataclasses.replace(config, mcs=dataclasses.replace(config.mcs, channels=16))
     with SimulatedRig(bigger) as sim, pytest.raises(RigConfigError, match="mcs.channels"):
         sim.rig.initialise()
+
+
+def test_several_axes_move_at_once_after_the_region_check(sim):
+    rig = sim.rig
+    rig.move_manipulator("N", (6000.0, 6000.0, 6000.0))
+    rig.move_manipulator("S", (6000.0, 6000.0, 6000.0))
+    start = len(sim.mcs_emulator.commands)
+    reached = rig.move_axes_together("N", {"x": 6300.0, "y": 6200.0})
+    assert np.abs(reached - (6300.0, 6200.0, 6000.0)).max() <= 0.05
+    sent = [c.split(",")[0] for c in sim.mcs_emulator.commands[start:] if c.startswith(":MPA")]
+    first_poll = next(
+        i for i, c in enumerate(sim.mcs_emulator.commands[start:]) if c.startswith(":GS")
+    )
+    assert sent == [":MPA0", ":MPA1"]
+    # Both moves were commanded before the first status poll: they ran together.
+    assert all(
+        i < first_poll
+        for i, c in enumerate(sim.mcs_emulator.commands[start:])
+        if c.startswith(":MPA")
+    )
+    # The region N would sweep to reach y 1500 holds S's box: refused before anything moves.
+    start = len(sim.mcs_emulator.commands)
+    with pytest.raises(CollisionError, match="S"):
+        rig.move_axes_together("N", {"x": 6000.0, "y": 1500.0})
+    assert not any(c.startswith(":MPA") for c in sim.mcs_emulator.commands[start:])
+    rig.move_manipulator("N", (6000.0, 6000.0, 6000.0))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import subprocess
@@ -244,3 +245,19 @@ def test_bad_fault_flags_are_bad_usage(flags, capsys):
         main(["mcs", "--pty", *flags])
     assert info.value.code == 2
     assert "--d" in capsys.readouterr().err
+
+
+def test_acceleration_and_settling_lengthen_a_move_on_the_step_clock():
+    spec = platform_channels()[0]
+    timed = [dataclasses.replace(spec, accel=4e6, settle_s=0.05, settle=0)]
+    emulator = McsEmulator(timed, StepClock(0.001))
+    for line in (":FRM0,0,0,0",) + (":GS0",) * 1600 + (":SCLS0,2000000", ":MPA0,8000000,0"):
+        emulator.handle(line)
+    assert emulator.handle(":GS0") == ":S0,4"
+    start = emulator.clock.now()
+    while emulator.handle(":GS0") != ":S0,0":
+        assert emulator.clock.now() - start < 5.0
+    # 2 mm at 2 mm/s with 4 mm/s² ramps: 1 s + 0.5 s, then 50 ms of settling.
+    assert emulator.clock.now() - start == pytest.approx(1.0 + 0.5 + 0.05, abs=0.003)
+    emulator.clock.advance(0.25)
+    assert emulator.clock.now() - start == pytest.approx(1.8, abs=0.003)
