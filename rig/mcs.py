@@ -677,6 +677,14 @@ class Gripper:
         """Read the opening value from the controller."""
         return self.mcs.gripper_opening(self.channel)
 
+    def start_close(self) -> None:
+        """Command the jaws closed without waiting (to close several grippers together)."""
+        self.mcs.move_gripper_opening(self.channel, self.closed_value, self.speed)
+
+    def wait(self) -> None:
+        """Wait until the gripper channel stops."""
+        self.mcs.wait_stopped(self.channel, self.timeout_s)
+
     def _go(self, value: int) -> None:
         self.mcs.move_gripper_opening(self.channel, value, self.speed)
         self.mcs.wait_stopped(self.channel, self.timeout_s)

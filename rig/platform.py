@@ -271,10 +271,12 @@ class Rig:
         return self.manipulators[manipulator].position_um()
 
     def close_grippers(self, names: Sequence[str] = MANIPULATORS) -> None:
-        """Close the named grippers."""
+        """Close the named grippers together: all are commanded, then each is awaited."""
         with self.guard():
             for name in names:
-                self.manipulators[name].gripper.close()
+                self.manipulators[name].gripper.start_close()
+            for name in names:
+                self.manipulators[name].gripper.wait()
 
     def open_grippers(self, names: Sequence[str] = MANIPULATORS) -> None:
         """Open the named grippers."""

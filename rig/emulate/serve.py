@@ -105,6 +105,8 @@ class EmulatorServer:
         """When True, requests are processed but no reply is sent (a silent device)."""
         self.garble = False
         """When True, every reply is replaced by garbage."""
+        self.mute_after: int | None = None
+        """Fall silent (set ``mute``) once this many more requests have been answered."""
         self.received: list[tuple[float, bytes]] = []
         """Every chunk of bytes received, with its arrival time (``time.time()``, comparable with
         the UTC stamps of a ``TrafficLog``)."""
@@ -184,6 +186,9 @@ class EmulatorServer:
             self.device.reset_input()
             return
         for request, reply in exchanges:
+            if self.mute_after is not None:
+                self.mute_after -= 1
+                self.mute = self.mute or self.mute_after < 0
             if self.mute:
                 continue
             if self.garble:

@@ -100,7 +100,10 @@ def test_non_ascii_reply_is_a_protocol_error():
 def test_stale_bytes_are_discarded_before_a_command(mcs_server, mcs_emulator):
     with Transport(mcs_server.url, read_timeout_s=0.05, deadline_s=0.3) as t:
         mcs_server._outbox.append((0.0, b":P0,999\n"))
-        time.sleep(0.05)
+        for _ in range(200):  # until the late reply is waiting at the port, however loaded
+            if t._serial.in_waiting >= len(b":P0,999\n"):  # type: ignore[attr-defined]
+                break
+            time.sleep(0.01)
         assert t.exchange_line(":GNC") == ":N15"
     assert any("discarded stale" in line for line in t.traffic.lines)
 
