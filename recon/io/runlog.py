@@ -87,7 +87,18 @@ class RunLog:
             return f"{self.path}: complete, outcome {self.records[-1].get('outcome')!r}"
         step = self.last_step or "none"
         tail = " (its last line was cut off)" if self.torn_tail else ""
-        return f"{self.path}: INCOMPLETE, stopped after step {step!r}{tail}"
+        last = self.records[-1]
+        pull = " during the pull, which cannot be resumed" if self._in_pull() else ""
+        return (
+            f"{self.path}: INCOMPLETE, last completed step {step!r}, last record "
+            f"{last['event']!r} at t = {last['t_s']} s{pull}{tail}"
+        )
+
+    def _in_pull(self) -> bool:
+        pulls = [i for i, r in enumerate(self.records) if r["event"] == "pull"]
+        done = [i for i, r in enumerate(self.records)
+                if r["event"] == "step" and r.get("step") == "pull" and r.get("done")]  # fmt: skip
+        return bool(pulls) and not done
 
 
 def read_run_log(path: str | Path) -> RunLog:

@@ -26,6 +26,7 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 COMMANDS: tuple[str, ...] = ("synth", "synth_calibration", "calibrate", "pipeline", "detect")
+COMMANDS += ("run", "validate")
 
 
 def build_parser() -> argparse.ArgumentParser:

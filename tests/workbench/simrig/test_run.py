@@ -1,0 +1,131 @@
+"""Scripted runs on the simulated platform: a break, a dry run, an end stop, a silent
+controller, and a run killed by a real signal, each read back from its log."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from recon.io.calib import read_calib
+from recon.io.runlog import read_run_log
+from recon.io.truth import read_truth
+from workbench.logcheck import jaw_errors
+from workbench.simrig.session import SimSettings, run_simulated
+from workbench.synth.dataset import synth_dataset
+
+BOND = "b0007"  # graspable, and its seeded run holds and breaks (checked below)
+ROOT = Path(__file__).resolve().parents[3]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("simrig") / "D"
+    synth_dataset(out, n=7, seed=4242, scale=0.5, cases=["legal"])
+    assert read_truth(out / BOND / "truth.json").graspable
+    return out
+
+
+def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset, tmp_path):
+    outcome, account = run_simulated(dataset, BOND, tmp_path / "run")
+    assert account["truth_outcome"] == "broken"
+    assert outcome.outcome == "broken"
+    assert outcome.pull is not None
+    assert outcome.pull["peak_mN"] == pytest.approx(account["f_break_mN"], rel=0.05)
+    assert set(outcome.phases_s) == {"detect", "align", "redetect", "approach", "close", "pull"}
+    assert outcome.test_s == pytest.approx(sum(outcome.phases_s.values()), rel=1e-6)
+    log = read_run_log(tmp_path / "run" / "log.jsonl")
+    assert log.complete and log.start["format"] == "fiberbond-runlog/1"
+    grips = log.events("grip")
+    assert [g["gripper"] for g in grips] == ["N", "S", "W"]
+    assert all(len(g["sensor_um"]) == 3 and len(g["sample_shift_um"]) == 2 for g in grips)
+    # The stage turned by the plan's alpha: the logged pose says so.
+    detection = log.events("detection")[0]
+    assert grips[0]["sample_turn_rad"] == pytest.approx(detection["alpha_rad"], abs=1e-4)
+    errors = jaw_errors(
+        log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
+    )
+    assert errors is not None and errors.worst_um <= 15.0
+    held = {g: account["grips"][g]["held"] for g in "NSW"}
+    assert held == {"N": errors.primary, "S": errors.primary, "W": errors.secondary}
+    for name in ("detect_1_c1.png", "detect_2_c2.png", "detect_1.json", "detect_2.json"):
+        assert (tmp_path / "run" / name).is_file()
+
+
+def test_a_dry_run_sends_no_move(dataset, tmp_path):
+    outcome, account = run_simulated(dataset, BOND, tmp_path / "dry", dry_run=True)
+    assert outcome.outcome == "planned", outcome.detail
+    assert account["moves_sent"] == 0
+    log = read_run_log(tmp_path / "dry" / "log.jsonl")
+    plan = next(d for d in log.events("decision") if d["what"] == "dry_run")
+    assert [m["gripper"] for m in plan["moves"]] == ["N", "N", "S", "S", "W", "W"]
+    assert plan["problems"] == []
+    traffic = [line for r in log.events("traffic") for line in r["lines"]]
+    assert traffic and not any(" -> :M" in line for line in traffic)
+
+
+def test_an_end_stop_stops_all_axes_and_the_log_says_where(dataset, tmp_path):
+    outcome, _ = run_simulated(
+        dataset, BOND, tmp_path / "stop", sim=SimSettings(end_stop=(2, 200.0))
+    )
+    assert outcome.outcome == "error" and "EndStopError" in outcome.detail
+    log = read_run_log(tmp_path / "stop" / "log.jsonl")
+    error = log.events("error")[0]
+    assert error["step"] == "approach" and "N.z" in error["message"]
+    assert error["not_stopped"] == []
+    stops = [x for r in log.events("traffic") for x in r["lines"] if x.split()[-1].startswith(":S")]
+    assert len([x for x in stops if " -> :S" in x]) >= 15
+    assert log.complete
+
+
+def test_a_silent_controller_stops_everything_within_one_deadline(dataset, tmp_path):
+    outcome, _ = run_simulated(dataset, BOND, tmp_path / "mute", sim=SimSettings(silent_after=40))
+    assert outcome.outcome == "error" and "DeviceTimeout" in outcome.detail
+    log = read_run_log(tmp_path / "mute" / "log.jsonl")
+    error = log.events("error")[0]
+    assert error["not_stopped"] == list(range(15))  # nothing answered ...
+    lines = [x for r in log.events("traffic") for x in r["lines"]]
+    burst = [i for i, x in enumerate(lines) if " -> :S" in x]
+    # ... but all 15 stops went out back to back, then one deadline's wait for the replies.
+    assert len(burst) >= 15 and burst[-1] - burst[-15] == 14
+    assert "15 of 15 unanswered" in lines[burst[-1] + 1]
+    raise_decision = [d for d in log.events("decision") if d["what"] == "raise"]
+    assert raise_decision and raise_decision[-1]["done"] is False
+
+
+def test_a_killed_run_leaves_a_readable_log(dataset, tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "workbench", "run", "--dataset", str(dataset), "--bond", BOND,
+         "--out", str(out)],
+        cwd=ROOT,
+        env=os.environ | {"PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        log_path = out / "log.jsonl"
+        for _ in range(1200):  # until the first detection is logged (at most 2 min)
+            if log_path.exists() and '"event": "detection"' in log_path.read_text():
+                break
+            time.sleep(0.1)
+        else:
+            pytest.fail("the run never logged its first detection")
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = read_run_log(out / "log.jsonl")
+    assert not log.complete
+    assert log.events("detection")
+    text = log.describe()
+    assert "INCOMPLETE" in text and f"last record '{log.records[-1]['event']}'" in text
+    assert np.isfinite(log.records[-1]["t_s"])

@@ -1,0 +1,95 @@
+"""``run --dataset DIR --bond ID --out RUN``: one scripted rig run (simulated platform)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from workbench.cli import HelpFormatter
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``run`` subcommand."""
+    parser = subparsers.add_parser(
+        "run",
+        help="run the grasp-and-break sequence on one bond (simulated platform)",
+        description="Detect the bond, turn the stage as result.json's stage_move says, detect "
+        "again and re-plan, move the grippers to their targets, close them together and pull "
+        "the west gripper 1 mm; every step goes to RUN/log.jsonl (docs/formats.md). Without "
+        "--rig the platform is simulated around the dataset's calib.json and the bond's "
+        "truth.json.",
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("--dataset", type=Path, required=True, help="folder of dataset.json")
+    parser.add_argument("--bond", required=True, help="the bond's id")
+    parser.add_argument("--out", type=Path, required=True, help="the run's folder (new)")
+    parser.add_argument(
+        "--rig",
+        type=Path,
+        default=None,
+        help="rig TOML of real hardware (default: the simulated platform)",
+    )
+    parser.add_argument(
+        "--motion",
+        choices=("safe", "axis-by-axis"),
+        default="safe",
+        help="safe: up to the safe height, x and y together, down; axis-by-axis: ΔX, ΔY, ΔZ",
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true", help="plan and check every move; move nothing"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
+    parser.add_argument("--timeout", type=float, default=None, help="real seconds allowed")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from workbench.simrig.session import SimSettings, run_simulated
+
+    if args.rig is not None:
+        print(
+            "fiberbond run: error: a run on hardware needs camera adapters and a force channel "
+            "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
+        )
+        return 2
+    if (args.out / "log.jsonl").exists():
+        print(
+            f"fiberbond run: error: {args.out / 'log.jsonl'} exists: a run log is never rewritten"
+        )
+        return 2
+    outcome, _ = run_simulated(
+        args.dataset,
+        args.bond,
+        args.out,
+        motion=args.motion,
+        dry_run=args.dry_run,
+        sim=SimSettings(seed=args.seed),
+        timeout_s=args.timeout,
+    )
+    if args.dry_run:
+        from recon.io.runlog import read_run_log
+
+        log = read_run_log(args.out / "log.jsonl")
+        for decision in log.events("decision"):
+            if decision["what"] == "dry_run":
+                print(f"stage move: {json.dumps(decision['stage_move'])}")
+                for m in decision["moves"]:
+                    to = ", ".join(f"{v:.1f}" for v in m["to_um"])
+                    print(f"  {m['gripper']} {m['axes']:<2} -> ({to}) µm")
+                for problem in decision["problems"]:
+                    print(f"  refused: {problem}")
+    phases = ", ".join(f"{k} {v:.2f} s" for k, v in outcome.phases_s.items())
+    print(f"{args.bond}: {outcome.outcome}" + (f" ({outcome.detail})" if outcome.detail else ""))
+    if phases:
+        print(f"time per phase (simulated): {phases}")
+    if outcome.test_s is not None:
+        print(f"time per test: {outcome.test_s:.2f} s")
+    if outcome.pull is not None:
+        p = outcome.pull
+        print(
+            f"pull: peak {p['peak_mN']:.3f} mN, energy {p['energy_nJ']:.1f} nJ, "
+            f"stiffness {p['stiffness_mN_um']:.3f} mN/µm"
+        )
+    print(f"log: {args.out / 'log.jsonl'}")
+    return 0 if outcome.outcome in ("broken", "planned", "ungraspable") else 1

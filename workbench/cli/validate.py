@@ -1,0 +1,74 @@
+"""``validate DATASET --out DIR``: the run on every bond, a table, a summary against the paper."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.cli import HelpFormatter
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``validate`` subcommand."""
+    parser = subparsers.add_parser(
+        "validate",
+        help="run the grasp-and-break sequence on every bond of a dataset; table and summary",
+        description="Run the sequence on every bond that has a truth.json (on the simulated "
+        "platform), write DIR/runs/<id>/log.jsonl, print a table (outcome, time per phase, "
+        "jaw errors from the logs, measured against simulated bond strength) and write "
+        "DIR/summary.json.",
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
+    parser.add_argument("--out", type=Path, required=True, help="folder for runs and summary")
+    parser.add_argument(
+        "--rig", type=Path, default=None, help="rig TOML of real hardware (default: simulated)"
+    )
+    parser.add_argument(
+        "--motion", choices=("safe", "axis-by-axis"), default="safe", help="gripper motion order"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from workbench.simrig.session import SimSettings
+    from workbench.validate import JAW_TOLERANCE_UM, PAPER, validate
+
+    if args.rig is not None:
+        print(
+            "fiberbond validate: error: hardware runs need camera adapters and a force channel "
+            "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
+        )
+        return 2
+    rows, summary = validate(
+        args.dataset, args.out, motion=args.motion, sim=SimSettings(seed=args.seed)
+    )
+    print("| bond | outcome | test s | jaw error N, S, W µm | strength mN (simulated) |")
+    print("| --- | --- | --- | --- | --- |")
+    for r in rows:
+        test = "" if r.test_s is None else f"{r.test_s:.2f}"
+        jaws = "" if r.jaw_error_um is None else ", ".join(
+            f"{r.jaw_error_um[g]:.1f}" for g in "NSW"
+        )  # fmt: skip
+        strength = "" if r.strength_mN is None else f"{r.strength_mN:.3f}"
+        true = "" if r.true_strength_mN is None else f" ({r.true_strength_mN:.3f})"
+        print(f"| {r.bond} | {r.outcome} | {test} | {jaws} | {strength}{true} |")
+    s = summary
+    rate = s["success_rate_graspable"]
+    time_s = s["median_time_per_test_s"]
+    print()
+    print(f"bonds {s['n_bonds']}, judged graspable {s['n_graspable']}, broken {s['n_broken']}")
+    if rate is not None:
+        print(f"success on graspable bonds: {100 * rate:.0f} % "
+              f"(paper {100 * PAPER['success_rate_graspable']:.0f} %)")  # fmt: skip
+    if time_s is not None:
+        print(f"median time per test ({args.motion}): {time_s:.2f} s (paper 10-15 s)")
+    if s["jaws_within_15um_rate"] is not None:
+        print(f"runs with every jaw within {JAW_TOLERANCE_UM:.0f} µm of its fibre: "
+              f"{100 * s['jaws_within_15um_rate']:.0f} %")  # fmt: skip
+    if s["strength_rel_error_max"] is not None:
+        print(f"bond strength, measured against simulated: max error "
+              f"{100 * s['strength_rel_error_max']:.1f} %")  # fmt: skip
+    print(f"summary: {args.out / 'summary.json'}")
+    return 0

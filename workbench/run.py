@@ -1,0 +1,442 @@
+"""A scripted rig run (Section V): detect, align, re-detect, grasp together, pull, and log it all.
+
+The sequence is a plain list of steps over the driver layer (`rig.platform.Rig`) and two
+cameras (`rig.camera.Camera`); the plan is read from the ``result.json`` the first detection
+writes (``stage_move``, ``grasp.targets``), the stage turn is made, both cameras are read again
+and the bond re-detected and re-planned, as the paper does. Every step is written to an
+append-only, fsynced JSON-lines log (`recon.io.runlog`, docs/formats.md). On any error, Ctrl-C
+or timeout all axes are stopped (``Rig.guard``) and the grippers are then raised to the safe
+height when the controller still answers.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from grasp.params import GraspParams
+from grasp.plan import plan_grasp
+from grasp.transfer import gripper_targets
+from recon.analyse import PreprocessConfig
+from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.io.calib import Calibration
+from recon.io.config import config_to_dict
+from recon.io.images import write_png
+from recon.io.result import DetectResult, read_result, write_result
+from recon.io.runlog import RunLogWriter, start_record
+from rig.camera import Camera
+from rig.errors import RigError, TransportError
+from rig.platform import AXES, Rig
+from rig.safety import KeepOut, check_region, check_segment
+from workbench.result import result_from_detection
+
+logger = logging.getLogger("fiberbond.run")
+
+Motion = Literal["safe", "axis-by-axis"]
+OUTCOMES = ("broken", "slipped", "missed", "ungraspable", "error", "planned")
+"""``planned``: a dry run whose every move passed its checks."""
+PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
+
+
+class Clock(Protocol):
+    """The run's time: the emulators' step clock, or real time on hardware."""
+
+    def now(self) -> float: ...
+
+    def advance(self, seconds: float) -> None: ...
+
+
+class ForceSensor(Protocol):
+    """The west gripper's force channel, read as a buffer of (time s, force mN) samples."""
+
+    def read(self) -> list[tuple[float, float]]: ...
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How a run moves and pulls."""
+
+    motion: Motion = "safe"
+    """``safe``: up to the safe height, x and y together, then down; ``axis-by-axis``: ΔX, ΔY,
+    ΔZ one after another as in the paper."""
+    pull_um: float = 1000.0
+    """How far the west gripper pulls, µm."""
+    align_tol_deg: float = 2.0
+    """Largest turn the re-detection may still ask for; beyond it the first plan's targets."""
+    safe_z_um: dict[str, float] = field(default_factory=dict)
+    """Per gripper the sensor z of the safe height (jaws clear of the sample)."""
+    timeout_s: float | None = None
+    """Real seconds the whole run may take before it is stopped (None: no limit)."""
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """How a run ended."""
+
+    outcome: str  # one of OUTCOMES
+    phases_s: dict[str, float]  # simulated (or real) seconds per phase
+    test_s: float | None  # from the first image to the end of the pull
+    pull: dict[str, Any] | None  # the pull analysis (peak, energy, stiffness), if pulled
+    detail: str = ""
+
+
+class _LogTraffic:
+    """Copies the transport's traffic lines into the run log, one record per step."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.lines = rig.mcs.transport.traffic.lines
+        self.sent = len(self.lines)
+
+    def flush(self, log: RunLogWriter, t_s: float) -> None:
+        new = self.lines[self.sent :]
+        self.sent += len(new)
+        if new:
+            log.write("traffic", t_s, lines=list(new))
+
+
+class Run:
+    """One run of the sequence on one bond; ``execute()`` does it and returns its outcome.
+
+    Parameters
+    ----------
+    rig : an initialised rig (references found).
+    cameras : C1 and C2.
+    calib : the calibration the run's detection uses (a perturbed one in a simulation).
+    out : the run's folder: ``log.jsonl``, images and detection results are written there.
+    clock : simulated or real time.
+    force : the west gripper's force channel.
+    analyse : turns the pull's (t, x, F) samples into the pull analysis (a dict with
+        ``broken``, ``peak_mN``, ``energy_nJ``, ``stiffness_mN_um``).
+    """
+
+    def __init__(
+        self,
+        rig: Rig,
+        cameras: tuple[Camera, Camera],
+        calib: Calibration,
+        out: Path,
+        *,
+        clock: Clock,
+        force: ForceSensor,
+        analyse: Callable[[np.ndarray, np.ndarray, np.ndarray], dict[str, Any]],
+        settings: RunSettings,
+        detect: DetectConfig | None = None,
+        preprocess: PreprocessConfig | None = None,
+        grasp: GraspParams | None = None,
+        config: dict[str, Any] | None = None,
+        versions: dict[str, str] | None = None,
+    ) -> None:
+        self.rig = rig
+        self.cameras = cameras
+        self.calib = calib
+        self.out = Path(out)
+        self.clock = clock
+        self.force = force
+        self.analyse = analyse
+        self.settings = settings
+        self.detect_config = DetectConfig() if detect is None else detect
+        self.preprocess = PreprocessConfig() if preprocess is None else preprocess
+        self.grasp_params = GraspParams() if grasp is None else grasp
+        self.log = RunLogWriter(self.out / "log.jsonl")
+        self.log.write("start", 0.0, **start_record(config or {}, versions or {}))
+        self._t0 = clock.now()
+        self._traffic = _LogTraffic(rig)
+        self._phase_s: dict[str, float] = {}
+        self._images = 0
+        self._deadline = (
+            None if settings.timeout_s is None else time.monotonic() + settings.timeout_s
+        )
+        self._stage0: tuple[np.ndarray, float] | None = None
+
+    # --- the sequence -------------------------------------------------------------------------
+
+    def execute(self, *, dry_run: bool = False) -> RunOutcome:
+        """Run the sequence (or only plan and check it); log everything; return the outcome."""
+        step = "start"
+        try:
+            self._stage0 = (self._stage_xy(), self.rig.rotary.position())
+            step = "detect"
+            with self._phase("detect"):
+                first_image_t = self._t()
+                result = self._capture_and_detect("detect_1")
+            if not result.graspable:
+                return self._finish("ungraspable", None, None, detail=str(result.reason))
+            plan = read_result(self.out / "detect_1.json")
+            if dry_run:
+                return self._dry_run(plan)
+            step = "align"
+            with self._phase("align"):
+                self._align(plan)
+            step = "redetect"
+            with self._phase("redetect"):
+                again = self._capture_and_detect("detect_2")
+                targets = self._decide_targets(plan, again)
+            step = "approach"
+            with self._phase("approach"):
+                for name in ("N", "S", "W"):
+                    self._approach(name, targets[name])
+            step = "close"
+            with self._phase("close"):
+                self._close()
+            step = "pull"
+            with self._phase("pull"):
+                analysis = self._pull()
+            test_s = self._t() - first_image_t
+            outcome = "broken" if analysis["broken"] else (
+                "slipped" if analysis["peak_mN"] >= analysis.get("min_peak_mN", 0.3) else "missed"
+            )  # fmt: skip
+            step = "raise"
+            self._raise_grippers(open_first=True)
+            return self._finish(outcome, test_s, analysis)
+        except BaseException as exc:
+            self._on_error(step, exc)
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            return self._finish("error", None, None, detail=f"{type(exc).__name__}: {exc}")
+        finally:
+            self.log.close()
+
+    def _capture_and_detect(self, name: str) -> DetectResult:
+        images = []
+        for camera, cam in zip(("C1", "C2"), self.cameras, strict=True):
+            frame = cam.grab()
+            self._images += 1
+            path = write_png(self.out / f"{name}_{camera.lower()}.png", frame)
+            self.log.write("image", self._t(), camera=camera, path=path.name,
+                           exposure_ms=cam.exposure_ms)  # fmt: skip
+            images.append(frame)
+        self._check_time()
+        start = time.perf_counter()
+        detection = detect_bond(
+            images[0], images[1], self.calib, self.detect_config, self.preprocess
+        )
+        plan = None
+        if detection.fibers is not None:
+            plan = plan_grasp(detection.fibers, self.grasp_params, self.calib)
+        compute_s = time.perf_counter() - start
+        # The computation is part of the test's time: it passes on the simulated clock too.
+        self.clock.advance(compute_s)
+        params = {**detect_params(self.detect_config, self.preprocess),
+                  **config_to_dict(self.grasp_params)}  # fmt: skip
+        result = result_from_detection(detection, params, plan, 0.0)
+        write_result(self.out / f"{name}.json", result)
+        self.log.write(
+            "detection", self._t(), name=name, result=f"{name}.json", compute_s=compute_s,
+            legal=result.legal, graspable=result.graspable, reason=result.reason,
+            alpha_rad=result.alpha_rad, stage_move=result.stage_move,
+            primary_fiber=None if result.grasp is None else result.grasp["primary_fiber"],
+            targets=None if result.grasp is None else result.grasp["targets"],
+        )  # fmt: skip
+        return result
+
+    def _align(self, plan: DetectResult) -> None:
+        move = plan.stage_move or {"xy_shift_um": [0.0, 0.0], "alpha_rad": plan.alpha_rad or 0.0}
+        dx, dy = move["xy_shift_um"]
+        self._decision("stage_move", xy_shift_um=[dx, dy], alpha_rad=move["alpha_rad"])
+        if dx or dy:
+            x, y = self._stage_xy()
+            self.rig.move_xy(x + dx, y + dy)
+        self.rig.turn_stage_by(float(move["alpha_rad"]))
+        self._traffic.flush(self.log, self._t())
+
+    def _decide_targets(self, plan: DetectResult, again: DetectResult) -> dict[str, np.ndarray]:
+        predicted = {k: np.asarray(v) for k, v in (plan.grasp or {})["targets"].items()}
+        if not again.graspable or again.grasp is None or again.alpha_rad is None:
+            self._decision("targets", source="detect_1", why="re-detection found no grasp")
+            return predicted
+        if abs(np.degrees(again.alpha_rad)) > self.settings.align_tol_deg:
+            self._decision("targets", source="detect_1",
+                           why=f"re-detection asks for a further turn of "
+                               f"{np.degrees(again.alpha_rad):.1f} deg")  # fmt: skip
+            return predicted
+        grasp = again.grasp
+        # Aligned: the re-detected points are where the jaws go, without a further turn.
+        targets = gripper_targets(
+            self.calib, again.frame, np.asarray(grasp["primary"]), np.asarray(grasp["secondary"])
+        )
+        self._decision("targets", source="detect_2", targets=targets)
+        return targets
+
+    def _approach(self, name: str, target: np.ndarray) -> None:
+        self._check_time()
+        if self.settings.motion == "axis-by-axis":
+            self.rig.move_manipulator(name, [float(v) for v in target], order="xyz")
+        else:
+            m = self.rig.manipulators[name]
+            z_safe = self.settings.safe_z_um.get(name, float(m.position_um()[2]))
+            if m.position_um()[2] < z_safe:
+                self.rig.move_axis(name, "z", z_safe)
+            self.rig.move_axes_together(name, {"x": float(target[0]), "y": float(target[1])})
+            self.rig.move_axis(name, "z", float(target[2]))
+        self._traffic.flush(self.log, self._t())
+        self.log.write("moved", self._t(), gripper=name, target_um=target)
+
+    def _close(self) -> None:
+        shift, turn = self._sample_pose()
+        for name in ("N", "S", "W"):
+            sensor = self.rig.manipulators[name].position_um()
+            self.log.write("grip", self._t(), gripper=name, sensor_um=sensor,
+                           sample_shift_um=shift, sample_turn_rad=turn)  # fmt: skip
+        self.rig.close_grippers(["N", "S", "W"])
+        self._traffic.flush(self.log, self._t())
+
+    def _pull(self) -> dict[str, Any]:
+        self.log.write("pull", self._t(), resumable=False, pull_um=self.settings.pull_um)
+        samples: list[tuple[float, float]] = list(self.force.read())
+        m = self.rig.manipulators["W"]
+        k, sign = _axis_towards(m.common_from_sensor[:, :3], np.array([-1.0, 0.0, 0.0]))
+        axis = m.axes[k]
+        x0 = axis.position()
+        positions: list[tuple[float, float]] = [(self._t(), 0.0)]
+
+        def sample() -> None:
+            positions.append((self._t(), abs(axis.position() - x0)))
+            samples.extend(self.force.read())
+
+        self.rig.move_axis("W", AXES[k], x0 + sign * self.settings.pull_um, on_poll=sample)
+        sample()
+        t_pos, x_pos = np.array(positions).T
+        t_f, f = np.array(samples).T
+        t_f = t_f - self._t0  # the sensor stamps on the clock; the log counts from the start
+        x_f = np.interp(t_f, t_pos, x_pos)
+        self._traffic.flush(self.log, self._t())
+        self.log.write("force", self._t(), axis=f"W.{AXES[k]}",
+                       samples=np.c_[t_f, x_f, f].round(6))  # fmt: skip
+        analysis = self.analyse(t_f, x_f, f)
+        self.log.write("pull_analysis", self._t(), **analysis)
+        return analysis
+
+    def _dry_run(self, plan: DetectResult) -> RunOutcome:
+        """Check every planned move against the soft limits and keep-out boxes; move nothing."""
+        targets = {k: np.asarray(v) for k, v in (plan.grasp or {})["targets"].items()}
+        positions = {n: m.position_um() for n, m in self.rig.manipulators.items()}
+        problems = []
+        moves = []
+        for name in ("N", "S", "W"):
+            m = self.rig.manipulators[name]
+            for segment in _segments(self.settings, name, positions[name], targets[name]):
+                start, end, axes = segment
+                moves.append({"gripper": name, "from_um": start, "to_um": end, "axes": axes})
+                for k, axis in enumerate(m.axes):
+                    lo, hi = axis.limits
+                    if not lo <= end[k] <= hi:
+                        problems.append(f"{axis.name}: {end[k]:.1f} µm outside [{lo}, {hi}]")
+                others = [KeepOut(o, self.rig.manipulators[o].to_common(positions[o]),
+                                  self.rig.manipulators[o].keep_out_half_um)
+                          for o in positions if o != name]  # fmt: skip
+                mover = KeepOut(name, m.to_common(start), m.keep_out_half_um)
+                try:
+                    if len(axes) == 1:
+                        check_segment(mover, m.to_common(end), others)
+                    else:
+                        corners = [m.to_common(np.where([b == "1" for b in f"{i:03b}"], end, start))
+                                   for i in range(8)]  # fmt: skip
+                        check_region(mover, np.array(corners), others)
+                except RigError as exc:
+                    problems.append(str(exc))
+                positions[name] = end
+        self._decision("dry_run", stage_move=plan.stage_move, moves=moves, problems=problems)
+        self._traffic.flush(self.log, self._t())
+        outcome = "error" if problems else "planned"
+        return self._finish(outcome, None, None, detail="; ".join(problems))
+
+    # --- helpers ------------------------------------------------------------------------------
+
+    def _t(self) -> float:
+        return self.clock.now() - self._t0
+
+    @contextmanager
+    def _phase(self, name: str) -> Iterator[None]:
+        start = self._t()
+        self.log.write("step", start, step=name, done=False)
+        yield
+        self._phase_s[name] = self._t() - start
+        self._traffic.flush(self.log, self._t())
+        self.log.write("step", self._t(), step=name, done=True, seconds=self._phase_s[name])
+
+    def _decision(self, what: str, **fields: Any) -> None:
+        self.log.write("decision", self._t(), what=what, **fields)
+
+    def _stage_xy(self) -> np.ndarray:
+        return np.array([self.rig.xy[0].position(), self.rig.xy[1].position()])
+
+    def _sample_pose(self) -> tuple[np.ndarray, float]:
+        """xy shift (frame N's x, y) and turn since the first stereo pair, from the readings."""
+        assert self._stage0 is not None
+        xy0, a0 = self._stage0
+        return self._stage_xy() - xy0, self.rig.rotary.position() - a0
+
+    def _check_time(self) -> None:
+        if self._deadline is not None and time.monotonic() > self._deadline:
+            raise TimeoutError(f"the run took longer than {self.settings.timeout_s} s")
+
+    def _on_error(self, step: str, exc: BaseException) -> None:
+        logger.error("run stopped in step %s: %s", step, exc)
+        failed = self.rig.stop_all()
+        self._traffic.flush(self.log, self._t())
+        self.log.write("error", self._t(), step=step, error=type(exc).__name__,
+                       message=str(exc), not_stopped=failed)  # fmt: skip
+        if isinstance(exc, TransportError) or failed:
+            self.log.write("decision", self._t(), what="raise",
+                           done=False, why="the controller does not answer")  # fmt: skip
+            return
+        try:
+            self._raise_grippers(open_first=False)
+        except (RigError, OSError) as again:
+            self.log.write("decision", self._t(), what="raise", done=False, why=str(again))
+
+    def _raise_grippers(self, *, open_first: bool) -> None:
+        if open_first:
+            self.rig.open_grippers(["N", "S", "W"])
+        for name, z_safe in self.settings.safe_z_um.items():
+            if self.rig.manipulators[name].position_um()[2] < z_safe:
+                self.rig.move_axis(name, "z", z_safe)
+        self._traffic.flush(self.log, self._t())
+        self.log.write("decision", self._t(), what="raise", done=True)
+
+    def _finish(self, outcome: str, test_s: float | None, pull: dict[str, Any] | None,
+                *, detail: str = "") -> RunOutcome:  # fmt: skip
+        self.log.write("end", self._t(), outcome=outcome, phases_s=self._phase_s,
+                       test_s=test_s, detail=detail)  # fmt: skip
+        return RunOutcome(outcome, dict(self._phase_s), test_s, pull, detail)
+
+
+def _axis_towards(R: np.ndarray, direction: np.ndarray) -> tuple[int, float]:
+    """The sensor axis (index, sign) of a manipulator most nearly along a common-frame direction."""
+    along = R.T @ direction
+    k = int(np.argmax(np.abs(along)))
+    return k, float(np.sign(along[k]))
+
+
+def _segments(settings: RunSettings, name: str, start: np.ndarray, target: np.ndarray):
+    """The planned moves of one gripper: (start, end, axes moved) per segment."""
+    out = []
+    p = np.asarray(start, float).copy()
+    if settings.motion == "axis-by-axis":
+        for k in range(3):
+            q = p.copy()
+            q[k] = target[k]
+            out.append((p, q, AXES[k]))
+            p = q
+        return out
+    z_safe = settings.safe_z_um.get(name, float(p[2]))
+    if p[2] < z_safe:
+        q = p.copy()
+        q[2] = z_safe
+        out.append((p, q, "z"))
+        p = q
+    q = p.copy()
+    q[:2] = target[:2]
+    out.append((p, q, "xy"))
+    p = q
+    q = p.copy()
+    q[2] = target[2]
+    out.append((p, q, "z"))
+    return out

@@ -1,0 +1,121 @@
+"""Validation experiments: the run on every bond of a dataset, a table, and a summary.
+
+Each bond's run writes ``DIR/runs/<id>/log.jsonl`` (with its images and detections); the grasp
+errors are computed from each log alone (`workbench.logcheck`), the measured bond strength is
+the pull analysis's peak force beside the simulator's drawn breaking force.
+``DIR/summary.json`` holds ``n_bonds``, ``n_graspable`` (bonds the run judged graspable),
+``n_broken``, ``success_rate_graspable`` (broken over judged graspable),
+``median_time_per_test_s`` (simulated seconds from the first image to the end of the pull,
+median over the bonds judged graspable), and more (docs/formats.md).
+"""
+
+from __future__ import annotations
+
+import logging
+import statistics
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset
+from recon.io.jsonfile import write_json
+from recon.io.runlog import read_run_log
+from recon.io.truth import read_truth
+from workbench.logcheck import jaw_errors
+from workbench.run import PHASES, Motion
+from workbench.simrig.session import SimSettings, run_simulated
+
+logger = logging.getLogger("fiberbond.validate")
+
+SUMMARY_FORMAT = "fiberbond-validate-summary/1"
+PAPER = {"success_rate_graspable": 0.8, "time_per_test_s": [10.0, 15.0]}
+"""Section V of the paper: 4 of 5 graspable bonds broken, 10-15 s per test."""
+JAW_TOLERANCE_UM = 15.0
+
+
+@dataclass(frozen=True)
+class BondRow:
+    """One bond's line of the table."""
+
+    bond: str
+    outcome: str
+    phases_s: dict[str, float]
+    test_s: float | None
+    jaw_error_um: dict[str, float] | None
+    strength_mN: float | None  # measured (peak of the pull curve)
+    true_strength_mN: float | None  # the simulator's breaking force
+    detail: str
+
+
+def validate(
+    dataset: Path, out: Path, *, motion: Motion = "safe", sim: SimSettings | None = None
+) -> tuple[list[BondRow], dict[str, Any]]:
+    """Run every bond with a truth on the simulated platform; write the summary; return both."""
+    sim = SimSettings() if sim is None else sim
+    ds_path = dataset / "dataset.json" if dataset.is_dir() else dataset
+    ds = read_dataset(ds_path)
+    calib = read_calib(ds.calib)
+    rows = []
+    for entry in ds.bonds:
+        if entry.truth is None:
+            logger.warning("%s: no truth.json, skipped", entry.id)
+            continue
+        run_dir = out / "runs" / entry.id
+        if run_dir.exists():
+            for old in sorted(run_dir.iterdir()):
+                old.unlink()
+        outcome, account = run_simulated(ds_path, entry.id, run_dir, motion=motion, sim=sim)
+        errors = jaw_errors(read_run_log(run_dir / "log.jsonl"), calib, read_truth(entry.truth))
+        peak = None if outcome.pull is None else float(outcome.pull["peak_mN"])
+        rows.append(
+            BondRow(
+                bond=entry.id,
+                outcome=outcome.outcome,
+                phases_s=outcome.phases_s,
+                test_s=outcome.test_s,
+                jaw_error_um=None if errors is None else errors.error_um,
+                strength_mN=peak if outcome.outcome == "broken" else None,
+                true_strength_mN=account["f_break_mN"],
+                detail=outcome.detail,
+            )
+        )
+        logger.info("%s: %s", entry.id, outcome.outcome)
+    summary = summarise(rows, motion)
+    write_json(out / "summary.json", summary)
+    return rows, summary
+
+
+def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
+    """The summary of a validation run (``summary.json``)."""
+    judged = [r for r in rows if r.outcome not in ("ungraspable",)]
+    broken = [r for r in judged if r.outcome == "broken"]
+    times = [r.test_s for r in judged if r.test_s is not None]
+    with_jaws = [r for r in judged if r.jaw_error_um is not None]
+    within = [r for r in with_jaws if max(r.jaw_error_um.values()) <= JAW_TOLERANCE_UM]  # type: ignore[union-attr]
+    strength = [
+        abs(r.strength_mN - r.true_strength_mN) / r.true_strength_mN
+        for r in broken
+        if r.strength_mN is not None and r.true_strength_mN
+    ]
+    phases = {
+        p: statistics.median([r.phases_s[p] for r in judged if p in r.phases_s])
+        for p in PHASES
+        if any(p in r.phases_s for r in judged)
+    }
+    return {
+        "format": SUMMARY_FORMAT,
+        "motion": motion,
+        "n_bonds": len(rows),
+        "n_graspable": len(judged),
+        "n_broken": len(broken),
+        "success_rate_graspable": len(broken) / len(judged) if judged else None,
+        "median_time_per_test_s": statistics.median(times) if times else None,
+        "outcomes": dict(Counter(r.outcome for r in rows)),
+        "median_phase_s": phases,
+        "jaws_within_15um_rate": len(within) / len(with_jaws) if with_jaws else None,
+        "strength_rel_error_max": max(strength) if strength else None,
+        "strength_rel_error_median": statistics.median(strength) if strength else None,
+        "paper": PAPER,
+    }
