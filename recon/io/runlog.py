@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from recon.errors import FormatError
-from recon.io.jsonfile import check_format, require
+from recon.io.jsonfile import Doc, check_format
 
 FORMAT = "fiberbond-runlog"
 MAJOR = 1
@@ -127,7 +127,7 @@ def read_run_log(path: str | Path) -> RunLog:
     if not records or records[0]["event"] != "start":
         raise FormatError(path, "expected a 'start' record first", key="event")
     check_format(records[0], FORMAT, MAJOR, path)
-    require(records[0], "config", path)
+    Doc(records[0], path).sub("config")
     complete = records[-1]["event"] == "end"
     return RunLog(path, tuple(records), complete, torn)
 
