@@ -37,7 +37,7 @@ COMMANDS: dict[str, str] = {
     "pipeline": "calibrate a dataset's rig, detect and plan every bond, score against truth",
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
     "run": "run the grasp-and-break sequence on one bond (simulated platform)",
-    "validate": "run the sequence on every bond of a dataset; table and summary",
+    "validate": "run the grasp-and-break sequence on every bond of a dataset; table and summary",
 }
 
 

@@ -41,7 +41,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
     parser.add_argument("--timeout", type=float, default=None, help="real seconds allowed")
+    faults = parser.add_argument_group("faults to inject (simulated platform)")
+    faults.add_argument(
+        "--end-stop",
+        metavar="CHANNEL:UM",
+        type=_end_stop,
+        default=None,
+        help="an end stop on that MCS channel so many µm above its working reading",
+    )
+    faults.add_argument(
+        "--jammed", nargs="*", choices=("N", "S", "W"), default=(), help="grippers that never close"
+    )
+    faults.add_argument(
+        "--silent-after",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the controller falls silent after N replies of the run",
+    )
     parser.set_defaults(run=_run)
+
+
+def _end_stop(text: str) -> tuple[int, float]:
+    channel, _, offset = text.partition(":")
+    try:
+        return int(channel), float(offset)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected CHANNEL:UM, got {text!r}") from None
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -64,7 +90,12 @@ def _run(args: argparse.Namespace) -> int:
         args.out,
         motion=args.motion,
         dry_run=args.dry_run,
-        sim=SimSettings(seed=args.seed),
+        sim=SimSettings(
+            seed=args.seed,
+            end_stop=args.end_stop,
+            jammed=tuple(args.jammed),
+            silent_after=args.silent_after,
+        ),
         timeout_s=args.timeout,
     )
     if args.dry_run:
