@@ -38,6 +38,7 @@ COMMANDS: dict[str, str] = {
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
     "run": "run the grasp-and-break sequence on one bond (simulated platform)",
     "validate": "run the grasp-and-break sequence on every bond of a dataset; table and summary",
+    "review": "render every bond's plan and write a review sheet, or serve the review app",
 }
 
 
