@@ -55,8 +55,9 @@ class TimeModel:
     """Closed-loop settling at the end of every move, s."""
     gripper_speed: int = 20_000
     """Gripper opening speed, controller units per s (3000 units: 0.15 s)."""
-    step_s: float = 0.0005
-    """The emulator's step clock: emulated seconds per command."""
+    step_s: float = 0.002
+    """The emulator's step clock: emulated seconds per command (a host polling a controller
+    at 115200 baud gets a reply every 1-2 ms)."""
 
 
 @dataclass(frozen=True)
@@ -187,7 +188,9 @@ def rig_config(geometry: Geometry, layout: PlatformLayout) -> RigConfig:
         zoom=ZoomConfig(calibrated_zoom=geometry.calib.zoom),
         max_speed_um_s=max(tm.linear_speed_um_s, tm.stage_speed_um_s),
         poll_interval_s=0.0,
-        move_timeout_s=30.0,
+        # Real seconds: on the step clock a move takes as many polls as its emulated time
+        # needs, which a loaded host may take minutes to send.
+        move_timeout_s=300.0,
     )
 
 

@@ -51,7 +51,8 @@ def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset
     errors = jaw_errors(
         log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
     )
-    assert errors is not None and errors.worst_um <= 15.0
+    # A hold needs the fibre within 25 µm off-centre and 30 µm in height of the jaw centre.
+    assert errors is not None and errors.worst_um <= float(np.hypot(25.0, 30.0))
     held = {g: account["grips"][g]["held"] for g in "NSW"}
     assert held == {"N": errors.primary, "S": errors.primary, "W": errors.secondary}
     for name in ("detect_1_c1.png", "detect_2_c2.png", "detect_1.json", "detect_2.json"):
