@@ -39,6 +39,7 @@ COMMANDS: dict[str, str] = {
     "run": "run the grasp-and-break sequence on one bond (simulated platform)",
     "validate": "run the grasp-and-break sequence on every bond of a dataset; table and summary",
     "review": "render every bond's plan and write a review sheet, or serve the review app",
+    "crosscheck": "reconstruct a rotary-stage sweep from all its views and check a stereo result",
 }
 
 
