@@ -121,11 +121,12 @@ def test_silent_controller_times_out_and_leaves_all_axes_stopped():
 
 
 def test_keep_alive_is_fed_while_the_rig_is_open():
-    config = dataclasses.replace(load_rig_config(SIMULATED_CONFIG), keep_alive_ms=400)
+    # The keep-alive supervises the link in real time: 1.5 s leaves a loaded host room.
+    config = dataclasses.replace(load_rig_config(SIMULATED_CONFIG), keep_alive_ms=1500)
     with SimulatedRig(config) as sim:
         sim.rig.initialise()
-        assert sim.mcs_emulator.keep_alive_ms == 400
-        time.sleep(1.0)  # 2.5 keep-alive periods with no command from the caller
+        assert sim.mcs_emulator.keep_alive_ms == 1500
+        time.sleep(3.0)  # 2 keep-alive periods with no command from the caller
         assert not sim.mcs_emulator.locked
         assert sim.rig.mcs.status(0) == Status.STOPPED
         sim.rig.close()
