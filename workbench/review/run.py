@@ -64,42 +64,58 @@ class ReviewInputs:
 
 
 def locate_inputs(
-    source: Path, *, dataset: Path | None = None, multiview_dir: Path | None = None
+    source: Path,
+    *,
+    dataset: Path | None = None,
+    calib: Path | None = None,
+    multiview_dir: Path | None = None,
 ) -> ReviewInputs:
-    """Find the results under ``source``: a ``detect --dataset`` folder, a study or a pipeline.
+    """Find the results under ``source``: a ``detect --dataset`` folder, a pipeline run's
+    ``detect/`` or a study's ``results/``.
 
-    The results' ``summary.json`` names the dataset and calibration they were made with;
-    ``dataset`` overrides the former (a relative path is tried from the working directory,
-    then from the results folder).
+    A ``detect --dataset`` folder's ``summary.json`` names the dataset and calibration its
+    results were made with (a relative path is tried from the working directory, then from
+    the folder); ``dataset`` and ``calib`` override them. A study's results need ``dataset``;
+    their calibration is the dataset's own unless ``calib`` is given.
     """
-    for candidate in (source, source / "results", source / "detect"):
+    for candidate in (source, source / "detect", source / "results"):
         if (candidate / "summary.json").is_file():
-            summary_path = candidate / "summary.json"
             try:
-                summary = read_summary(summary_path)
+                summary = read_summary(candidate / "summary.json")
             except FormatError as exc:
-                if exc.key == "format":  # some other tool's summary.json: look further
+                if exc.key == "format":  # a study's own summary.json: look further
                     continue
                 raise
-            break
-    else:
-        raise InputError(
-            source,
-            "no detection results here: expected summary.json of `detect --dataset` in it, "
-            "or in its results/ (a study) or detect/ (a pipeline run)",
-        )
-    dataset_path = dataset or _resolve(summary_path, summary.dataset, "dataset")
-    if dataset_path.is_dir():
-        dataset_path = dataset_path / "dataset.json"
-    calib = _resolve(summary_path, summary.calib, "calib")
-    return ReviewInputs(candidate, read_dataset(dataset_path), calib, multiview_dir)
+            dataset_path = dataset or _resolve(candidate, summary.dataset, "dataset")
+            calib_path = calib or _resolve(candidate, summary.calib, "calib")
+            return _inputs(candidate, dataset_path, calib_path, multiview_dir)
+    if any((source / "results").glob("*.json")):
+        if dataset is None:
+            raise InputError(
+                source, "a study's results: name their dataset with --dataset", key="--dataset"
+            )
+        return _inputs(source / "results", dataset, calib, multiview_dir)
+    raise InputError(
+        source,
+        "no detection results here: expected summary.json of `detect --dataset` in it or in "
+        "its detect/ (a pipeline run), or a study's results/",
+    )
 
 
-def _resolve(summary_path: Path, value: str, key: str) -> Path:
-    for base in (Path.cwd(), summary_path.parent):
+def _inputs(
+    results: Path, dataset: Path, calib: Path | None, multiview_dir: Path | None
+) -> ReviewInputs:
+    data = read_dataset(dataset / "dataset.json" if dataset.is_dir() else dataset)
+    return ReviewInputs(results, data, calib or data.calib, multiview_dir)
+
+
+def _resolve(folder: Path, value: str, key: str) -> Path:
+    for base in (Path.cwd(), folder):
         if (base / value).exists():
             return base / value
-    raise FormatError(summary_path, f"names a path that does not exist: {value}", key=key)
+    raise FormatError(
+        folder / "summary.json", f"names a path that does not exist: {value}", key=key
+    )
 
 
 def review_results(
@@ -110,6 +126,7 @@ def review_results(
     workers: int,
     overwrite: bool = False,
     dataset: Path | None = None,
+    calib: Path | None = None,
     multiview_dir: Path | None = None,
 ) -> Path:
     """Render every bond of the results under ``source`` into ``out``; return the sheet's path.
@@ -118,7 +135,7 @@ def review_results(
     ``overwrite``). A bond that cannot be reviewed (a missing image, say) gets a row with its
     error; the others go on.
     """
-    inputs = locate_inputs(source, dataset=dataset, multiview_dir=multiview_dir)
+    inputs = locate_inputs(source, dataset=dataset, calib=calib, multiview_dir=multiview_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
         _Job(inputs.results_dir / f"{e.id}.json", e.id, inputs, out, config, overwrite)
