@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 
 class InputError(Exception):
@@ -16,6 +17,10 @@ class InputError(Exception):
         at = "" if key is None else f"key '{key}': "
         super().__init__(f"{where}{at}{message}" + (f" ({path})" if path is not None else ""))
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickle (e.g. back from a worker process) by the constructor's own arguments.
+        return _rebuild, (type(self), self.path, self.detail, self.key), self.__dict__
+
 
 class FormatError(InputError):
     """A JSON or TOML file that does not follow its documented format (docs/formats.md)."""
@@ -23,3 +28,11 @@ class FormatError(InputError):
 
 class ImageError(InputError):
     """An image that is missing, unreadable, truncated or of the wrong size."""
+
+
+class OutputError(InputError):
+    """An output location that cannot be used: a file where a folder must go, read-only, full."""
+
+
+def _rebuild(cls: type[InputError], path: Path | None, detail: str, key: str | None) -> InputError:
+    return cls(path, detail, key=key)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 
 class RigError(Exception):
@@ -17,7 +18,12 @@ class RigConfigError(RigError):
         self.key = key
         where = "" if path is None else f"{Path(path).name}: "
         at = "" if key is None else f"key '{key}': "
+        self.detail = message
         super().__init__(f"{where}{at}{message}" + (f" ({path})" if path is not None else ""))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickle (e.g. back from a worker process) by the constructor's own arguments.
+        return _rebuild_config_error, (type(self), self.path, self.detail, self.key), self.__dict__
 
 
 class TransportError(RigError):
@@ -39,6 +45,9 @@ class DeviceError(RigError):
         self.code = code
         self.channel = channel
         super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return type(self), (self.code, self.channel, str(self)), self.__dict__
 
 
 class CommandSyntaxError(DeviceError):
@@ -87,3 +96,9 @@ class CollisionError(SafetyError):
 
 class ZoomMismatchError(SafetyError):
     """A calibration made at another zoom than the optics are set to."""
+
+
+def _rebuild_config_error(
+    cls: type[RigConfigError], path: Path | None, detail: str, key: str | None
+) -> RigConfigError:
+    return cls(path, detail, key=key)

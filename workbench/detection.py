@@ -3,26 +3,35 @@
 from __future__ import annotations
 
 import logging
+import os
+import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
 from recon.calib import Calibration, read_calib
 from recon.config import config_to_dict
-from recon.dataset import read_dataset
+from recon.dataset import BondEntry, read_dataset
 from recon.detect import DetectConfig, detect_bond, detect_params
-from recon.errors import InputError
+from recon.errors import FormatError, InputError, OutputError
 from recon.images import read_image
 from recon.jsonio import write_json
 from recon.reconstruct import write_lineset_ply
-from workbench.result import DetectResult, result_from_detection, write_result
+from workbench.executor import run_bonds
+from workbench.result import DetectResult, result_document, result_from_detection
 
 logger = logging.getLogger("fiberbond.detection")
 
 SUMMARY_FORMAT = "fiberbond-detect-summary/1"
+STAGE = "detect"
+"""The stage name in the provenance block of each detection result."""
 
 
 def detect_files(
@@ -45,10 +54,33 @@ def detect_files(
         An image is missing, unreadable, truncated or not of the calibration's size, or the
         calibration lacks the frame.
     """
-    image1 = read_image(c1_path, size=calib.image_size)
-    image2 = read_image(c2_path, size=calib.image_size)
+    images = read_pair(c1_path, c2_path, calib)
+    return detect_images(
+        images, c1_path, calib, config=config, preprocess=preprocess,
+        lineset_path=lineset_path, grasp=grasp,
+    )  # fmt: skip
+
+
+def read_pair(
+    c1_path: str | Path, c2_path: str | Path, calib: Calibration
+) -> tuple[np.ndarray, np.ndarray]:
+    """Decode a bond's C1 and C2 images, checked against the calibration's image size."""
+    return read_image(c1_path, size=calib.image_size), read_image(c2_path, size=calib.image_size)
+
+
+def detect_images(
+    images: tuple[np.ndarray, np.ndarray],
+    c1_path: str | Path,
+    calib: Calibration,
+    *,
+    config: DetectConfig,
+    preprocess: PreprocessConfig,
+    lineset_path: str | Path | None = None,
+    grasp: GraspParams | None = None,
+) -> DetectResult:
+    """Detect one bond from its decoded images (``c1_path`` names it in error messages)."""
     try:
-        detection = detect_bond(image1, image2, calib, config, preprocess)
+        detection = detect_bond(images[0], images[1], calib, config, preprocess)
     except InputError as exc:
         if exc.path is None:
             raise InputError(c1_path, exc.detail, key=exc.key) from None
@@ -65,6 +97,37 @@ def detect_files(
 
 
 @dataclass(frozen=True)
+class DetectWork:
+    """The detect stage's work on one bond of a dataset, for `workbench.executor.run_bonds`."""
+
+    calib: Calibration
+    config: DetectConfig
+    preprocess: PreprocessConfig
+    grasp: GraspParams | None
+
+    def load(self, entry: BondEntry) -> tuple[np.ndarray, np.ndarray]:
+        """Decode the bond's two images."""
+        return read_pair(entry.images["C1"], entry.images["C2"], self.calib)
+
+    def compute(self, entry: BondEntry, loaded: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+        """Detect (and plan) the bond: its ``result.json`` document."""
+        result = detect_images(
+            loaded, entry.images["C1"], self.calib, config=self.config,
+            preprocess=self.preprocess, grasp=self.grasp,
+        )  # fmt: skip
+        return result_document(result)
+
+    def summarise(self, doc: Mapping[str, Any]) -> dict[str, Any]:
+        """The legality, graspability and reason of a result document."""
+        legal, graspable, reason = doc["legal"], doc["graspable"], doc["reason"]
+        if not isinstance(legal, bool) or not isinstance(graspable, bool | None):
+            raise FormatError(None, "legal or graspable is not a boolean")
+        if reason is not None and not isinstance(reason, str):
+            raise FormatError(None, "reason is not a string")
+        return {"legal": legal, "graspable": graspable, "reason": reason}
+
+
+@dataclass(frozen=True)
 class DatasetSummary:
     """Counts of a dataset run, and the bonds that had no result because of an error."""
 
@@ -73,8 +136,10 @@ class DatasetSummary:
     illegal: int
     errors: dict[str, str]  # bond id -> error message
     reasons: dict[str, int]  # reason code -> bonds
+    resumed: int  # bonds whose current result was kept, not redone
     seconds: float
-    path: Path  # the summary.json written beside the results
+    path: Path | None  # the summary.json written beside the results (None: it could not be)
+    summary_error: str | None = None  # why summary.json could not be written
 
 
 def detect_dataset(
@@ -85,68 +150,105 @@ def detect_dataset(
     preprocess: PreprocessConfig,
     grasp: GraspParams | None = None,
     calib_path: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
 ) -> DatasetSummary:
     """Detect every bond of a dataset into ``out_dir/<id>.json`` and write ``summary.json``.
 
     With ``grasp`` parameters, each legal bond's grasp is also planned. ``calib_path`` replaces
-    the dataset's own calibration (e.g. one solved from its calibration sequence).
+    the dataset's own calibration (e.g. one solved from its calibration sequence). The bonds
+    run through `workbench.executor.run_bonds`: a bond whose result is current (same images,
+    calibration file, parameters and code) is kept unless ``overwrite``; results of bonds not
+    in the dataset are removed; the rest run on ``workers`` processes or ``scheduler``.
 
-    A bond whose inputs are bad, or that meets an unexpected error (logged with its
-    traceback), gets no result file (an older one of that id is removed, since it no longer
-    describes the inputs) and is listed with its error in the summary; the run goes on. A bad
-    dataset or calibration file stops the run before anything is written.
+    A bond whose inputs are bad, that meets an unexpected error (logged with its traceback),
+    or whose result cannot be written, gets no result file and is listed with its error in the
+    summary; the run goes on. A bad dataset or calibration file, or an ``out_dir`` that cannot
+    be written (`OutputError`), stops the run before anything is written.
     """
     start = time.perf_counter()
     dataset = read_dataset(dataset_path)
-    calib = read_calib(dataset.calib if calib_path is None else calib_path)
+    calib_file = Path(dataset.calib if calib_path is None else calib_path)
+    calib = read_calib(calib_file)
     calib.camera_pair(config.frame)
-    out = Path(out_dir)
+    out = check_out_dir(out_dir)
+    params = {
+        **detect_params(config, preprocess),
+        **(config_to_dict(grasp) if grasp is not None else {}),
+    }
+    outcomes = run_bonds(
+        DetectWork(calib, config, preprocess, grasp),
+        dataset.bonds,
+        out,
+        stage=STAGE,
+        inputs=lambda entry: {**entry.images, "calib": calib_file},
+        params=params,
+        workers=workers,
+        scheduler=scheduler,
+        overwrite=overwrite,
+    )
     legal = graspable = illegal = 0
     errors: dict[str, str] = {}
     reasons: dict[str, int] = {}
-    for entry in dataset.bonds:
-        target = out / f"{entry.id}.json"
-        try:
-            result = detect_files(
-                entry.images["C1"],
-                entry.images["C2"],
-                calib,
-                config=config,
-                preprocess=preprocess,
-                grasp=grasp,
-            )
-        except InputError as exc:
-            logger.warning("bond %s: %s", entry.id, exc)
-            errors[entry.id] = str(exc)
-        except Exception as exc:  # a bug on one bond must not lose the others' results
-            logger.exception("bond %s: internal error", entry.id)
-            errors[entry.id] = f"internal error: {type(exc).__name__}: {exc}"
-        else:
-            write_result(target, result)
-            legal += result.legal
-            graspable += bool(result.graspable)
-            illegal += not result.legal
-            if result.reason is not None:
-                reasons[result.reason] = reasons.get(result.reason, 0) + 1
+    for outcome in outcomes:
+        if outcome.error is not None:
+            errors[outcome.id] = outcome.error
             continue
-        target.unlink(missing_ok=True)
+        s = outcome.summary
+        legal += s["legal"]
+        graspable += bool(s["graspable"])
+        illegal += not s["legal"]
+        if s["reason"] is not None:
+            reasons[s["reason"]] = reasons.get(s["reason"], 0) + 1
+    resumed = sum(o.status == "resumed" for o in outcomes)
     seconds = time.perf_counter() - start
-    path = write_json(
-        out / "summary.json",
-        {
-            "format": SUMMARY_FORMAT,
-            "dataset": str(Path(dataset_path)),
-            "calib": str(calib.source),
-            "legal": legal,
-            "graspable": graspable,
-            "illegal": illegal,
-            "reasons": reasons,
-            "errors": errors,
-            "params": {
-                **detect_params(config, preprocess),
-                **(config_to_dict(grasp) if grasp is not None else {}),
-            },
-            "seconds": seconds,
-        },
+    doc = {
+        "format": SUMMARY_FORMAT,
+        "dataset": str(Path(dataset_path)),
+        "calib": str(calib.source),
+        "legal": legal,
+        "graspable": graspable,
+        "illegal": illegal,
+        "reasons": reasons,
+        "errors": errors,
+        "params": params,
+        "resumed": resumed,
+        "seconds": seconds,
+    }
+    summary_path: Path | None = out / "summary.json"
+    summary_error = None
+    try:
+        write_json(out / "summary.json", doc)
+    except OSError as exc:
+        summary_error = f"cannot write {out / 'summary.json'}: {exc.strerror or exc}"
+        logger.error("%s", summary_error)
+        summary_path = None
+    return DatasetSummary(
+        legal, graspable, illegal, errors, reasons, resumed, seconds, summary_path, summary_error
     )
-    return DatasetSummary(legal, graspable, illegal, errors, reasons, seconds, path)
+
+
+def check_out_dir(path: str | Path) -> Path:
+    """Make sure ``path`` is a folder this process can write in (made if missing).
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a file, cannot be made, or cannot be written in (read-only, full).
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(path, "is a file, not a folder; --out needs a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(path, f"cannot make this folder: {exc.strerror or exc}") from None
+    try:
+        with tempfile.TemporaryFile(dir=path, prefix=".write-check-") as probe:
+            probe.write(b"\0" * 4096)
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as exc:
+        raise OutputError(path, f"cannot write in this folder: {exc.strerror or exc}") from None
+    return path

@@ -18,6 +18,7 @@ from recon.calibration.run import calibrate
 from recon.dataset import read_dataset
 from recon.detect import DetectConfig
 from recon.jsonio import load_json, write_json
+from recon.parallel import default_workers
 from workbench.detection import detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.synth.calibration_scene import synth_calibration
@@ -69,10 +70,20 @@ def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
     )
 
 
-def detection_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
-    """Detect and plan every bond with the solved calibration (III.A-E) into ``out``."""
-    if (out / "summary.json").is_file() and not overwrite:
-        return out
+def detection_stage(
+    dataset_dir: Path,
+    calib: Path,
+    out: Path,
+    *,
+    workers: int | None,
+    scheduler: str | None = None,
+    overwrite: bool,
+) -> Path:
+    """Detect and plan every bond with the solved calibration (III.A-E) into ``out``.
+
+    Bonds whose results are current (same images, calibration, parameters and code) are kept;
+    the others run through the bond executor (`workbench.executor`).
+    """
     detect_dataset(
         dataset_dir / "dataset.json",
         out,
@@ -80,6 +91,9 @@ def detection_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: boo
         preprocess=PreprocessConfig(),
         grasp=GraspParams(),
         calib_path=calib,
+        workers=workers,
+        scheduler=scheduler,
+        overwrite=overwrite,
     )
     return out
 
@@ -93,17 +107,30 @@ def evaluation_stage(dataset_dir: Path, detections: Path, out: Path) -> Path | N
 
 
 def run_pipeline(
-    dataset_dir: str | Path, out_dir: str | Path, *, workers: int = 2, overwrite: bool = False
+    dataset_dir: str | Path,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
 ) -> PipelineOutputs:
-    """Run the main job on a dataset and return where its outputs are."""
+    """Run the main job on a dataset and return where its outputs are.
+
+    ``workers`` processes (default: this machine's cores) render, calibrate and detect;
+    ``scheduler`` (a Dask address or ``"local"``) runs the detection on Dask instead.
+    """
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
+    workers = workers or default_workers()
     dataset = read_dataset(dataset_dir / "dataset.json")
     sequence = calibration_sequence_stage(dataset_dir, workers=workers)
     calib = calibration_stage(
         sequence, out_dir / "calib.json", workers=workers, overwrite=overwrite
     )
     check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
-    detections = detection_stage(dataset_dir, calib, out_dir / "detect", overwrite=overwrite)
+    detections = detection_stage(
+        dataset_dir, calib, out_dir / "detect", workers=workers, scheduler=scheduler,
+        overwrite=overwrite,
+    )  # fmt: skip
     evaluation = evaluation_stage(dataset_dir, detections, out_dir / "evaluation.json")
     return PipelineOutputs(
         sequence=sequence,

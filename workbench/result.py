@@ -85,6 +85,11 @@ def result_from_detection(
 
 def write_result(path: str | Path, result: DetectResult) -> Path:
     """Write ``result`` as ``result.json`` atomically."""
+    return write_json(path, result_document(result))
+
+
+def result_document(result: DetectResult) -> dict[str, Any]:
+    """``result`` as the JSON object ``result.json`` holds (arrays not yet made lists)."""
     doc: dict[str, Any] = {
         **result.extra,
         "format": f"{FORMAT}/{MAJOR}",
@@ -101,7 +106,7 @@ def write_result(path: str | Path, result: DetectResult) -> Path:
     }
     if result.fibers_um is None:
         del doc["fibers"]
-    return write_json(path, doc)
+    return doc
 
 
 def read_result(path: str | Path) -> DetectResult:

@@ -1,7 +1,8 @@
 """The ``fiberbond`` command line (also ``python -m workbench``): parsing only.
 
 Each subcommand lives in ``workbench/cli/<name>.py`` with ``register(subparsers)``, which adds
-its parser and sets ``run(args) -> int``. Exit codes: 0 success, 1 failed run, 2 bad usage.
+its parser and sets ``run(args) -> int``. Exit codes: 0 success, 1 failed run (bad input, a
+bond that failed), 2 bad usage (including an --out that cannot be written, `OutputError`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from recon.errors import InputError
+from recon.errors import InputError, OutputError
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -52,9 +53,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return int(args.run(args))
+    except OutputError as exc:  # an unusable --out is bad usage, found before any work
+        print(f"fiberbond {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except InputError as exc:
         print(f"fiberbond {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"fiberbond {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def workers_arg(text: str) -> int:
+    """Parse ``--workers``: a whole number of processes, at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def add_executor_args(parser: argparse.ArgumentParser) -> None:
+    """Add ``--workers``, ``--scheduler`` and ``--overwrite`` of the bond executor."""
+    parser.add_argument(
+        "--workers",
+        type=workers_arg,
+        default=None,
+        help="processes for the bonds (default: this machine's cores; 1 runs in-process)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the bonds on a Dask scheduler (tcp://host:port), or 'local' for a Dask "
+        "LocalCluster of --workers processes (default: a local process pool)",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="redo all work, even results that are current (same inputs, settings and code)",
+    )

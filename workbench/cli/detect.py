@@ -8,7 +8,7 @@ from pathlib import Path
 
 from recon.calib import FRAMES, read_calib
 from recon.config import check_toml_tables, config_from_toml, with_overrides
-from workbench.cli import HelpFormatter
+from workbench.cli import HelpFormatter, add_executor_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--W-um", type=float, default=None, help="max fibre width W in µm (default: 50)"
     )
+    add_executor_args(parser)
     parser.set_defaults(run=_run)
 
 
@@ -83,7 +84,10 @@ def _run(args: argparse.Namespace) -> int:
         dataset = Path(args.dataset)
         if dataset.is_dir():
             dataset = dataset / "dataset.json"
-        s = detect_dataset(dataset, args.out, config=config, preprocess=preprocess, grasp=grasp)
+        s = detect_dataset(
+            dataset, args.out, config=config, preprocess=preprocess, grasp=grasp,
+            workers=args.workers, scheduler=args.scheduler, overwrite=args.overwrite,
+        )  # fmt: skip
         total = s.legal + s.illegal + len(s.errors)
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items())) or "none"
         for bond_id, message in s.errors.items():
@@ -91,10 +95,14 @@ def _run(args: argparse.Namespace) -> int:
         print(
             f"{total} bonds in {s.seconds:.1f} s: {s.legal} legal ({s.graspable} graspable), "
             f"{s.illegal} illegal "
-            f"(reasons: {reasons}), {len(s.errors)} errors; results in {args.out}, "
-            f"summary {s.path}"
+            f"(reasons: {reasons}), {len(s.errors)} errors, {s.resumed} kept from an earlier "
+            f"run; results in {args.out}, summary {s.path or 'not written'}"
         )
-        return 1 if s.errors else 0
+        if s.summary_error is not None:
+            print(f"fiberbond detect: error: {s.summary_error}", file=sys.stderr)
+        return 1 if s.errors or s.summary_error else 0
+    if args.workers is not None or args.scheduler is not None or args.overwrite:
+        return _usage("--workers, --scheduler and --overwrite are for --dataset")
     if len(args.images) != 2 or args.calib is None:
         return _usage("expected two images (C1 then C2) and --calib, or --dataset")
     calib = read_calib(args.calib)

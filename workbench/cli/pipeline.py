@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from recon.jsonio import load_json
-from workbench.cli import HelpFormatter
+from workbench.cli import HelpFormatter, add_executor_args
 from workbench.pipeline import calibration_summary, detection_summary, run_pipeline
 
 
@@ -24,16 +24,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
     parser.add_argument("--out", type=Path, required=True, help="folder for the outputs")
-    parser.add_argument("--workers", type=int, default=2, help="processes for image work")
-    parser.add_argument(
-        "--overwrite", action="store_true", help="redo stages whose outputs already exist"
-    )
+    add_executor_args(parser)
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
-    outputs = run_pipeline(args.dataset, args.out, workers=args.workers, overwrite=args.overwrite)
+    outputs = run_pipeline(
+        args.dataset, args.out, workers=args.workers, scheduler=args.scheduler,
+        overwrite=args.overwrite,
+    )  # fmt: skip
     print("\n".join(calibration_summary(outputs)))
     print()
     print("\n".join(detection_summary(outputs)))

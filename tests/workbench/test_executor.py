@@ -1,0 +1,146 @@
+"""The bond executor: pool and Dask runs equal a serial one, per-bond resume, one thread each."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
+from workbench.cli import main
+from workbench.synth.dataset import synth_dataset
+
+CASES = ("legal", "triple", "legal", "border", "separate")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Five small bonds of several cases (a third-scale rig)."""
+    out = tmp_path_factory.mktemp("ds") / "ds"
+    synth_dataset(out, n=5, seed=11, scale=0.3, cases=CASES)
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial(dataset, tmp_path_factory):
+    """One uninterrupted serial run, in this process."""
+    out = tmp_path_factory.mktemp("serial") / "out"
+    assert _detect(dataset, out, "--workers", "1") == 0
+    return out
+
+
+def _detect(dataset, out, *extra):
+    return main(["detect", "--dataset", str(dataset), "--out", str(out), *map(str, extra)])
+
+
+def _without_timings(path):
+    doc = json.loads(path.read_text())
+    doc.pop("timing_s", None)
+    doc.pop("seconds", None)
+    doc.pop("resumed", None)
+    return doc
+
+
+def assert_same_results(a, b):
+    """Every file of two detection folders equal in every field but the timings."""
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    assert names == [f"b000{i}.json" for i in range(1, 6)] + ["summary.json"]
+    for name in names:
+        assert _without_timings(a / name) == _without_timings(b / name), name
+
+
+def test_a_process_pool_gives_the_serial_results(dataset, serial, tmp_path):
+    out = tmp_path / "pool"
+    assert _detect(dataset, out, "--workers", "2") == 0
+    assert_same_results(serial, out)
+    doc = json.loads((out / "b0001.json").read_text())
+    block = doc["provenance"]
+    assert block["stage"] == "detect" and block["code"].startswith("sha256:")
+    assert set(block["inputs"]) == {"C1", "C2", "calib"}
+    assert block["inputs"]["C1"]["path"] == str((dataset / "b0001" / "c1.png").resolve())
+    assert block["params"]["T"] == 30 and block["params"]["d_a_um"] == 500.0
+
+
+def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path):
+    out = tmp_path / "dask"
+    assert _detect(dataset, out, "--workers", "2", "--scheduler", "local") == 0
+    assert_same_results(serial, out)
+
+
+def _stamps(out):
+    return {p.name: p.stat().st_mtime_ns for p in out.glob("b*.json")}
+
+
+def test_current_results_are_kept_and_changed_inputs_redone(dataset, serial, tmp_path, capsys):
+    data = tmp_path / "ds"
+    shutil.copytree(dataset, data)
+    out = tmp_path / "out"
+    assert _detect(data, out, "--workers", "1") == 0
+    first = _stamps(out)
+    capsys.readouterr()
+    assert _detect(data, out, "--workers", "2") == 0
+    assert "5 kept from an earlier run" in capsys.readouterr().out
+    assert _stamps(out) == first  # nothing redone
+    assert json.loads((out / "summary.json").read_text())["resumed"] == 5
+    # A new image for one bond: only that bond is redone.
+    image = data / "b0003" / "c2.png"
+    image.write_bytes(image.read_bytes())
+    os.utime(image, ns=(first["b0003.json"] + 10**9,) * 2)
+    assert _detect(data, out, "--workers", "1") == 0
+    again = _stamps(out)
+    assert {k for k in first if again[k] != first[k]} == {"b0003.json"}
+    # Other parameters: every bond is redone, with them in its result and provenance.
+    assert _detect(data, out, "--workers", "1", "--T", "28") == 0
+    changed = _stamps(out)
+    assert all(changed[k] != again[k] for k in again)
+    doc = json.loads((out / "b0001.json").read_text())
+    assert doc["params"]["T"] == 28 and doc["provenance"]["params"]["T"] == 28
+    # --overwrite redoes current results too.
+    assert _detect(data, out, "--workers", "1", "--T", "28", "--overwrite") == 0
+    assert all(_stamps(out)[k] != changed[k] for k in changed)
+
+
+def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(serial, out)
+    foreign = json.loads((out / "b0001.json").read_text())
+    (out / "b0099.json").write_text(json.dumps(foreign))  # made by this stage for another set
+    (out / "notes.json").write_text('{"mine": true}')  # not ours: kept
+    assert _detect(dataset, out, "--workers", "1") == 0
+    assert not (out / "b0099.json").exists()
+    assert json.loads((out / "notes.json").read_text()) == {"mine": True}
+    (out / "notes.json").unlink()
+    assert_same_results(serial, out)
+
+
+def _threads_after_a_matrix_product():
+    import numpy as np
+
+    a = np.random.default_rng(0).random((600, 600))
+    for _ in range(3):
+        a = a @ a.T / 600
+    return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+
+
+@pytest.mark.skipif(
+    not os.path.isdir("/proc/self/task") or default_workers() < 2,
+    reason="needs Linux /proc and two cores (else BLAS runs one thread anyway)",
+)
+def test_pool_workers_compute_on_one_thread():
+    before = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    with process_pool(2) as pool:
+        threads, env = pool.submit(_threads_after_a_matrix_product).result()
+    assert env == ONE_THREAD_ENV
+    assert threads == 1  # BLAS started no threads of its own
+    assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
+    # The same in a fresh process without the limits: BLAS runs a thread per core.
+    plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
+    code = (
+        "import os, numpy as np; a = np.ones((600, 600)); a @ a; "
+        "print(len(os.listdir('/proc/self/task')))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
+    assert int(run.stdout) > 1

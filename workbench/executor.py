@@ -1,0 +1,297 @@
+"""The bond executor: one picklable piece of work per bond of a dataset, resumed, run in parallel.
+
+`run_bonds` is what `detect --dataset`, the pipeline's detection and the studies call:
+
+1. Results of this stage in ``out_dir`` whose bond is not in the list are removed (they were
+   made for another dataset, or a bond that left this one).
+2. Resume: a bond whose ``out_dir/<id>.json`` carries the provenance block its inputs,
+   parameters and code give now (`workbench.provenance`) is not redone; a result made from
+   anything else is removed at once, so no stale file is left looking current.
+3. What is left runs in this process (one worker, or one bond), in a local pool of fresh
+   processes with one numerical thread each (`recon.parallel.process_pool`, started only when
+   there is work left), or on a Dask cluster when a scheduler address is given (``"local"``
+   starts a `LocalCluster` of ``workers`` processes).
+
+Each worker runs a run of consecutive bonds and decodes the next bond's inputs on a thread
+while it computes the current one (image decoding releases the GIL). A bond's document is
+written atomically with its provenance block as soon as it is done, so a run killed at any
+moment keeps every finished bond. Every bond's work is independent of the others and of the
+worker that ran it, so the results are those of a serial run.
+
+Bad input or an unexpected error on one bond (and a failed write of its result) is recorded in
+its outcome; the other bonds go on.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+from recon.dataset import BondEntry
+from recon.errors import FormatError, InputError
+from recon.jsonio import load_json, write_json
+from recon.parallel import default_workers, process_pool
+from workbench.provenance import KEY, is_current, provenance, stage_of
+
+logger = logging.getLogger("fiberbond.executor")
+
+LOCAL_SCHEDULER = "local"
+"""The scheduler address that starts a Dask `LocalCluster` of ``workers`` processes."""
+
+_CHUNKS_PER_WORKER = 4  # small runs balance the load; long ones keep decoding overlapped
+
+
+class BondWork(Protocol):
+    """What the executor runs for each bond; an instance must pickle (e.g. a frozen dataclass).
+
+    ``load`` reads a bond's inputs (run ahead on a thread while the previous bond computes),
+    ``compute`` turns them into the bond's result document (a JSON object, the provenance
+    block is added by the executor), ``summarise`` picks from a result document the few
+    fields the caller counts (for a resumed bond, from the stored file: raise `FormatError`
+    or `KeyError` if they are not there, and the bond is redone).
+    """
+
+    def load(self, entry: BondEntry) -> Any: ...
+
+    def compute(self, entry: BondEntry, loaded: Any) -> Mapping[str, Any]: ...
+
+    def summarise(self, doc: Mapping[str, Any]) -> Mapping[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class BondOutcome:
+    """What became of one bond."""
+
+    id: str
+    status: Literal["done", "resumed", "failed"]
+    path: Path | None  # the result file (None when failed)
+    summary: Mapping[str, Any]  # BondWork.summarise of its result; empty when failed
+    error: str | None  # one line naming the bad file, or the internal error
+
+
+@dataclass(frozen=True)
+class _Task:
+    entry: BondEntry
+    target: Path
+    block: dict[str, Any]
+
+
+def run_bonds(
+    work: BondWork,
+    bonds: Sequence[BondEntry],
+    out_dir: str | Path,
+    *,
+    stage: str,
+    inputs: Callable[[BondEntry], Mapping[str, str | Path]],
+    params: Mapping[str, Any],
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
+) -> list[BondOutcome]:
+    """Run ``work`` on every bond not already done into ``out_dir/<id>.json``.
+
+    Parameters
+    ----------
+    work : the per-bond work (`BondWork`), picklable.
+    bonds : the bonds, with ids that are safe file names (the dataset reader checks them).
+    out_dir : the stage's folder (made if missing).
+    stage : the stage's name, recorded in each result's provenance block.
+    inputs : a bond's input files by role (e.g. ``{"C1": ..., "C2": ..., "calib": ...}``).
+    params : every parameter that changes the result (JSON values).
+    workers : processes (default: the cores of this machine); 1 runs in this process.
+    scheduler : a Dask scheduler address (``tcp://host:port``), or ``"local"``; None for
+        the local process pool.
+    overwrite : redo every bond, even one whose result is current.
+
+    Returns
+    -------
+    One outcome per bond, in the order of ``bonds``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    remove_foreign_results(out, stage, {entry.id for entry in bonds})
+    outcomes: dict[str, BondOutcome] = {}
+    pending: list[_Task] = []
+    for entry in bonds:
+        target = out / f"{entry.id}.json"
+        try:
+            block = provenance(stage, inputs(entry), params)
+        except InputError as exc:
+            outcomes[entry.id] = BondOutcome(entry.id, "failed", None, {}, str(exc))
+            continue
+        resumed = None if overwrite else _resume(work, target, block)
+        if resumed is not None:
+            outcomes[entry.id] = BondOutcome(entry.id, "resumed", target, resumed, None)
+            continue
+        _remove(target)
+        pending.append(_Task(entry, target, block))
+    n_workers = min(workers or default_workers(), len(pending))
+    logger.info(
+        "%s: %d bonds resumed, %d to run on %s",
+        stage,
+        len(bonds) - len(pending),
+        len(pending),
+        scheduler or f"{max(n_workers, 1)} process(es)",
+    )
+    if scheduler is not None and pending:
+        done = _run_dask(work, pending, scheduler, workers or default_workers())
+    elif n_workers <= 1:
+        done = _run_chunk(work, pending)
+    else:
+        done = _run_pool(work, pending, n_workers)
+    outcomes.update((o.id, o) for o in done)
+    return [outcomes[entry.id] for entry in bonds]
+
+
+def remove_foreign_results(out_dir: Path, stage: str, ids: Iterable[str]) -> list[Path]:
+    """Remove the results ``stage`` made in ``out_dir`` for bonds other than ``ids``.
+
+    Only files carrying a provenance block of that stage are touched, so other files a user
+    keeps in the folder are left alone. Returns the removed paths.
+    """
+    keep = set(ids)
+    removed = []
+    for path in sorted(out_dir.glob("*.json")):
+        if path.stem in keep or not path.is_file():
+            continue
+        try:
+            doc = load_json(path)
+        except FormatError:
+            continue
+        if stage_of(doc) == stage:
+            logger.info("removing %s: its bond is not in the dataset", path)
+            _remove(path)
+            removed.append(path)
+    return removed
+
+
+def _resume(work: BondWork, target: Path, block: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """The summary of ``target`` if it is a current result of ``block``'s inputs, else None."""
+    if not target.is_file():
+        return None
+    try:
+        doc = load_json(target)
+        if not is_current(doc, block):
+            return None
+        return work.summarise(doc)
+    except (FormatError, KeyError):
+        return None
+
+
+def _chunks(tasks: list[_Task], n_workers: int) -> list[list[_Task]]:
+    size = max(1, math.ceil(len(tasks) / (n_workers * _CHUNKS_PER_WORKER)))
+    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+
+
+def _run_pool(work: BondWork, tasks: list[_Task], n_workers: int) -> list[BondOutcome]:
+    chunks = _chunks(tasks, n_workers)
+    outcomes: list[BondOutcome] = []
+    with process_pool(n_workers) as pool:
+        futures: dict[Future[list[BondOutcome]], list[_Task]] = {
+            pool.submit(_run_chunk, work, chunk): chunk for chunk in chunks
+        }
+        try:
+            for future in as_completed(futures):
+                try:
+                    outcomes.extend(future.result())
+                except BrokenProcessPool as exc:
+                    outcomes.extend(_lost(futures[future], f"a worker process died ({exc})"))
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    return outcomes
+
+
+def _run_dask(
+    work: BondWork, tasks: list[_Task], scheduler: str, n_workers: int
+) -> list[BondOutcome]:
+    # Imported here: Dask is only needed when a scheduler is named.
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_completed
+
+    cluster = None
+    if scheduler == LOCAL_SCHEDULER:
+        no_dashboard: dict[str, Any] = {"dashboard_address": None}
+        cluster = LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, **no_dashboard
+        )
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    outcomes: list[BondOutcome] = []
+    try:
+        threads: dict[str, int] = client.nthreads()  # type: ignore[assignment]
+        chunks = _chunks(tasks, max(1, sum(threads.values())))
+        futures = client.map(_run_chunk, [work] * len(chunks), chunks, pure=False)
+        chunk_of = {future.key: chunk for future, chunk in zip(futures, chunks, strict=True)}
+        for future in dask_completed(futures):
+            try:
+                outcomes.extend(future.result())
+            except Exception as exc:  # a worker lost for good: its bonds failed, not the run
+                outcomes.extend(_lost(chunk_of[future.key], f"a Dask worker failed ({exc})"))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return outcomes
+
+
+def _lost(tasks: list[_Task], why: str) -> list[BondOutcome]:
+    logger.error("bonds %s: %s", ", ".join(t.entry.id for t in tasks), why)
+    return [BondOutcome(t.entry.id, "failed", None, {}, f"internal error: {why}") for t in tasks]
+
+
+def _run_chunk(work: BondWork, tasks: list[_Task]) -> list[BondOutcome]:
+    """Run consecutive bonds, decoding the next one's inputs while the current one computes."""
+    outcomes = []
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bond-reader") as reader:
+        ahead = reader.submit(work.load, tasks[0].entry) if tasks else None
+        for i, task in enumerate(tasks):
+            assert ahead is not None
+            loading = ahead
+            if i + 1 < len(tasks):
+                ahead = reader.submit(work.load, tasks[i + 1].entry)
+            outcomes.append(_finish(work, task, loading))
+    return outcomes
+
+
+def _finish(work: BondWork, task: _Task, loading: Future[Any]) -> BondOutcome:
+    bond_id = task.entry.id
+    try:
+        doc = work.compute(task.entry, loading.result())
+        summary = work.summarise(doc)
+        try:
+            write_json(task.target, {**doc, KEY: task.block})
+        except OSError as exc:
+            raise _WriteError(f"cannot write {task.target}: {exc.strerror or exc}") from None
+    except _WriteError as exc:
+        logger.warning("bond %s: %s", bond_id, exc)
+        error = str(exc)
+    except InputError as exc:
+        logger.warning("bond %s: %s", bond_id, exc)
+        error = str(exc)
+    except Exception as exc:  # a bug on one bond must not lose the others' results
+        logger.exception("bond %s: internal error", bond_id)
+        error = f"internal error: {type(exc).__name__}: {exc}"
+    else:
+        return BondOutcome(bond_id, "done", task.target, summary, None)
+    # No result file may outlive a failure: it would describe other inputs.
+    _remove(task.target)
+    return BondOutcome(bond_id, "failed", None, {}, error)
+
+
+class _WriteError(Exception):
+    """A result could not be written (full or read-only file system, a folder in the way)."""
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink(missing_ok=True)
+    except OSError as exc:  # e.g. a folder of that name: the write then fails and says so
+        logger.warning("cannot remove %s: %s", path, exc.strerror)
