@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from recon.camera import pixel_size_um, project, triangulate
 from recon.config import config_to_dict
 from recon.errors import InputError
 from recon.images import read_image
+from recon.parallel import process_pool
 
 log = logging.getLogger("fiberbond.calibration")
 
@@ -103,7 +103,7 @@ def calibrate_sequence(
         jobs.update({path: t.layout for path in turn.images.values()})
     args = [(path, layout, sequence.image_size, config.detector) for path, layout in jobs.items()]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             found = list(pool.map(_detect_file, args, chunksize=4))
     else:
         found = [_detect_file(a) for a in args]

@@ -11,7 +11,6 @@ area-coverage edge (anti-aliased), blurred by the optics and given shot and read
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from recon.calibration.sequence import (
 from recon.camera import project, triangulate
 from recon.errors import InputError
 from recon.images import write_png
+from recon.parallel import process_pool
 from workbench.synth.rig import random_rig
 
 N_POSITIONS = 32
@@ -238,7 +238,7 @@ def synth_calibration(
         for (path, P, pattern), child in zip(jobs, seeds, strict=True)
     ]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             list(pool.map(_render_file, tasks, chunksize=4))
     else:
         for task in tasks:
