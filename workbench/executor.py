@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
-from recon.dataset import BondEntry
 from recon.errors import FormatError, InputError
-from recon.jsonio import load_json, write_json
+from recon.io.dataset import BondEntry
+from recon.io.jsonfile import load_json, write_json
 from recon.parallel import default_workers, process_pool
 from workbench.provenance import KEY, is_current, provenance, stage_of
 
