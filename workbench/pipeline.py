@@ -1,26 +1,40 @@
 """The main job on a dataset: calibrate its rig, detect and plan every bond, score the truth.
 
-Each stage takes paths, skips work whose artifact already exists (unless ``overwrite``),
-writes one artifact and returns its path; `run_pipeline` only chains them.
+Each stage takes paths, writes one artifact carrying a provenance block (what it was made
+from: input files, parameters, code version; `workbench.provenance`) and returns its path. A
+stage whose artifact is current is skipped (unless ``overwrite``); one made from anything else
+is redone, and the artifact of a stage that does not run this time is removed, so an ``OUT``
+folder never mixes two datasets. `run_pipeline` only chains the stages.
+
+Calibration: a dataset marked ``"synthetic": true`` (``fiberbond synth`` writes it) has its
+dot-grid sequence rendered from its true ``calib.json`` and solved, then checked against that
+truth. A sequence the user names (``--sequence``) is solved and checked against the dataset's
+``calib.json``. Any other dataset's ``calib.json`` is used as given: rendering a sequence from
+it and "checking" the solve against it would only test the workbench against itself.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.calibration.compare import compare_calibrations
-from recon.calibration.run import calibrate
+from recon.calibration.compare import cameras_mirrored, compare_calibrations
+from recon.calibration.run import CalibrateConfig, calibrate_sequence
 from recon.detect import DetectConfig
-from recon.io.calib import read_calib
-from recon.io.dataset import read_dataset
+from recon.errors import FormatError
+from recon.io.calib import read_calib, write_calib
+from recon.io.config import config_to_dict
+from recon.io.dataset import Dataset, read_dataset
 from recon.io.jsonfile import load_json, write_json
+from recon.io.sequence import read_sequence
 from recon.parallel import default_workers
-from workbench.detection import detect_dataset
+from workbench.detection import check_out_dir, detect_dataset
 from workbench.evaluate import evaluate_results
+from workbench.provenance import KEY, is_current, provenance
 from workbench.synth.calibration_scene import synth_calibration
 
 log = logging.getLogger("fiberbond.pipeline")
@@ -32,41 +46,74 @@ SEQUENCE_SEED = 0
 class PipelineOutputs:
     """Where the main job put what it made."""
 
-    sequence: Path  # sequence.json of the calibration sequence used
-    calib: Path  # the solved calib.json
-    calibration_check: Path  # calibration_check.json: solved vs the dataset's calibration
+    sequence: Path | None  # sequence.json solved (None: the dataset's calib.json as given)
+    calib: Path  # the calib.json used for detection (solved, or the dataset's)
+    calibration_check: Path | None  # calibration_check.json: solved vs the dataset's calib
     detections: Path  # folder of <id>.json results and summary.json
     evaluation: Path | None  # evaluation.json: results against the truth (None without truth)
+    mirrored: bool = False  # the solved cameras are C1/C2 swapped against the dataset's
 
 
-def calibration_sequence_stage(dataset_dir: Path, *, workers: int) -> Path:
-    """Return the dataset's calibration ``sequence.json``, rendering it first if it is missing.
+def is_synthetic(dataset: Dataset) -> bool:
+    """Whether ``dataset.json`` is marked ``"synthetic": true`` (written by ``synth``)."""
+    marker = dataset.extra.get("synthetic", False)
+    if not isinstance(marker, bool):
+        raise FormatError(dataset.source, f"expected true or false, got {marker!r}",
+                          key="synthetic")  # fmt: skip
+    return marker
 
-    A synthetic dataset ships only its true ``calib.json``; its dot-grid sequence is rendered
-    with those cameras into ``DATASET/calibration/`` (git-ignored) the first time it is needed.
+
+def calibration_sequence_stage(dataset: Dataset, *, workers: int, overwrite: bool) -> Path:
+    """Return a synthetic dataset's calibration ``sequence.json``, rendering it if needed.
+
+    The sequence is rendered with the dataset's true cameras into ``DATASET/calibration/``
+    (git-ignored); it is rendered again when the dataset's ``calib.json``, the seed or the
+    code differ from what the existing one was made with.
     """
-    dataset = read_dataset(dataset_dir / "dataset.json")
+    dataset_dir = Path(dataset.calib).parent if dataset.source is None else dataset.source.parent
     sequence_dir = dataset_dir / "calibration"
+    block = provenance("render-calibration", {"calib": dataset.calib}, {"seed": SEQUENCE_SEED})
     sequence = sequence_dir / "sequence.json"
-    if sequence.is_file():
-        return sequence
+    if not overwrite and sequence.is_file():
+        try:
+            if read_sequence(sequence).extra.get(KEY) == block:
+                return sequence
+        except FormatError as exc:  # e.g. an image deleted: render it again
+            log.info("rendering the calibration sequence again: %s", exc)
     log.info("rendering the calibration sequence into %s", sequence_dir)
-    return synth_calibration(sequence_dir, like=dataset.calib, seed=SEQUENCE_SEED, workers=workers)
+    return synth_calibration(
+        sequence_dir, like=dataset.calib, seed=SEQUENCE_SEED, workers=workers,
+        extra={KEY: block},
+    )  # fmt: skip
 
 
 def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: bool) -> Path:
-    """Solve ``calib.json`` from a calibration sequence (Section II.C), unless already there."""
-    if out.is_file() and not overwrite:
+    """Solve ``calib.json`` from a calibration sequence (Section II.C), unless it is current.
+
+    Current: made from the same ``sequence.json`` and images, settings and code.
+    """
+    config = CalibrateConfig()
+    parsed = read_sequence(sequence)
+    block = provenance(
+        "calibrate",
+        {"sequence": parsed.source or sequence},
+        config_to_dict(config),
+        file_sets={"images": _sequence_images(parsed)},
+    )
+    if not overwrite and out.is_file() and is_current(load_json(out), block):
         return out
-    path, _ = calibrate(sequence, out, workers=workers)
-    return path
+    report = calibrate_sequence(sequence, config=config, workers=workers)
+    calibration = report.calibration
+    return write_calib(out, replace(calibration, extra={**calibration.extra, KEY: block}))
 
 
 def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
     """Compare the solved calibration with the reference one on held-out points."""
     comparison = compare_calibrations(read_calib(solved), read_calib(reference))
+    block = provenance("calibration-check", {"solved": solved, "reference": reference}, {})
     return write_json(
-        out, {"solved": str(solved), "reference": str(reference)} | asdict(comparison)
+        out,
+        {"solved": str(solved), "reference": str(reference)} | asdict(comparison) | {KEY: block},
     )
 
 
@@ -98,12 +145,15 @@ def detection_stage(
     return out
 
 
-def evaluation_stage(dataset_dir: Path, detections: Path, out: Path) -> Path | None:
+def evaluation_stage(dataset: Dataset, detections: Path, out: Path) -> Path | None:
     """Score the detections against the dataset's truth files, if it has any."""
-    dataset = read_dataset(dataset_dir / "dataset.json")
     if all(entry.truth is None for entry in dataset.bonds):
         return None
-    return write_json(out, evaluate_results(dataset_dir / "dataset.json", detections))
+    assert dataset.source is not None  # read from its file
+    block = provenance(
+        "evaluate", {"dataset": dataset.source, "summary": detections / "summary.json"}, {}
+    )
+    return write_json(out, {**evaluate_results(dataset.source, detections), KEY: block})
 
 
 def run_pipeline(
@@ -113,36 +163,84 @@ def run_pipeline(
     workers: int | None = None,
     scheduler: str | None = None,
     overwrite: bool = False,
+    sequence: str | Path | None = None,
 ) -> PipelineOutputs:
     """Run the main job on a dataset and return where its outputs are.
 
     ``workers`` processes (default: this machine's cores) render, calibrate and detect;
     ``scheduler`` (a Dask address or ``"local"``) runs the detection on Dask instead.
+    ``sequence`` names a calibration sequence to solve instead of the dataset's calibration.
+
+    Raises
+    ------
+    OutputError
+        ``out_dir`` cannot be written (checked before any work).
     """
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     workers = workers or default_workers()
     dataset = read_dataset(dataset_dir / "dataset.json")
-    sequence = calibration_sequence_stage(dataset_dir, workers=workers)
-    calib = calibration_stage(
-        sequence, out_dir / "calib.json", workers=workers, overwrite=overwrite
-    )
-    check = calibration_check_stage(calib, dataset.calib, out_dir / "calibration_check.json")
+    synthetic = is_synthetic(dataset)
+    check_out_dir(out_dir)
+    solved = out_dir / "calib.json"
+    check_path = out_dir / "calibration_check.json"
+    chosen: Path | None = None
+    if sequence is not None:
+        chosen = Path(sequence)
+    elif synthetic:
+        chosen = calibration_sequence_stage(dataset, workers=workers, overwrite=overwrite)
+    mirrored = False
+    if chosen is None:
+        log.info("%s is not marked synthetic: its calib.json is used as given", dataset.source)
+        for stale in (solved, check_path):  # from an earlier run that calibrated
+            stale.unlink(missing_ok=True)
+        calib, check = Path(dataset.calib), None
+    else:
+        calib = calibration_stage(chosen, solved, workers=workers, overwrite=overwrite)
+        check = calibration_check_stage(calib, dataset.calib, check_path)
+        mirrored = cameras_mirrored(read_calib(calib), read_calib(dataset.calib))
+        if mirrored:
+            log.warning(
+                "the solved cameras are mirrored against %s: its C1 matches the solved C2 "
+                "and its C2 the solved C1 (C1 and C2 swapped in the sequence?)",
+                dataset.calib,
+            )
     detections = detection_stage(
         dataset_dir, calib, out_dir / "detect", workers=workers, scheduler=scheduler,
         overwrite=overwrite,
     )  # fmt: skip
-    evaluation = evaluation_stage(dataset_dir, detections, out_dir / "evaluation.json")
+    evaluation = evaluation_stage(dataset, detections, out_dir / "evaluation.json")
+    if evaluation is None:
+        (out_dir / "evaluation.json").unlink(missing_ok=True)
     return PipelineOutputs(
-        sequence=sequence,
+        sequence=chosen if chosen is None else _sequence_file(chosen),
         calib=calib,
         calibration_check=check,
         detections=detections,
         evaluation=evaluation,
+        mirrored=mirrored,
     )
+
+
+def _sequence_file(sequence: Path) -> Path:
+    return sequence / "sequence.json" if sequence.is_dir() else sequence
+
+
+def _sequence_images(sequence: Any) -> list[Path]:
+    """Every image a calibration sequence lists, once each, in a fixed order."""
+    paths = [p for m in sequence.manipulators.values() for pos in m.positions
+             for p in pos.images.values()]  # fmt: skip
+    paths += list(sequence.target.pair.values())
+    paths += [p for turn in sequence.target.turns for p in turn.images.values()]
+    return sorted(set(paths))
 
 
 def calibration_summary(outputs: PipelineOutputs) -> list[str]:
     """Lines summarising the solved calibration and its check, for the CLI to print."""
+    if outputs.calibration_check is None:
+        return [
+            f"calibration: {outputs.calib} as given (the dataset is not marked synthetic and "
+            "no --sequence was named, so nothing was calibrated or checked)"
+        ]
     calib = load_json(outputs.calib)
     check = load_json(outputs.calibration_check)
     lines = ["camera frame  fit RMS px  held-out RMS px vs reference  triangulation RMS/max µm"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -51,19 +51,28 @@ def code_version() -> str:
     return "sha256:" + digest.hexdigest()[:20]
 
 
+def file_set_stamp(paths: Iterable[str | Path]) -> dict[str, Any]:
+    """Identify many files at once (e.g. a calibration sequence's images) by one digest."""
+    stamps = [file_stamp(path) for path in paths]
+    text = json.dumps(stamps, sort_keys=True).encode()
+    return {"files": len(stamps), "stamps_sha256": hashlib.sha256(text).hexdigest()}
+
+
 def provenance(
-    stage: str, inputs: Mapping[str, str | Path], params: Mapping[str, Any]
+    stage: str,
+    inputs: Mapping[str, str | Path],
+    params: Mapping[str, Any],
+    *,
+    file_sets: Mapping[str, Iterable[str | Path]] | None = None,
 ) -> dict[str, Any]:
     """The provenance block of a ``stage`` artifact made from ``inputs`` with ``params``.
 
-    The block is returned as it reads back from JSON, so it compares equal to a stored one.
+    ``file_sets`` adds groups of input files stamped together (`file_set_stamp`). The block
+    is returned as it reads back from JSON, so it compares equal to a stored one.
     """
-    block = {
-        "stage": stage,
-        "inputs": {name: file_stamp(path) for name, path in inputs.items()},
-        "params": dict(params),
-        "code": code_version(),
-    }
+    stamped = {name: file_stamp(path) for name, path in inputs.items()}
+    stamped |= {name: file_set_stamp(paths) for name, paths in (file_sets or {}).items()}
+    block = {"stage": stage, "inputs": stamped, "params": dict(params), "code": code_version()}
     return json.loads(json.dumps(block, allow_nan=False))
 
 

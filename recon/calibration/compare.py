@@ -99,3 +99,24 @@ def compare_calibrations(
 def _rms(residuals: np.ndarray) -> float:
     """Root mean square of the lengths of (N, d) residual vectors."""
     return float(np.sqrt(np.mean(np.sum(residuals**2, axis=1))))
+
+
+def cameras_mirrored(solved: Calibration, reference: Calibration) -> bool:
+    """Whether the solved C1 and C2 are the reference's C2 and C1 (names swapped).
+
+    Sample-plane points of the reference's central field (a pixel ``m`` of C1 and ``m - t_c``
+    of C2, triangulated with the reference) are projected by both calibrations of the first
+    frame they share: mirrored when the solved cameras land nearer the other camera's pixels.
+    """
+    frame = next((f for f in solved.frames if f in reference.frames), None)
+    if frame is None:
+        return False
+    R1, R2 = reference.camera_pair(frame)
+    S1, S2 = solved.camera_pair(frame)
+    width, height = reference.image_size
+    u, v = np.meshgrid(np.linspace(0.25, 0.75, 5) * width, np.linspace(0.25, 0.75, 5) * height)
+    m1 = np.c_[u.ravel(), v.ravel()]
+    X = triangulate(R1, R2, m1, m1 - reference.t_c_px)
+    same = _rms(project(S1, X) - project(R1, X)) + _rms(project(S2, X) - project(R2, X))
+    swapped = _rms(project(S1, X) - project(R2, X)) + _rms(project(S2, X) - project(R1, X))
+    return swapped < same

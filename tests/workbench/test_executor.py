@@ -1,10 +1,14 @@
-"""The bond executor: pool and Dask runs equal a serial one, per-bond resume, one thread each."""
+"""Dataset runs through the bond executor: pool and Dask runs equal a serial one, per-bond
+resume, one numerical thread per worker, and outputs that cannot be written."""
 
 import json
 import os
+import resource
 import shutil
+import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +17,7 @@ from workbench.cli import main
 from workbench.synth.dataset import synth_dataset
 
 CASES = ("legal", "triple", "legal", "border", "separate")
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -144,3 +149,84 @@ def test_pool_workers_compute_on_one_thread():
     )
     run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
     assert int(run.stdout) > 1
+
+
+def _one_error_line(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err  # one line, no traceback
+    return lines[0]
+
+
+def test_an_out_that_is_a_file_or_cannot_be_made_is_exit_2_before_any_work(
+    dataset, tmp_path, capsys
+):
+    a_file = tmp_path / "taken"
+    a_file.write_text("mine")
+    for out, says in ((a_file, "is a file, not a folder"), (a_file / "sub", "cannot make")):
+        assert _detect(dataset, out, "--workers", "1") == 2
+        line = _one_error_line(capsys.readouterr().err)
+        assert line.startswith("fiberbond detect: error: ") and says in line and str(out) in line
+    assert a_file.read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
+@pytest.fixture
+def read_only_fs(tmp_path):
+    """A read-only tmpfs mounted for the test (needs root; skipped where mounting is refused)."""
+    mount = tmp_path / "ro"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(mount)],
+                          capture_output=True)  # fmt: skip
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_read_only_out_is_exit_2_before_any_work(dataset, read_only_fs, capsys):
+    assert _detect(dataset, read_only_fs, "--workers", "1") == 2
+    line = _one_error_line(capsys.readouterr().err)
+    assert "cannot write in this folder: Read-only file system" in line
+
+
+def test_a_result_that_cannot_be_written_is_that_bonds_error(dataset, serial, tmp_path, capsys):
+    out = tmp_path / "out"
+    (out / "b0002.json").mkdir(parents=True)  # a folder where the result must go
+    (out / "b0002.json" / "keep").write_text("x")
+    assert _detect(dataset, out, "--workers", "2") == 1
+    err = capsys.readouterr().err
+    assert "bond b0002: cannot write" in err and "b0002.json: Is a directory" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["errors"]) == ["b0002"]
+    for i in (1, 3, 4, 5):
+        name = f"b000{i}.json"
+        assert _without_timings(out / name) == _without_timings(serial / name)
+
+
+def test_a_file_system_that_refuses_writes_loses_only_those_bonds(dataset, tmp_path):
+    """File-size limit (RLIMIT_FSIZE): writes above 20 kB fail as on a full disk."""
+    out = tmp_path / "out"
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    run = subprocess.run(
+        [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out",
+         str(out), "--workers", "2"],
+        preexec_fn=limit, capture_output=True, text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )  # fmt: skip
+    assert run.returncode == 1, run.stderr
+    assert "Traceback" not in run.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    written = {p.stem for p in out.glob("b*.json")}
+    assert written and summary["errors"]  # small results fit, large ones do not
+    assert written | set(summary["errors"]) == {f"b000{i}" for i in range(1, 6)}
+    assert not written & set(summary["errors"])
+    for message in summary["errors"].values():
+        assert message.startswith("cannot write") and "File too large" in message
+    assert all((out / f"{bond}.json").stat().st_size < 20_000 for bond in written)
+    assert not list(out.glob(".*tmp*"))  # no half-written temporary files left

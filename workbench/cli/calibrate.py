@@ -6,7 +6,11 @@ import argparse
 from pathlib import Path
 
 from recon.calibration import CalibrateConfig, CalibrationReport, calibrate
+from recon.calibration.compare import cameras_mirrored
+from recon.io.calib import Calibration, read_calib
 from recon.io.config import config_from_toml
+from recon.io.dataset import read_dataset
+from recon.io.jsonfile import load_json
 from workbench.cli import HelpFormatter
 
 
@@ -38,13 +42,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--workers", type=_count, default=2, help="processes detecting grids in parallel"
     )
+    parser.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="calib.json, or a dataset (folder or dataset.json) whose calib.json, the cameras' "
+        "names must agree with: warn when the solved C1 and C2 are mirrored against it",
+    )
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     config = config_from_toml(CalibrateConfig, args.config, section="calibrate")
+    reference = None if args.reference is None else _reference_calib(args.reference)
     path, report = calibrate(args.sequence, args.out, config=config, workers=args.workers)
     print(format_report(report, warn_rms_px=config.warn_rms_px))
+    if reference is not None and cameras_mirrored(report.calibration, reference):
+        print(
+            f"WARNING: the solved cameras are mirrored against {reference.source}: its C1 "
+            "matches the solved C2 and its C2 the solved C1 (C1 and C2 swapped in the "
+            "sequence, or in the dataset?)"
+        )
     print(f"wrote {path}")
     return 0
 
@@ -72,6 +90,15 @@ def format_report(report: CalibrationReport, *, warn_rms_px: float) -> str:
     else:
         lines.append("stage axis: not measured")
     return "\n".join(lines)
+
+
+def _reference_calib(path: Path) -> Calibration:
+    """The calibration of ``--reference``: a calib.json, or a dataset's."""
+    if path.is_dir():
+        path = path / "dataset.json"
+    if path.is_file() and load_json(path).get("format", "").startswith("fiberbond-dataset/"):
+        return read_calib(read_dataset(path).calib)
+    return read_calib(path)
 
 
 def _count(text: str) -> int:

@@ -16,14 +16,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "pipeline",
         help="calibrate a dataset's rig, detect and plan every bond, score against truth",
-        description="Run the main job on a dataset: render its calibration sequence if it is "
-        "missing, solve calib.json from it and compare it with the dataset's calibration, "
-        "detect and plan the grasp of every bond with the solved calibration (Table I), and "
-        "score the results against the dataset's truth files.",
+        description="Run the main job on a dataset: solve calib.json from a calibration "
+        "sequence and compare it with the dataset's calibration (the sequence named by "
+        "--sequence; for a dataset marked synthetic, one rendered from its true cameras; "
+        "otherwise the dataset's calib.json is used as given), detect and plan the grasp of "
+        "every bond (Table I), and score the results against the dataset's truth files. "
+        "Stages whose outputs are current are kept.",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
     parser.add_argument("--out", type=Path, required=True, help="folder for the outputs")
+    parser.add_argument(
+        "--sequence",
+        type=Path,
+        default=None,
+        help="calibration sequence (folder of sequence.json) to solve the cameras from",
+    )
     add_executor_args(parser)
     parser.set_defaults(run=_run)
 
@@ -32,15 +40,18 @@ def _run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     outputs = run_pipeline(
         args.dataset, args.out, workers=args.workers, scheduler=args.scheduler,
-        overwrite=args.overwrite,
+        overwrite=args.overwrite, sequence=args.sequence,
     )  # fmt: skip
     print("\n".join(calibration_summary(outputs)))
     print()
     print("\n".join(detection_summary(outputs)))
     print()
-    print(f"calibration sequence: {outputs.sequence}")
-    print(f"solved calibration:   {outputs.calib}")
-    print(f"calibration check:    {outputs.calibration_check}")
+    if outputs.sequence is not None and outputs.calibration_check is not None:
+        print(f"calibration sequence: {outputs.sequence}")
+        print(f"solved calibration:   {outputs.calib}")
+        print(f"calibration check:    {outputs.calibration_check}")
+    else:
+        print(f"calibration (given):  {outputs.calib}")
     print(f"detections:           {outputs.detections}")
     if outputs.evaluation is not None:
         print(f"evaluation:           {outputs.evaluation}")

@@ -11,8 +11,10 @@ area-coverage edge (anti-aliased), blurred by the optics and given shot and read
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -199,8 +201,11 @@ def synth_calibration(
     seed: int = 0,
     scale: float = 1.0,
     workers: int = 1,
+    extra: Mapping[str, Any] | None = None,
 ) -> Path:
     """Render a calibration sequence into ``out_dir``; return the path of its sequence.json.
+
+    ``extra`` keys are added to sequence.json (the pipeline's provenance block).
 
     The cameras are those of the calibration ``like`` (resized by ``scale``) or of a new random
     rig. The true calibration is written beside as ``calib_true.json``; its tool offsets and
@@ -256,7 +261,8 @@ def synth_calibration(
                 "scale": scale,
                 "style": asdict(style),
                 "sensor_noise_um": SENSOR_NOISE_UM,
-            }
+            },
+            **(extra or {}),
         },
     )
     write_calib(out / "calib_true.json", replace(truth, reprojection_rms_px={}))

@@ -73,7 +73,7 @@ def synth_dataset(
 
     Writes ``out/calib.json`` (the rig's true calibration), ``out/<id>/c1.png``, ``c2.png`` and
     ``truth.json`` per bond (ids ``b0001``...), ``out/synth.json`` (the settings) and last
-    ``out/dataset.json``.
+    ``out/dataset.json``, marked ``"synthetic": true``.
 
     Parameters
     ----------
@@ -114,5 +114,12 @@ def synth_dataset(
             "config": config_to_dict(cfg),
         },
     )
-    dataset = Dataset(name=name or out.resolve().name, calib=calib_path, bonds=tuple(entries))
+    # The marker lets the pipeline render a calibration sequence from the true cameras: only a
+    # synthetic dataset's calib.json is the truth a sequence may be rendered from.
+    dataset = Dataset(
+        name=name or out.resolve().name,
+        calib=calib_path,
+        bonds=tuple(entries),
+        extra={"synthetic": True},
+    )
     return write_dataset(out / "dataset.json", dataset)

@@ -1,5 +1,8 @@
 """``synth-calibration`` then ``calibrate``, end to end through the CLI on a reduced scale."""
 
+import json
+import shutil
+
 import cv2
 import numpy as np
 import pytest
@@ -70,3 +73,50 @@ def test_bad_flags_are_usage_errors(tmp_path):
     with pytest.raises(SystemExit) as info:
         main(["calibrate", str(tmp_path), "--workers", "0"])
     assert info.value.code == 2
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_truncated_grid_image_is_one_error_naming_it_in_the_pool_too(
+    run, tmp_path, capsys, workers
+):
+    seq = tmp_path / "seq"
+    shutil.copytree(run[0], seq)
+    bad = seq / "W" / "c1_07.png"
+    bad.write_bytes(bad.read_bytes()[:2000])
+    out = tmp_path / "calib.json"
+    assert main(["calibrate", str(seq), "--out", str(out), "--workers", workers]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err  # one line, no BrokenProcessPool traceback
+    assert err[0].startswith("fiberbond calibrate: error: c1_07.png: ") and str(bad) in err[0]
+    assert not out.exists()
+
+
+def _swap_cameras(value):
+    if isinstance(value, dict):
+        if set(value) == {"C1", "C2"}:
+            return {"C1": value["C2"], "C2": value["C1"]}
+        return {k: _swap_cameras(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_swap_cameras(v) for v in value]
+    return value
+
+
+def test_cameras_swapped_in_the_sequence_are_warned_of(run, tmp_path, capsys):
+    seq, calib_path = run
+    if not calib_path.is_file():
+        assert main(["calibrate", str(seq), "--out", str(calib_path)]) == 0
+    reference = seq / "calib_true.json"
+    assert main(["calibrate", str(seq), "--out", str(tmp_path / "same.json"), "--reference",
+                 str(reference)]) == 0  # fmt: skip
+    assert "mirrored" not in capsys.readouterr().out
+    swapped = seq / "sequence_swapped.json"
+    swapped.write_text(json.dumps(_swap_cameras(json.loads((seq / "sequence.json").read_text()))))
+    try:
+        out = tmp_path / "swapped.json"
+        assert main(["calibrate", str(swapped), "--out", str(out), "--reference",
+                     str(reference)]) == 0  # fmt: skip
+    finally:
+        swapped.unlink()
+    printed = capsys.readouterr().out
+    assert f"WARNING: the solved cameras are mirrored against {reference}" in printed
+    assert out.is_file()  # still written: the user may mean it
