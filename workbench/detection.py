@@ -22,15 +22,14 @@ from recon.io.calib import Calibration, read_calib
 from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry, read_dataset
 from recon.io.images import read_image
-from recon.io.jsonfile import write_json
 from recon.io.result import DetectResult, result_document
+from recon.io.summary import DetectSummary, write_summary
 from recon.reconstruct import write_lineset_ply
 from workbench.executor import run_bonds
 from workbench.result import result_from_detection
 
 logger = logging.getLogger("fiberbond.detection")
 
-SUMMARY_FORMAT = "fiberbond-detect-summary/1"
 STAGE = "detect"
 """The stage name in the provenance block of each detection result."""
 
@@ -204,23 +203,14 @@ def detect_dataset(
             reasons[s["reason"]] = reasons.get(s["reason"], 0) + 1
     resumed = sum(o.status == "resumed" for o in outcomes)
     seconds = time.perf_counter() - start
-    doc = {
-        "format": SUMMARY_FORMAT,
-        "dataset": str(Path(dataset_path)),
-        "calib": str(calib.source),
-        "legal": legal,
-        "graspable": graspable,
-        "illegal": illegal,
-        "reasons": reasons,
-        "errors": errors,
-        "params": params,
-        "resumed": resumed,
-        "seconds": seconds,
-    }
+    summary = DetectSummary(
+        str(Path(dataset_path)), str(calib.source), legal, graspable, illegal, reasons,
+        errors, params, seconds, extra={"resumed": resumed},
+    )  # fmt: skip
     summary_path: Path | None = out / "summary.json"
     summary_error = None
     try:
-        write_json(out / "summary.json", doc)
+        write_summary(out / "summary.json", summary)
     except OSError as exc:
         summary_error = f"cannot write {out / 'summary.json'}: {exc.strerror or exc}"
         logger.error("%s", summary_error)
