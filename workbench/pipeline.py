@@ -16,7 +16,7 @@ it and "checking" the solve against it would only test the workbench against its
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +27,16 @@ from recon.calibration.run import CalibrateConfig, calibrate_sequence
 from recon.detect import DetectConfig
 from recon.errors import FormatError
 from recon.io.calib import read_calib, write_calib
+from recon.io.calibration_check import (
+    CalibrationCheck,
+    read_calibration_check,
+    write_calibration_check,
+)
 from recon.io.config import config_to_dict
 from recon.io.dataset import Dataset, read_dataset
 from recon.io.jsonfile import load_json, write_json
 from recon.io.sequence import read_sequence
+from recon.io.summary import read_summary
 from recon.parallel import default_workers
 from workbench.detection import check_out_dir, detect_dataset
 from workbench.evaluate import evaluate_results
@@ -100,8 +106,12 @@ def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: boo
         config_to_dict(config),
         file_sets={"images": _sequence_images(parsed)},
     )
-    if not overwrite and out.is_file() and is_current(load_json(out), block):
-        return out
+    if not overwrite and out.is_file():
+        try:
+            if is_current(read_calib(out).extra, block):
+                return out
+        except FormatError as exc:  # damaged: solve again
+            log.info("solving the calibration again: %s", exc)
     report = calibrate_sequence(sequence, config=config, workers=workers)
     calibration = report.calibration
     return write_calib(out, replace(calibration, extra={**calibration.extra, KEY: block}))
@@ -111,9 +121,8 @@ def calibration_check_stage(solved: Path, reference: Path, out: Path) -> Path:
     """Compare the solved calibration with the reference one on held-out points."""
     comparison = compare_calibrations(read_calib(solved), read_calib(reference))
     block = provenance("calibration-check", {"solved": solved, "reference": reference}, {})
-    return write_json(
-        out,
-        {"solved": str(solved), "reference": str(reference)} | asdict(comparison) | {KEY: block},
+    return write_calibration_check(
+        out, CalibrationCheck(solved, reference, comparison, extra={KEY: block})
     )
 
 
@@ -241,23 +250,22 @@ def calibration_summary(outputs: PipelineOutputs) -> list[str]:
             f"calibration: {outputs.calib} as given (the dataset is not marked synthetic and "
             "no --sequence was named, so nothing was calibrated or checked)"
         ]
-    calib = load_json(outputs.calib)
-    check = load_json(outputs.calibration_check)
+    fit = read_calib(outputs.calib).reprojection_rms_px
+    check = read_calibration_check(outputs.calibration_check).comparison
     lines = ["camera frame  fit RMS px  held-out RMS px vs reference  triangulation RMS/max µm"]
-    fit = calib.get("reprojection_rms_px", {})
-    for frame_check in check["frames"]:
-        frame = frame_check["frame"]
-        for cam, rms in frame_check["reprojection_rms_px"].items():
+    for frame_check in check.frames:
+        frame = frame_check.frame
+        for cam, rms in frame_check.reprojection_rms_px.items():
             lines.append(
                 f"{cam:6} {frame:5}  {fit.get(cam, {}).get(frame, float('nan')):9.3f}"
-                f"  {rms:28.3f}  {frame_check['triangulation_rms_um']:7.2f} /"
-                f" {frame_check['triangulation_max_um']:.2f}"
+                f"  {rms:28.3f}  {frame_check.triangulation_rms_um:7.2f} /"
+                f" {frame_check.triangulation_max_um:.2f}"
             )
-    lines.append(f"t_c error {check['t_c_error_px']:.3f} px")
-    if check["axis_point_error_um"] is not None:
+    lines.append(f"t_c error {check.t_c_error_px:.3f} px")
+    if check.axis_point_error_um is not None:
         lines.append(
-            f"stage axis error {check['axis_point_error_um']:.2f} µm,"
-            f" {check['axis_angle_error_deg']:.4f} deg"
+            f"stage axis error {check.axis_point_error_um:.2f} µm,"
+            f" {check.axis_angle_error_deg:.4f} deg"
         )
     return lines
 
@@ -265,11 +273,11 @@ def calibration_summary(outputs: PipelineOutputs) -> list[str]:
 def detection_summary(outputs: PipelineOutputs) -> list[str]:
     """Lines summarising the detections and, with truth, their scores, for the CLI to print."""
     report = load_json(outputs.evaluation) if outputs.evaluation is not None else None
-    summary = load_json(outputs.detections / "summary.json")
-    reasons = ", ".join(f"{k} {v}" for k, v in sorted(summary["reasons"].items())) or "none"
+    summary = read_summary(outputs.detections / "summary.json")
+    reasons = ", ".join(f"{k} {v}" for k, v in sorted(summary.reasons.items())) or "none"
     lines = [
-        f"bonds: {summary['legal']} legal ({summary['graspable']} graspable), "
-        f"{summary['illegal']} illegal, {len(summary['errors'])} errors; reasons: {reasons}"
+        f"bonds: {summary.legal} legal ({summary.graspable} graspable), "
+        f"{summary.illegal} illegal, {len(summary.errors)} errors; reasons: {reasons}"
     ]
     if report is None:
         return lines
