@@ -217,9 +217,9 @@ def _run_dask(
 
     cluster = None
     if scheduler == LOCAL_SCHEDULER:
-        no_dashboard: dict[str, Any] = {"dashboard_address": None}
+        # Any free port: a fixed one (the default 8787) fails when another cluster runs.
         cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, **no_dashboard
+            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
         )
         client = Client(cluster)
     else:
