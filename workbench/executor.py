@@ -3,7 +3,8 @@
 `run_bonds` is what `detect --dataset`, the pipeline's detection and the studies call:
 
 1. Results of this stage in ``out_dir`` whose bond is not in the list are removed (they were
-   made for another dataset, or a bond that left this one).
+   made for another dataset, or a bond that left this one), and so are the temporary files of
+   writes a killed run left (one run at a time per folder).
 2. Resume: a bond whose ``out_dir/<id>.json`` carries the provenance block its inputs,
    parameters and code give now (`workbench.provenance`) is not redone; a result made from
    anything else is removed at once, so no stale file is left looking current.
@@ -115,7 +116,12 @@ def run_bonds(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    remove_foreign_results(out, stage, {entry.id for entry in bonds})
+    ids = {entry.id for entry in bonds}
+    # A run killed while writing leaves the temporary file of that write (never a half result).
+    for entry_id in ids:
+        for leftover in out.glob(f".{entry_id}.json.*.tmp.json"):
+            _remove(leftover)
+    remove_foreign_results(out, stage, ids)
     outcomes: dict[str, BondOutcome] = {}
     pending: list[_Task] = []
     for entry in bonds:
@@ -158,7 +164,7 @@ def remove_foreign_results(out_dir: Path, stage: str, ids: Iterable[str]) -> lis
     keep = set(ids)
     removed = []
     for path in sorted(out_dir.glob("*.json")):
-        if path.stem in keep or not path.is_file():
+        if path.stem in keep or path.name.startswith(".") or not path.is_file():
             continue
         try:
             doc = load_json(path)
