@@ -108,8 +108,8 @@ def kill_and_resume(dataset: Path, work: Path, *, kills: int, seed: int, workers
         kept = all(final[name][0] == stamp for name, (stamp, _) in left.items())
         checks = (gone, partial_ok, resumed_ok, kept)
         failures += not all(checks)
-        print(f"{trial:5}  {delay:9.2f}  {len(left):8}  {n_workers:7}  "
-              + "  ".join(f"{str(c):>{w}}" for c, w in zip(checks, (4, 10, 10, 11), strict=True)))  # fmt: skip
+        shown = "  ".join(f"{c!s:>{w}}" for c, w in zip(checks, (4, 10, 10, 11), strict=True))
+        print(f"{trial:5}  {delay:9.2f}  {len(left):8}  {n_workers:7}  {shown}")
         shutil.rmtree(out)
     return failures
 

@@ -16,11 +16,12 @@ import numpy as np
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.detect import DetectConfig, detect_bond, detect_params, view_params
 from recon.errors import FormatError, InputError, OutputError
+from recon.flatfield import FlatField, read_flat_field
 from recon.io.calib import Calibration, read_calib
 from recon.io.config import config_to_dict
-from recon.io.dataset import BondEntry, read_dataset
+from recon.io.dataset import BondEntry, Dataset, read_dataset
 from recon.io.images import read_image
 from recon.io.result import DetectResult, result_document
 from recon.io.summary import DetectSummary, write_summary
@@ -43,10 +44,13 @@ def detect_files(
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
     grasp: GraspParams | None = None,
+    flat_field: Mapping[str, FlatField] | None = None,
 ) -> DetectResult:
     """Detect one bond from its two image files (and write its PLY line set if asked).
 
     With ``grasp`` parameters, a legal bond's grasp is also planned (`grasp.plan.plan_grasp`).
+    With ``flat_field`` (camera -> correction) the images of those cameras are flat-field
+    corrected first (`recon.flatfield`).
 
     Raises
     ------
@@ -56,8 +60,8 @@ def detect_files(
     """
     images = read_pair(c1_path, c2_path, calib)
     return detect_images(
-        images, c1_path, calib, config=config, preprocess=preprocess,
-        lineset_path=lineset_path, grasp=grasp,
+        images, (c1_path, c2_path), calib, config=config, preprocess=preprocess,
+        lineset_path=lineset_path, grasp=grasp, flat_field=flat_field,
     )  # fmt: skip
 
 
@@ -70,24 +74,35 @@ def read_pair(
 
 def detect_images(
     images: tuple[np.ndarray, np.ndarray],
-    c1_path: str | Path,
+    paths: tuple[str | Path, str | Path],
     calib: Calibration,
     *,
     config: DetectConfig,
     preprocess: PreprocessConfig,
     lineset_path: str | Path | None = None,
     grasp: GraspParams | None = None,
+    flat_field: Mapping[str, FlatField] | None = None,
 ) -> DetectResult:
-    """Detect one bond from its decoded images (``c1_path`` names it in error messages)."""
+    """Detect one bond from its decoded C1 and C2 images (``paths`` name them in errors)."""
+    c1_path, c2_path = paths
+    image1, image2 = images
+    flat = flat_field or {}
+    if "C1" in flat:
+        image1 = flat["C1"].correct(image1, path=c1_path)
+    if "C2" in flat:
+        image2 = flat["C2"].correct(image2, path=c2_path)
     try:
-        detection = detect_bond(images[0], images[1], calib, config, preprocess)
+        detection = detect_bond(image1, image2, calib, config, preprocess)
     except InputError as exc:
         if exc.path is None:
             raise InputError(c1_path, exc.detail, key=exc.key) from None
         raise
     if lineset_path is not None and detection.fibers is not None:
         write_lineset_ply(lineset_path, detection.fibers)
-    params = detect_params(config, preprocess)
+    params = {
+        **detect_params(config, preprocess),
+        **view_params(detection.views, flat_field=sorted(flat)),
+    }
     if grasp is None or detection.fibers is None:
         return result_from_detection(detection, params)
     start = time.perf_counter()
@@ -104,6 +119,7 @@ class DetectWork:
     config: DetectConfig
     preprocess: PreprocessConfig
     grasp: GraspParams | None
+    flat_field: Mapping[str, FlatField] | None = None
 
     def load(self, entry: BondEntry) -> tuple[np.ndarray, np.ndarray]:
         """Decode the bond's two images."""
@@ -112,8 +128,8 @@ class DetectWork:
     def compute(self, entry: BondEntry, loaded: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
         """Detect (and plan) the bond: its ``result.json`` document."""
         result = detect_images(
-            loaded, entry.images["C1"], self.calib, config=self.config,
-            preprocess=self.preprocess, grasp=self.grasp,
+            loaded, (entry.images["C1"], entry.images["C2"]), self.calib, config=self.config,
+            preprocess=self.preprocess, grasp=self.grasp, flat_field=self.flat_field,
         )  # fmt: skip
         return result_document(result)
 
@@ -125,6 +141,33 @@ class DetectWork:
         if reason is not None and not isinstance(reason, str):
             raise FormatError(None, "reason is not a string")
         return {"legal": legal, "graspable": graspable, "reason": reason}
+
+
+def dataset_flat_field(dataset: Dataset, size: tuple[int, int]) -> dict[str, FlatField] | None:
+    """Read the dataset's dark and flat frames into one correction per camera (None: none).
+
+    Raises
+    ------
+    ImageError
+        A frame is missing, unreadable, not of ``size`` (the calibration's), or the flat is
+        saturated or not brighter than the dark somewhere.
+    """
+    if dataset.flat_field is None:
+        return None
+    return {
+        cam: read_flat_field(frames.dark, frames.flat, size=size)
+        for cam, frames in dataset.flat_field.items()
+    }
+
+
+def _flat_field_files(dataset: Dataset) -> dict[str, Path]:
+    """The dark and flat frames by role (``flat_field.C1.dark``...), for the provenance."""
+    frames = dataset.flat_field or {}
+    return {
+        f"flat_field.{cam}.{kind}": path
+        for cam, f in sorted(frames.items())
+        for kind, path in (("dark", f.dark), ("flat", f.flat))
+    }
 
 
 @dataclass(frozen=True)
@@ -164,25 +207,28 @@ def detect_dataset(
 
     A bond whose inputs are bad, that meets an unexpected error (logged with its traceback),
     or whose result cannot be written, gets no result file and is listed with its error in the
-    summary; the run goes on. A bad dataset or calibration file, or an ``out_dir`` that cannot
-    be written (`OutputError`), stops the run before anything is written.
+    summary; the run goes on. A bad dataset or calibration file, flat-field frames that cannot
+    be used, or an ``out_dir`` that cannot be written (`OutputError`), stop the run before
+    anything is written.
     """
     start = time.perf_counter()
     dataset = read_dataset(dataset_path)
     calib_file = Path(dataset.calib if calib_path is None else calib_path)
     calib = read_calib(calib_file)
     calib.camera_pair(config.frame)
+    flat_field = dataset_flat_field(dataset, calib.image_size)
+    flat_files = _flat_field_files(dataset)
     out = check_out_dir(out_dir)
     params = {
         **detect_params(config, preprocess),
         **(config_to_dict(grasp) if grasp is not None else {}),
     }
     outcomes = run_bonds(
-        DetectWork(calib, config, preprocess, grasp),
+        DetectWork(calib, config, preprocess, grasp, flat_field),
         dataset.bonds,
         out,
         stage=STAGE,
-        inputs=lambda entry: {**entry.images, "calib": calib_file},
+        inputs=lambda entry: {**entry.images, "calib": calib_file, **flat_files},
         params=params,
         workers=workers,
         scheduler=scheduler,
