@@ -66,7 +66,7 @@ def test_a_process_pool_gives_the_serial_results(dataset, serial, tmp_path):
     assert block["stage"] == "detect" and block["code"].startswith("sha256:")
     assert set(block["inputs"]) == {"C1", "C2", "calib"}
     assert block["inputs"]["C1"]["path"] == str((dataset / "b0001" / "c1.png").resolve())
-    assert block["params"]["T"] == 30 and block["params"]["d_a_um"] == 500.0
+    assert block["params"]["T"] == doc["params"]["T"] and block["params"]["d_a_um"] == 500.0
 
 
 def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path):

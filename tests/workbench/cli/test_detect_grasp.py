@@ -39,7 +39,7 @@ def _detect(bond, out, *extra):
 def test_detect_writes_a_grasp_plan_that_holds_on_the_truth(bond, tmp_path, capsys):
     out = tmp_path / "result.json"
     assert _detect(bond, out) == 0
-    assert "graspable" in capsys.readouterr().out
+    assert capsys.readouterr().out.splitlines() == [f"wrote {out}: legal, graspable"]
     result = read_result(out)
     assert result.legal and result.graspable and result.reason is None
     assert result.grasp is not None and result.alpha_rad is not None
@@ -68,7 +68,8 @@ def test_grasp_table_of_the_config_and_no_grasp(bond, tmp_path, capsys):
     config.write_text("[grasp]\nd_a_um = 3000\n", encoding="utf-8")
     out = tmp_path / "strict.json"
     assert _detect(bond, out, "--config", config) == 0
-    assert "ungraspable (no-primary-points)" in capsys.readouterr().out
+    printed = capsys.readouterr().out.splitlines()
+    assert printed == [f"wrote {out}: legal, ungraspable (no-primary-points)"]
     strict = read_result(out)
     assert strict.legal and not strict.graspable and strict.reason == "no-primary-points"
     assert strict.grasp is None and strict.params["d_a_um"] == 3000.0
