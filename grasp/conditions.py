@@ -6,16 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp.geometry import (
-    chord_angle_rad,
-    line_angle_between_rad,
-    nearest_distance_um,
-    point_at,
+from grasp.geometry import chord_angle_rad, line_angle_between_rad, nearest_distance_um
+from grasp.params import GraspParams
+from recon.polyline import (
+    arc_length_um,
+    point_at_arc_length,
     polyline_distance_um,
     project_arc_length_um,
+    resample,
 )
-from grasp.params import GraspParams
-from recon.polyline import arc_length_um, resample
 
 
 @dataclass(frozen=True)
@@ -59,7 +58,7 @@ def fiber_candidates(
     """
     s_own = arc_length_um(fiber_um)
     s = np.linspace(0.0, s_own[-1], max(int(np.ceil(s_own[-1] / spacing_um)), 1) + 1)
-    points = point_at(fiber_um, s_own, s)
+    points = point_at_arc_length(fiber_um, s_own, s)
     bond_distance = np.linalg.norm(points - bond_point_um, axis=1)
     end_distance = np.minimum(
         np.linalg.norm(points - fiber_um[0], axis=1),
