@@ -1,4 +1,4 @@
-"""The main job on a dataset: calibrate its rig, detect and plan every bond, score the truth.
+"""The main job on a dataset: calibrate its rig, detect and plan every bond, score, study.
 
 Each stage takes paths, writes one artifact carrying a provenance block (what it was made
 from: input files, parameters, code version; `workbench.provenance`) and returns its path. A
@@ -16,6 +16,8 @@ it and "checking" the solve against it would only test the workbench against its
 from __future__ import annotations
 
 import logging
+import shutil
+import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -41,6 +43,7 @@ from recon.parallel import default_workers
 from workbench.detection import check_out_dir, detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.provenance import KEY, is_current, provenance
+from workbench.study.run import run_study
 from workbench.synth.calibration_scene import synth_calibration
 
 log = logging.getLogger("fiberbond.pipeline")
@@ -57,6 +60,7 @@ class PipelineOutputs:
     calibration_check: Path | None  # calibration_check.json: solved vs the dataset's calib
     detections: Path  # folder of <id>.json results and summary.json
     evaluation: Path | None  # evaluation.json: results against the truth (None without truth)
+    study: Path  # report.html of the study (morphology table, plots) of every bond
     mirrored: bool = False  # the solved cameras are C1/C2 swapped against the dataset's
 
 
@@ -165,6 +169,21 @@ def evaluation_stage(dataset: Dataset, detections: Path, out: Path) -> Path | No
     return write_json(out, {**evaluate_results(dataset.source, detections), KEY: block})
 
 
+def study_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
+    """Study every bond with the solved calibration: table, summary, plots, ``report.html``."""
+    if overwrite:
+        shutil.rmtree(out / "rows", ignore_errors=True)
+    outputs = run_study(
+        dataset_dir / "dataset.json",
+        out,
+        config=DetectConfig(),
+        preprocess=PreprocessConfig(),
+        grasp=GraspParams(),
+        calib_path=calib,
+    )
+    return outputs.report
+
+
 def run_pipeline(
     dataset_dir: str | Path,
     out_dir: str | Path,
@@ -220,12 +239,14 @@ def run_pipeline(
     evaluation = evaluation_stage(dataset, detections, out_dir / "evaluation.json")
     if evaluation is None:
         (out_dir / "evaluation.json").unlink(missing_ok=True)
+    study = study_stage(dataset_dir, calib, out_dir / "study", overwrite=overwrite)
     return PipelineOutputs(
         sequence=chosen if chosen is None else _sequence_file(chosen),
         calib=calib,
         calibration_check=check,
         detections=detections,
         evaluation=evaluation,
+        study=study,
         mirrored=mirrored,
     )
 

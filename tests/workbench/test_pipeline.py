@@ -57,6 +57,11 @@ def test_pipeline_answers_every_bond_and_keeps_finished_work(datasets, tmp_path,
     assert (rows["b0002"]["truth_legal"], rows["b0002"]["legal"]) == (False, False)
     assert _doc(out / "evaluation.json")["summary"]["legal_agreement"] == 1.0
     assert f"evaluation:           {out / 'evaluation.json'}" in printed
+    # The study of the same bonds with the solved calibration, ending in its report.
+    assert f"study report:         {out / 'study' / 'report.html'}" in printed
+    study = _doc(out / "study" / "summary.json")
+    assert (study["bonds"], study["legal"]) == (2, summary["legal"])
+    row_stamp = (out / "study" / "rows" / "b0001.json").stat().st_mtime_ns
     # A second run redoes nothing: the sequence, the solve and every bond are current.
     sequence = a / "calibration" / "sequence.json"
     before = {**_stamps(out), **_stamps(out / "detect"), "seq": sequence.stat().st_mtime_ns}
@@ -65,6 +70,7 @@ def test_pipeline_answers_every_bond_and_keeps_finished_work(datasets, tmp_path,
     for name in ("calib.json", "b0001.json", "b0002.json", "seq"):
         assert after[name] == before[name], name
     assert _doc(out / "detect" / "summary.json")["resumed"] == 2
+    assert (out / "study" / "rows" / "b0001.json").stat().st_mtime_ns == row_stamp
 
 
 def test_another_dataset_into_the_same_out_is_redone_from_its_own_inputs(

@@ -39,6 +39,9 @@ COMMANDS: dict[str, str] = {
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
     "review": "render every bond's plan and write a review sheet, or serve the review app",
     "crosscheck": "reconstruct a rotary-stage sweep from all its views and check a stereo result",
+    "study": "detect and plan every bond, then the morphology table, plots and report",
+    "dataset": "make datasets from captured images",
+    "sweep_params": "re-plan a dataset's bonds over a grid of grasp parameters",
 }
 
 
