@@ -37,6 +37,8 @@ COMMANDS: dict[str, str] = {
     "calibrate": "solve camera matrices, t_c and the stage axis from a dot-grid sequence",
     "pipeline": "calibrate a dataset's rig, detect and plan every bond, score against truth",
     "detect": "detect a bond in an image pair and reconstruct its two fibres",
+    "run": "run the grasp-and-break sequence on one bond (simulated platform)",
+    "validate": "run the grasp-and-break sequence on every bond of a dataset; table and summary",
     "review": "render every bond's plan and write a review sheet, or serve the review app",
     "crosscheck": "reconstruct a rotary-stage sweep from all its views and check a stereo result",
     "study": "detect and plan every bond, then the morphology table, plots and report",
