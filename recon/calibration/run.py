@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 import logging
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from recon.io.sequence import (
     StageTurn,
     read_sequence,
 )
+from recon.parallel import process_pool
 
 log = logging.getLogger("fiberbond.calibration")
 
@@ -129,7 +129,7 @@ def calibrate_sequence(
         for path, (layout, cam) in jobs.items()
     ]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             found = list(pool.map(_detect_file, args, chunksize=4))
     else:
         found = [_detect_file(a) for a in args]

@@ -3,8 +3,9 @@ a solved calibration against a reference one on held-out points."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from recon.calibration.compare import CalibrationComparison, FrameComparison
 from recon.io.calib import CAMERAS, FRAMES
@@ -12,6 +13,10 @@ from recon.io.jsonfile import Doc, write_json
 
 FORMAT = "fiberbond-calibration-check"
 MAJOR = 1
+_KNOWN = {
+    "format", "solved", "reference", "frames", "t_c_error_px", "axis_point_error_um",
+    "axis_angle_error_deg",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -21,6 +26,7 @@ class CalibrationCheck:
     solved: Path
     reference: Path
     comparison: CalibrationComparison
+    extra: dict[str, Any] = field(default_factory=dict)  # unknown keys (e.g. provenance)
 
 
 def write_calibration_check(path: str | Path, check: CalibrationCheck) -> Path:
@@ -29,6 +35,7 @@ def write_calibration_check(path: str | Path, check: CalibrationCheck) -> Path:
     return write_json(
         path,
         {
+            **check.extra,
             "format": f"{FORMAT}/{MAJOR}",
             "solved": str(check.solved),
             "reference": str(check.reference),
@@ -70,5 +77,8 @@ def read_calibration_check(path: str | Path) -> CalibrationCheck:
         axis_angle_error_deg=doc.number("axis_angle_error_deg", min=0) if axis else None,
     )
     return CalibrationCheck(
-        solved=Path(doc.str("solved")), reference=Path(doc.str("reference")), comparison=comparison
+        solved=Path(doc.str("solved")),
+        reference=Path(doc.str("reference")),
+        comparison=comparison,
+        extra=doc.extra(_KNOWN),
     )

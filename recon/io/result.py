@@ -49,6 +49,11 @@ class DetectResult:
 
 def write_result(path: str | Path, result: DetectResult) -> Path:
     """Write ``result`` as ``result.json`` atomically."""
+    return write_json(path, result_document(result))
+
+
+def result_document(result: DetectResult) -> dict[str, Any]:
+    """``result`` as the JSON object ``result.json`` holds (arrays not yet made lists)."""
     doc: dict[str, Any] = {
         **result.extra,
         "format": f"{FORMAT}/{MAJOR}",
@@ -68,7 +73,7 @@ def write_result(path: str | Path, result: DetectResult) -> Path:
         del doc["fibers"]
     if result.stage_move is None:
         del doc["stage_move"]
-    return write_json(path, doc)
+    return doc
 
 
 def read_result(path: str | Path) -> DetectResult:

@@ -15,9 +15,10 @@ dust, and uneven light (stray-light level and gradient, vignetting); the jaw mov
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -36,6 +37,7 @@ from recon.io.sequence import (
     TargetSequence,
     write_sequence,
 )
+from recon.parallel import process_pool
 from workbench.synth.clutter import (
     Body,
     Lighting,
@@ -300,8 +302,11 @@ def synth_calibration(
     style: ImageStyle | None = None,
     clutter: SceneClutter | None = None,
     flat_field: bool = False,
+    extra: Mapping[str, Any] | None = None,
 ) -> Path:
     """Render a calibration sequence into ``out_dir``; return the path of its sequence.json.
+
+    ``extra`` keys are added to sequence.json (the pipeline's provenance block).
 
     The cameras are those of the calibration ``like`` (resized by ``scale``) or of a new random
     rig. The true calibration is written beside as ``calib_true.json``; its tool offsets and
@@ -362,7 +367,7 @@ def synth_calibration(
         for (path, cam, P, pattern), child in zip(jobs, seeds, strict=True)
     ]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             list(pool.map(_render_file, tasks, chunksize=4))
     else:
         for task in tasks:
@@ -385,7 +390,8 @@ def synth_calibration(
                 "style": asdict(style),
                 "clutter": asdict(clutter),
                 "sensor_noise_um": SENSOR_NOISE_UM,
-            }
+            },
+            **(extra or {}),
         },
     )
     write_calib(out / "calib_true.json", replace(truth, reprojection_rms_px={}))
