@@ -12,10 +12,11 @@ import math
 import re
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from enum import IntEnum
 
 from rig.errors import (
+    BadTargetError,
     CommandSyntaxError,
     DeviceError,
     DeviceTimeout,
@@ -139,7 +140,7 @@ class McsController:
     Parameters
     ----------
     transport
-        The link (its deadline bounds every command).
+        The link (its deadline bounds every command). A bare LF is sent on it first.
     poll_interval_s
         Pause between ``GS`` polls while waiting for a channel, seconds.
     """
@@ -147,6 +148,8 @@ class McsController:
     def __init__(self, transport: Transport, *, poll_interval_s: float = 0.01) -> None:
         self.transport = transport
         self.poll_interval_s = poll_interval_s
+        # End whatever half line an earlier client left in the controller's input buffer.
+        transport.clear_line(b"\n")
 
     def command(
         self,
@@ -311,16 +314,21 @@ class McsController:
         """``GGO``: the gripper channel's opening value."""
         return self.command(f"GGO{ch}", expect="GO", channel=ch, n=1)[0]
 
-    def wait_stopped(self, ch: int, timeout_s: float) -> list[Status]:
+    def wait_stopped(
+        self, ch: int, timeout_s: float, *, on_poll: Callable[[], None] | None = None
+    ) -> list[Status]:
         """Poll ``GS`` until channel ``ch`` is stopped or holding; return the statuses seen.
 
-        Raises ``MovementLockedError`` on status 9 and ``DeviceTimeout`` (after stopping the
-        channel) when the channel still moves after ``timeout_s``.
+        ``on_poll`` runs after every poll (to sample a sensor while the channel moves). Raises
+        ``MovementLockedError`` on status 9 and ``DeviceTimeout`` (after stopping the channel)
+        when the channel still moves after ``timeout_s``.
         """
         deadline = time.monotonic() + timeout_s
         seen: list[Status] = []
         while True:
             status = self.status(ch)
+            if on_poll is not None:
+                on_poll()
             if not seen or seen[-1] != status:
                 seen.append(status)
             if status in (Status.STOPPED, Status.HOLDING):
@@ -333,14 +341,35 @@ class McsController:
             time.sleep(self.poll_interval_s)
 
     def stop_all(self, channels: Iterable[int]) -> list[int]:
-        """Send ``S`` to every channel, whatever fails; return the channels not acknowledged."""
-        failed = []
-        for ch in channels:
+        """Send ``S`` to every channel at once, whatever fails; return those not acknowledged.
+
+        The stops go out as one burst (the controller queues them) before any reply is awaited,
+        so they all reach the wire at once even from a silent controller; the replies that come
+        within one transport deadline are then matched to their channels.
+        """
+        chans = list(channels)
+        try:
+            replies = self.transport.burst_lines([f":S{ch}" for ch in chans])
+        except RigError as exc:
+            _log.error("stop-all burst failed: %s", exc)
+            return chans
+        acknowledged = set()
+        for reply in replies:
             try:
-                self.stop(ch)
-            except RigError as exc:
-                _log.error("stop of channel %d failed: %s", ch, exc)
-                failed.append(ch)
+                name, values = parse_reply(reply)
+            except ProtocolError:
+                continue
+            if name == "E" and len(values) == 2 and values[1] == 0:
+                acknowledged.add(values[0])
+            elif name == "E" and len(values) == 2:
+                _log.error(
+                    "stop of channel %d refused: %s",
+                    values[0],
+                    error_for(values[1], values[0], f":S{values[0]}"),
+                )
+        failed = [ch for ch in chans if ch not in acknowledged]
+        if failed:
+            _log.error("stop not acknowledged by channels %s", failed)
         return failed
 
 
@@ -427,13 +456,23 @@ class _Axis(ABC):
         self._set_native_limits(min(a, b), max(a, b))
         self._configured = True
 
-    def move_to(self, target: float) -> float:
+    def move_to(self, target: float, *, on_poll: Callable[[], None] | None = None) -> float:
         """Move to ``target`` (soft limits, known position, speed checked); return the position.
 
-        Raises ``SoftLimitError`` or ``PositionUnknownError`` before anything is sent,
+        ``on_poll`` runs after every status poll while the axis moves.
+
+        Raises ``BadTargetError`` (NaN, infinite), ``SoftLimitError`` or
+        ``PositionUnknownError`` before anything is sent,
         ``EndStopError``/``RangeLimitError`` when the axis stopped short of the target.
         """
+        self.start_move(target)
+        return self.finish_move(target, on_poll=on_poll)
+
+    def start_move(self, target: float) -> None:
+        """Check ``target`` (as ``move_to``) and command the move without waiting for it."""
         lo, hi = self.limits
+        if not math.isfinite(target):
+            raise BadTargetError(f"{self.name}: target {target} {self.unit} is not a number")
         if not lo <= target <= hi:
             raise SoftLimitError(
                 f"{self.name}: target {target:.6g} {self.unit} outside [{lo}, {hi}]"
@@ -447,10 +486,13 @@ class _Axis(ABC):
             self.position()
         self._stale = True
         self._move_native(self._to_native(target))
+
+    def finish_move(self, target: float, *, on_poll: Callable[[], None] | None = None) -> float:
+        """Wait for a move started with ``start_move`` to end; return the position reached."""
         deadline = time.monotonic() + self.move_timeout_s
         while True:
             remaining = max(deadline - time.monotonic(), 0.0)
-            self.last_statuses = self.mcs.wait_stopped(self.channel, remaining)
+            self.last_statuses = self.mcs.wait_stopped(self.channel, remaining, on_poll=on_poll)
             reached = self.position()
             if abs(reached - target) <= self.tolerance:
                 return reached
@@ -634,6 +676,14 @@ class Gripper:
     def opening(self) -> int:
         """Read the opening value from the controller."""
         return self.mcs.gripper_opening(self.channel)
+
+    def start_close(self) -> None:
+        """Command the jaws closed without waiting (to close several grippers together)."""
+        self.mcs.move_gripper_opening(self.channel, self.closed_value, self.speed)
+
+    def wait(self) -> None:
+        """Wait until the gripper channel stops."""
+        self.mcs.wait_stopped(self.channel, self.timeout_s)
 
     def _go(self, value: int) -> None:
         self.mcs.move_gripper_opening(self.channel, value, self.speed)
