@@ -11,9 +11,10 @@ area-coverage edge (anti-aliased), blurred by the optics and given shot and read
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -31,6 +32,7 @@ from recon.io.sequence import (
     TargetSequence,
     write_sequence,
 )
+from recon.parallel import process_pool
 from workbench.synth.rig import random_rig
 
 N_POSITIONS = 32
@@ -199,8 +201,11 @@ def synth_calibration(
     seed: int = 0,
     scale: float = 1.0,
     workers: int = 1,
+    extra: Mapping[str, Any] | None = None,
 ) -> Path:
     """Render a calibration sequence into ``out_dir``; return the path of its sequence.json.
+
+    ``extra`` keys are added to sequence.json (the pipeline's provenance block).
 
     The cameras are those of the calibration ``like`` (resized by ``scale``) or of a new random
     rig. The true calibration is written beside as ``calib_true.json``; its tool offsets and
@@ -238,7 +243,7 @@ def synth_calibration(
         for (path, P, pattern), child in zip(jobs, seeds, strict=True)
     ]
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with process_pool(workers) as pool:
             list(pool.map(_render_file, tasks, chunksize=4))
     else:
         for task in tasks:
@@ -256,7 +261,8 @@ def synth_calibration(
                 "scale": scale,
                 "style": asdict(style),
                 "sensor_noise_um": SENSOR_NOISE_UM,
-            }
+            },
+            **(extra or {}),
         },
     )
     write_calib(out / "calib_true.json", replace(truth, reprojection_rms_px={}))
