@@ -25,6 +25,7 @@ its outcome; the other bonds go on.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -37,7 +38,7 @@ from typing import Any, Literal, Protocol
 from recon.errors import FormatError, InputError
 from recon.io.dataset import BondEntry
 from recon.io.jsonfile import load_json, write_json
-from recon.parallel import default_workers, process_pool
+from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.provenance import KEY, is_current, provenance, stage_of
 
 logger = logging.getLogger("fiberbond.executor")
@@ -45,6 +46,7 @@ logger = logging.getLogger("fiberbond.executor")
 LOCAL_SCHEDULER = "local"
 """The scheduler address that starts a Dask `LocalCluster` of ``workers`` processes."""
 
+_Progress = Callable[["BondOutcome"], None] | None
 _CHUNKS_PER_WORKER = 4  # small runs balance the load; long ones keep decoding overlapped
 
 
@@ -94,6 +96,7 @@ def run_bonds(
     workers: int | None = None,
     scheduler: str | None = None,
     overwrite: bool = False,
+    progress: Callable[[BondOutcome, int, int], None] | None = None,
 ) -> list[BondOutcome]:
     """Run ``work`` on every bond not already done into ``out_dir/<id>.json``.
 
@@ -109,6 +112,9 @@ def run_bonds(
     scheduler : a Dask scheduler address (``tcp://host:port``), or ``"local"``; None for
         the local process pool.
     overwrite : redo every bond, even one whose result is current.
+    progress : called in this process as ``progress(outcome, done, to_run)`` for each bond
+        that runs (not the resumed ones), as its outcome comes in: one by one for bonds run
+        in this process, a batch at a time from workers. For a progress bar.
 
     Returns
     -------
@@ -145,12 +151,21 @@ def run_bonds(
         len(pending),
         scheduler or f"{max(n_workers, 1)} process(es)",
     )
+    report: _Progress = None
+    if progress is not None:
+        counter, user = itertools.count(1), progress
+
+        def _report(outcome: BondOutcome) -> None:
+            user(outcome, next(counter), len(pending))
+
+        report = _report
+
     if scheduler is not None and pending:
-        done = _run_dask(work, pending, scheduler, workers or default_workers())
+        done = _run_dask(work, pending, scheduler, workers or default_workers(), report)
     elif n_workers <= 1:
-        done = _run_chunk(work, pending)
+        done = _run_chunk(work, pending, report)
     else:
-        done = _run_pool(work, pending, n_workers)
+        done = _run_pool(work, pending, n_workers, report)
     outcomes.update((o.id, o) for o in done)
     return [outcomes[entry.id] for entry in bonds]
 
@@ -195,7 +210,9 @@ def _chunks(tasks: list[_Task], n_workers: int) -> list[list[_Task]]:
     return [tasks[i : i + size] for i in range(0, len(tasks), size)]
 
 
-def _run_pool(work: BondWork, tasks: list[_Task], n_workers: int) -> list[BondOutcome]:
+def _run_pool(
+    work: BondWork, tasks: list[_Task], n_workers: int, progress: _Progress
+) -> list[BondOutcome]:
     chunks = _chunks(tasks, n_workers)
     outcomes: list[BondOutcome] = []
     with process_pool(n_workers) as pool:
@@ -205,9 +222,10 @@ def _run_pool(work: BondWork, tasks: list[_Task], n_workers: int) -> list[BondOu
         try:
             for future in as_completed(futures):
                 try:
-                    outcomes.extend(future.result())
+                    batch = future.result()
                 except BrokenProcessPool as exc:
-                    outcomes.extend(_lost(futures[future], f"a worker process died ({exc})"))
+                    batch = _lost(futures[future], f"a worker process died ({exc})")
+                outcomes.extend(_reported(batch, progress))
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
@@ -215,7 +233,7 @@ def _run_pool(work: BondWork, tasks: list[_Task], n_workers: int) -> list[BondOu
 
 
 def _run_dask(
-    work: BondWork, tasks: list[_Task], scheduler: str, n_workers: int
+    work: BondWork, tasks: list[_Task], scheduler: str, n_workers: int, progress: _Progress
 ) -> list[BondOutcome]:
     # Imported here: Dask is only needed when a scheduler is named.
     from dask.distributed import Client, LocalCluster
@@ -223,10 +241,11 @@ def _run_dask(
 
     cluster = None
     if scheduler == LOCAL_SCHEDULER:
-        # Any free port: a fixed one (the default 8787) fails when another cluster runs.
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
-        )
+        # The dashboard on a free port: with None, distributed still serves HTTP on 8787 and
+        # warns when another cluster on a shared machine holds it. Workers get one numerical
+        # thread each, as the local pool's do.
+        options: dict[str, Any] = {"dashboard_address": ":0", "env": dict(ONE_THREAD_ENV)}
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, **options)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -238,9 +257,10 @@ def _run_dask(
         chunk_of = {future.key: chunk for future, chunk in zip(futures, chunks, strict=True)}
         for future in dask_completed(futures):
             try:
-                outcomes.extend(future.result())
+                batch = future.result()
             except Exception as exc:  # a worker lost for good: its bonds failed, not the run
-                outcomes.extend(_lost(chunk_of[future.key], f"a Dask worker failed ({exc})"))
+                batch = _lost(chunk_of[future.key], f"a Dask worker failed ({exc})")
+            outcomes.extend(_reported(batch, progress))
     finally:
         client.close()
         if cluster is not None:
@@ -253,8 +273,17 @@ def _lost(tasks: list[_Task], why: str) -> list[BondOutcome]:
     return [BondOutcome(t.entry.id, "failed", None, {}, f"internal error: {why}") for t in tasks]
 
 
-def _run_chunk(work: BondWork, tasks: list[_Task]) -> list[BondOutcome]:
-    """Run consecutive bonds, decoding the next one's inputs while the current one computes."""
+def _reported(batch: list[BondOutcome], progress: _Progress) -> list[BondOutcome]:
+    if progress is not None:
+        for outcome in batch:
+            progress(outcome)
+    return batch
+
+
+def _run_chunk(work: BondWork, tasks: list[_Task], progress: _Progress = None) -> list[BondOutcome]:
+    """Run consecutive bonds, decoding the next one's inputs while the current one computes.
+
+    ``progress`` (in-process runs only: it does not travel to workers) hears of each bond."""
     outcomes = []
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bond-reader") as reader:
         ahead = reader.submit(work.load, tasks[0].entry) if tasks else None
@@ -263,7 +292,7 @@ def _run_chunk(work: BondWork, tasks: list[_Task]) -> list[BondOutcome]:
             loading = ahead
             if i + 1 < len(tasks):
                 ahead = reader.submit(work.load, tasks[i + 1].entry)
-            outcomes.append(_finish(work, task, loading))
+            outcomes.extend(_reported([_finish(work, task, loading)], progress))
     return outcomes
 
 

@@ -230,3 +230,30 @@ def test_a_file_system_that_refuses_writes_loses_only_those_bonds(dataset, tmp_p
         assert message.startswith("cannot write") and "File too large" in message
     assert all((out / f"{bond}.json").stat().st_size < 20_000 for bond in written)
     assert not list(out.glob(".*tmp*"))  # no half-written temporary files left
+
+
+def test_progress_hears_of_each_bond_that_runs_and_not_of_resumed_ones(dataset, tmp_path):
+    from recon.analyse import PreprocessConfig
+    from recon.detect import DetectConfig
+    from recon.io.calib import read_calib
+    from recon.io.dataset import read_dataset
+    from workbench.detection import DetectWork
+    from workbench.executor import run_bonds
+
+    bonds = read_dataset(dataset / "dataset.json").bonds
+    work = DetectWork(read_calib(dataset / "calib.json"), DetectConfig(), PreprocessConfig(), None)
+    out = tmp_path / "out"
+    heard = []
+
+    def run():
+        heard.clear()
+        return run_bonds(
+            work, bonds, out, stage="detect", inputs=lambda e: e.images, params={}, workers=1,
+            progress=lambda outcome, done, to_run: heard.append((outcome.id, done, to_run)),
+        )  # fmt: skip
+
+    assert [o.status for o in run()] == ["done"] * 5
+    assert heard == [(b.id, k, 5) for k, b in enumerate(bonds, start=1)]
+    (out / "b0003.json").unlink()
+    assert [o.status for o in run()] == ["resumed"] * 2 + ["done"] + ["resumed"] * 2
+    assert heard == [("b0003", 1, 1)]

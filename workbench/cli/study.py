@@ -18,8 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Detect and plan the grasp of every bond of a dataset into "
         "DIR/results/<id>.json, then write one row per bond (morphology, plan, thresholds, "
         "timings and, with truth, the errors) as DIR/bonds.parquet and DIR/bonds.csv, "
-        "DIR/summary.json, the plots DIR/plots/*.png and DIR/report.html. Bonds studied by an "
-        "earlier run are not redone; a bond that fails becomes a row with its error.",
+        "DIR/summary.json, the plots DIR/plots/*.png and DIR/report.html. Bonds whose results "
+        "are current (same images, calibration, truth, parameters and code) are not redone; a "
+        "bond that fails becomes a row with its error and the exit code is 1.",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder or dataset.json")
@@ -30,7 +31,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--calib", default=None, help="calib.json to use instead of the dataset's own"
     )
+    add_executor_flags(parser)
     parser.set_defaults(run=_run)
+
+
+def add_executor_flags(parser: argparse.ArgumentParser) -> None:
+    """``--workers``, ``--scheduler`` and ``--overwrite``, as ``detect --dataset`` has them."""
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: the cores)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="run on a Dask cluster: its scheduler tcp://host:port, or 'local' for a "
+        "LocalCluster of --workers processes (default: local processes, no Dask)",
+    )
+    parser.add_argument(
+        "--overwrite", action="store_true", help="redo bonds whose results are current"
+    )
 
 
 def load_stage_configs(path: str | None) -> tuple[Any, Any, Any]:
@@ -85,6 +104,9 @@ def _run(args: argparse.Namespace) -> int:
         preprocess=preprocess,
         grasp=grasp,
         calib_path=args.calib,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        overwrite=args.overwrite,
         progress=progress_reporter("study"),
     )
     print(summary_line(outputs))

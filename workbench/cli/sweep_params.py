@@ -6,7 +6,13 @@ import argparse
 from pathlib import Path
 
 from workbench.cli import HelpFormatter
-from workbench.cli.study import dataset_file, load_stage_configs, progress_reporter, summary_line
+from workbench.cli.study import (
+    add_executor_flags,
+    dataset_file,
+    load_stage_configs,
+    progress_reporter,
+    summary_line,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--calib", default=None, help="calib.json to use instead of the dataset's own"
     )
+    add_executor_flags(parser)
     parser.set_defaults(run=_run)
 
 
@@ -61,10 +68,12 @@ def _run(args: argparse.Namespace) -> int:
             preprocess=preprocess,
             grasp=grasp,
             calib_path=args.calib,
+            workers=args.workers,
+            scheduler=args.scheduler,
             progress=progress_reporter("sweep-params"),
         )
         print(summary_line(outputs))
-    sweep = run_sweep(dataset, study / "results", args.out, grid, base=grasp, calib_path=args.calib)
+    sweep = run_sweep(dataset, study, args.out, grid, base=grasp, calib_path=args.calib)
     names = list(grid)
     print("  ".join(f"{n:>10}" for n in names) + "   graspable/legal  yield  error rate")
     for row in sweep.rows:

@@ -1,18 +1,17 @@
 """One bond of a study: detect, plan, measure its morphology and, with truth, its errors.
 
-`study_bond` is the per-bond function the study runs over a dataset (serially or on the bond
-executor's workers): it reads the bond's images, runs the detection and the grasp plan as
-``detect`` does, and returns the ``result.json`` and the bond's table row. Everything it needs
-travels in a picklable `StudySetup`.
+`StudyWork` is the per-bond work the study gives the bond executor (`workbench.executor`):
+it decodes the bond's images, runs the detection and the grasp plan as ``detect`` does, and
+returns the bond's ``result.json`` document with its table row under ``study_row``. It
+pickles, so the same work runs in this process, in local workers or on Dask.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,20 +20,23 @@ from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, Detection, detect_bond, detect_params
-from recon.errors import InputError
-from recon.io.calib import Calibration, read_calib
+from recon.errors import FormatError, InputError
+from recon.io.calib import Calibration
 from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry
-from recon.io.images import read_image
-from recon.io.result import DetectResult
+from recon.io.result import DetectResult, result_document
 from recon.io.truth import Truth, read_truth
 from recon.polyline import match_to_truth
+from workbench.detection import read_pair
 from workbench.evaluate import grasp_valid_on_truth
 from workbench.result import result_from_detection
 from workbench.study.morphology import Widths, bond_morphology, fiber_widths, width_samples_um
+from workbench.study.table import NAMES
 
 logger = logging.getLogger("fiberbond.study")
 
+ROW_KEY = "study_row"
+"""The key of a study's result document holding the bond's table row."""
 TIMING_COLUMNS = {
     "preprocess": "preprocess_s",
     "pair": "pair_s",
@@ -56,72 +58,58 @@ TRUTH_ERRORS = (
 
 
 @dataclass(frozen=True)
-class StudySetup:
-    """What every bond of a study is detected and planned with."""
+class StudyWork:
+    """The study's work on one bond, for `workbench.executor.run_bonds`."""
 
-    calib: Path  # calib.json
+    calib: Calibration
     config: DetectConfig
     preprocess: PreprocessConfig
     grasp: GraspParams
 
+    def load(self, entry: BondEntry) -> tuple[np.ndarray, np.ndarray]:
+        """Decode the bond's two images."""
+        return read_pair(entry.images["C1"], entry.images["C2"], self.calib)
 
-@dataclass(frozen=True)
-class BondOutcome:
-    """A studied bond: its result (None when its inputs failed) and its table row."""
+    def compute(self, entry: BondEntry, loaded: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+        """Detect, plan and measure the bond: its result document with its row."""
+        result, detection = self._detect(entry, loaded)
+        row = result_row(entry.id, result, detection, self.calib, self.preprocess)
+        if entry.truth is not None:
+            row.update(truth_columns(result, row, read_truth(entry.truth)))
+        return {**result_document(result), ROW_KEY: row}
 
-    id: str
-    result: DetectResult | None
-    row: dict[str, Any]  # column -> value, the columns of `workbench.study.table.COLUMNS`
+    def summarise(self, doc: Mapping[str, Any]) -> dict[str, Any]:
+        """The bond's table row from its result document."""
+        row = doc[ROW_KEY]
+        if not isinstance(row, dict) or not set(row) <= set(NAMES):
+            raise FormatError(None, f"{ROW_KEY} is not a row of the study table")
+        return {"row": row}
 
-
-def study_bond(entry: BondEntry, setup: StudySetup) -> BondOutcome:
-    """Detect, plan and measure one bond; a bond that raises becomes a row with its error.
-
-    Parameters
-    ----------
-    entry : the bond's images (C1, C2) and truth file, from the dataset.
-    setup : calibration and the detection, preprocessing and grasp parameters.
-    """
-    try:
-        result, detection = _detect(entry, setup)
-    except InputError as exc:
-        logger.warning("bond %s: %s", entry.id, exc)
-        return BondOutcome(entry.id, None, {"id": entry.id, "error": str(exc)})
-    except Exception as exc:  # a bug on one bond must not lose the study's other bonds
-        logger.exception("bond %s: internal error", entry.id)
-        message = f"internal error: {type(exc).__name__}: {exc}"
-        return BondOutcome(entry.id, None, {"id": entry.id, "error": message})
-    row = result_row(entry.id, result, detection, setup)
-    if entry.truth is not None:
-        row.update(truth_columns(result, row, read_truth(entry.truth)))
-    return BondOutcome(entry.id, result, row)
-
-
-@lru_cache(maxsize=4)
-def _calibration(path: Path) -> Calibration:
-    return read_calib(path)
-
-
-def _detect(entry: BondEntry, setup: StudySetup) -> tuple[DetectResult, Detection]:
-    calib = _calibration(setup.calib)
-    images = [read_image(entry.images[cam], size=calib.image_size) for cam in ("C1", "C2")]
-    try:
-        detection = detect_bond(images[0], images[1], calib, setup.config, setup.preprocess)
-    except InputError as exc:
-        if exc.path is None:
-            raise InputError(entry.images["C1"], exc.detail, key=exc.key) from None
-        raise
-    params = {**detect_params(setup.config, setup.preprocess), **config_to_dict(setup.grasp)}
-    if detection.fibers is None:
-        return result_from_detection(detection, params), detection
-    start = time.perf_counter()
-    plan = plan_grasp(detection.fibers, setup.grasp, calib)
-    grasp_s = time.perf_counter() - start
-    return result_from_detection(detection, params, plan, grasp_s), detection
+    def _detect(
+        self, entry: BondEntry, images: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[DetectResult, Detection]:
+        try:
+            detection = detect_bond(images[0], images[1], self.calib, self.config,
+                                    self.preprocess)  # fmt: skip
+        except InputError as exc:
+            if exc.path is None:
+                raise InputError(entry.images["C1"], exc.detail, key=exc.key) from None
+            raise
+        params = {**detect_params(self.config, self.preprocess), **config_to_dict(self.grasp)}
+        if detection.fibers is None:
+            return result_from_detection(detection, params), detection
+        start = time.perf_counter()
+        plan = plan_grasp(detection.fibers, self.grasp, self.calib)
+        grasp_s = time.perf_counter() - start
+        return result_from_detection(detection, params, plan, grasp_s), detection
 
 
 def result_row(
-    bond_id: str, result: DetectResult, detection: Detection, setup: StudySetup
+    bond_id: str,
+    result: DetectResult,
+    detection: Detection,
+    calib: Calibration,
+    preprocess: PreprocessConfig,
 ) -> dict[str, Any]:
     """The table row of a detected bond: outcome, morphology, plan, thresholds, timings."""
     row: dict[str, Any] = {
@@ -140,7 +128,7 @@ def result_row(
                 bond_morphology(result.fibers_um["A"], result.fibers_um["B"], result.bond_point_um)
             )
         )
-        row.update(asdict(_widths(detection, setup)))
+        row.update(asdict(_widths(detection, calib, preprocess)))
     grasp = result.grasp
     if grasp is not None:
         row["summed_distance_um"] = float(grasp["summed_distance_um"])
@@ -155,9 +143,8 @@ def result_row(
     return row
 
 
-def _widths(detection: Detection, setup: StudySetup) -> Widths:
+def _widths(detection: Detection, calib: Calibration, preprocess: PreprocessConfig) -> Widths:
     """Width samples of A and B pooled over both views (C1's F is A; C2's partners of F, F')."""
-    calib = _calibration(setup.calib)
     views = detection.views
     pairs: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray], float]] = []
     if views and views[0].bond is not None:
@@ -166,7 +153,7 @@ def _widths(detection: Detection, setup: StudySetup) -> Widths:
         pairs.append((views[1].binary, detection.pairing.fibers_c2_px, calib.pixel_size_um("C2")))
     samples: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
     for binary, (fa, fb), pixel_um in pairs:
-        clear = setup.preprocess.W_um
+        clear = preprocess.W_um
         samples[0].append(width_samples_um(binary, fa, fb, pixel_size_um=pixel_um, clear_um=clear))
         samples[1].append(width_samples_um(binary, fb, fa, pixel_size_um=pixel_um, clear_um=clear))
     return fiber_widths(

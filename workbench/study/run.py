@@ -1,8 +1,7 @@
 """The study stage: every bond of a dataset studied, then the table, summary, plots and report.
 
-Layout of a study folder ``DIR``:
-``results/<id>.json`` (``fiberbond-detect/1``), ``rows/<id>.json`` (the bond's table row,
-``fiberbond-study-row/1``, also written for a bond that failed), ``bonds.parquet``,
+Layout of a study folder ``DIR``: ``results/<id>.json`` (``fiberbond-detect/1`` with the
+bond's table row under ``study_row`` and the executor's ``provenance``), ``bonds.parquet``,
 ``bonds.csv``, ``summary.json``, ``plots/*.png`` and ``report.html``.
 """
 
@@ -16,21 +15,24 @@ from typing import Any
 
 from grasp.params import GraspParams
 from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig
+from recon.detect import DetectConfig, detect_params
 from recon.io.calib import read_calib
-from recon.io.dataset import read_dataset
-from recon.io.jsonfile import Doc, write_json
-from recon.io.result import write_result
-from workbench.study.bond import BondOutcome, StudySetup, study_bond
+from recon.io.config import config_to_dict
+from recon.io.dataset import BondEntry, read_dataset
+from recon.io.jsonfile import write_json
+from workbench.detection import check_out_dir
+from workbench.executor import BondOutcome, run_bonds
+from workbench.study.bond import StudyWork
+from workbench.study.morphology import TANGENT_HALF_ARC_UM
 from workbench.study.plots import write_plots
 from workbench.study.report import render_report, write_report
 from workbench.study.summary import study_summary
-from workbench.study.table import NAMES, build_table, write_table
+from workbench.study.table import build_table, write_table
 
 logger = logging.getLogger("fiberbond.study")
 
-ROW_FORMAT = "fiberbond-study-row"
-ROW_MAJOR = 1
+STAGE = "study"
+"""The stage name in the provenance block of a study's results."""
 Progress = Callable[[str, int, int], None]  # (bond id, bonds done, bonds to do)
 
 
@@ -44,36 +46,9 @@ class StudyOutputs:
     summary: Path
     report: Path
     plots: tuple[Path, ...]
-    studied: int  # bonds computed by this run
-    reused: int  # bonds whose finished row an earlier run left
+    studied: int  # bonds computed by this run (failed ones included)
+    reused: int  # bonds whose current result an earlier run left
     failed: tuple[str, ...]  # ids of bonds that raised (a row with their error)
-
-
-def write_row(path: str | Path, row: dict[str, Any]) -> Path:
-    """Write one bond's table row (``fiberbond-study-row/1``) atomically."""
-    return write_json(path, {"format": f"{ROW_FORMAT}/{ROW_MAJOR}", "row": row})
-
-
-def read_row(path: str | Path) -> dict[str, Any]:
-    """Read one bond's table row; `FormatError` naming the file for an unknown column."""
-    doc = Doc.load(path, ROW_FORMAT, ROW_MAJOR)
-    row = doc.sub("row")
-    if not row.has("id"):
-        raise row.error("expected the bond's id")
-    unknown = sorted(set(row.extra(NAMES)))
-    if unknown:
-        raise doc.error(f"unknown columns {unknown}", "row")
-    return dict(doc.get("row"))
-
-
-def save_outcome(folder: Path, outcome: BondOutcome) -> None:
-    """Write a bond's result (or remove a stale one when it failed), then its row, last."""
-    result_path = folder / "results" / f"{outcome.id}.json"
-    if outcome.result is None:
-        result_path.unlink(missing_ok=True)
-    else:
-        write_result(result_path, outcome.result)
-    write_row(folder / "rows" / f"{outcome.id}.json", outcome.row)
 
 
 def run_study(
@@ -84,33 +59,62 @@ def run_study(
     preprocess: PreprocessConfig,
     grasp: GraspParams,
     calib_path: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
     progress: Progress | None = None,
 ) -> StudyOutputs:
     """Study every bond of a dataset into ``out_dir`` and write the table, plots and report.
 
-    A bond whose row an earlier run wrote is not redone; a bond that raises becomes a row with
-    its error and the study goes on. ``calib_path`` replaces the dataset's own calibration
-    (e.g. one solved from its calibration sequence). A bad dataset or calibration stops the
-    study before anything is written.
+    The bonds run through the bond executor (`workbench.executor.run_bonds`): a bond whose
+    result is current (same images, calibration, truth, parameters and code) is kept unless
+    ``overwrite``; the rest run on ``workers`` local processes or on the Dask ``scheduler``
+    (``"local"`` or ``tcp://host:port``). A bond that raises becomes a row with its error and
+    the study goes on. ``calib_path`` replaces the dataset's own calibration (e.g. one solved
+    from its calibration sequence). A bad dataset or calibration, or an unwritable
+    ``out_dir``, stops the study before anything is written.
     """
     dataset = read_dataset(dataset_path)
-    calib = Path(dataset.calib if calib_path is None else calib_path)
-    read_calib(calib).camera_pair(config.frame)
-    setup = StudySetup(calib=calib, config=config, preprocess=preprocess, grasp=grasp)
-    folder = Path(out_dir)
-    rows_dir = folder / "rows"
-    todo = [e for e in dataset.bonds if not (rows_dir / f"{e.id}.json").is_file()]
-    reused = len(dataset.bonds) - len(todo)
-    if reused:
-        logger.info("%d of %d bonds already studied", reused, len(dataset.bonds))
-    for done, entry in enumerate(todo, start=1):
-        save_outcome(folder, study_bond(entry, setup))
+    calib_file = Path(dataset.calib if calib_path is None else calib_path)
+    calib = read_calib(calib_file)
+    calib.camera_pair(config.frame)
+    folder = check_out_dir(out_dir)
+    params = {
+        **detect_params(config, preprocess),
+        **config_to_dict(grasp),
+        "tangent_half_arc_um": TANGENT_HALF_ARC_UM,
+    }
+
+    def inputs(entry: BondEntry) -> dict[str, Path]:
+        truth = {} if entry.truth is None else {"truth": entry.truth}
+        return {**entry.images, "calib": calib_file, **truth}
+
+    def report(outcome: BondOutcome, done: int, to_run: int) -> None:
         if progress is not None:
-            progress(entry.id, done, len(todo))
-    rows = [read_row(rows_dir / f"{e.id}.json") for e in dataset.bonds]
-    return write_study_outputs(
-        folder, rows, title=f"Study of {dataset.name}", studied=len(todo), reused=reused
+            progress(outcome.id, done, to_run)
+
+    outcomes = run_bonds(
+        StudyWork(calib, config, preprocess, grasp),
+        dataset.bonds,
+        folder / "results",
+        stage=STAGE,
+        inputs=inputs,
+        params=params,
+        workers=workers,
+        scheduler=scheduler,
+        overwrite=overwrite,
+        progress=report,
     )
+    rows = [_row(o) for o in outcomes]
+    reused = sum(o.status == "resumed" for o in outcomes)
+    return write_study_outputs(folder, rows, title=f"Study of {dataset.name}",
+                               studied=len(outcomes) - reused, reused=reused)  # fmt: skip
+
+
+def _row(outcome: BondOutcome) -> dict[str, Any]:
+    if outcome.error is not None:
+        return {"id": outcome.id, "error": outcome.error}
+    return dict(outcome.summary["row"])
 
 
 def write_study_outputs(
@@ -126,6 +130,5 @@ def write_study_outputs(
     page = render_report(summary, rows, plots, title=title)
     report = write_report(folder / "report.html", page)
     failed = tuple(r["id"] for r in rows if r["error"] is not None)
-    return StudyOutputs(
-        folder, parquet, csv, summary_path, report, tuple(plots), studied, reused, failed
-    )
+    return StudyOutputs(folder, parquet, csv, summary_path, report, tuple(plots), studied,
+                        reused, failed)  # fmt: skip

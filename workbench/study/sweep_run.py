@@ -33,6 +33,7 @@ from workbench.study.sweep import (
     sweep_combination,
     sweep_records,
 )
+from workbench.study.table import read_table
 
 logger = logging.getLogger("fiberbond.study.sweep")
 
@@ -47,29 +48,30 @@ class SweepOutputs:
     rows: tuple[SweepRow, ...]
 
 
-def load_sweep_bonds(dataset_path: str | Path, results_dir: str | Path) -> list[SweepBond]:
-    """The legal bonds of a study's results, with the dataset's truth where it has one.
+def load_sweep_bonds(dataset_path: str | Path, study_dir: str | Path) -> list[SweepBond]:
+    """The legal bonds of a study (its table and results), with the dataset's truth.
 
     Raises
     ------
     InputError
-        A bond of the dataset has no result in ``results_dir`` (run or finish the study).
+        The study has no table, or a legal bond of its table has no result (run the study
+        on this dataset first).
     """
     dataset = read_dataset(dataset_path)
-    results = Path(results_dir)
+    study = Path(study_dir)
+    table = study / "bonds.parquet"
+    if not table.is_file():
+        raise InputError(table, "no study table here: run the study first")
+    legal = {r["id"] for r in read_table(table).to_pylist() if r["legal"]}
     bonds = []
     for entry in dataset.bonds:
-        path = results / f"{entry.id}.json"
-        if not path.is_file():
-            if (results.parent / "rows" / f"{entry.id}.json").is_file():
-                continue  # the bond failed in the study: it has no reconstruction to re-plan
-            raise InputError(path, "no result for this bond: run the study first")
-        result = read_result(path)
-        if not result.legal or result.fibers_um is None or result.bond_point_um is None:
+        if entry.id not in legal:
             continue
-        fibers = Fibers3D(
-            result.frame, result.fibers_um["A"], result.fibers_um["B"], result.bond_point_um
-        )
+        result = read_result(study / "results" / f"{entry.id}.json")
+        if result.fibers_um is None or result.bond_point_um is None:
+            continue
+        fibers = Fibers3D(result.frame, result.fibers_um["A"], result.fibers_um["B"],
+                          result.bond_point_um)  # fmt: skip
         true_fibers = true_names = true_bond = None
         if entry.truth is not None:
             truth = read_truth(entry.truth)
@@ -84,7 +86,7 @@ def load_sweep_bonds(dataset_path: str | Path, results_dir: str | Path) -> list[
 
 def run_sweep(
     dataset_path: str | Path,
-    results_dir: str | Path,
+    study_dir: str | Path,
     out_dir: str | Path,
     grid: Mapping[str, Sequence[float]],
     *,
@@ -94,7 +96,7 @@ def run_sweep(
     """Re-plan the study's legal bonds for every grid combination; write the table and plot."""
     dataset = read_dataset(dataset_path)
     calib = read_calib(dataset.calib if calib_path is None else calib_path)
-    bonds = load_sweep_bonds(dataset_path, results_dir)
+    bonds = load_sweep_bonds(dataset_path, study_dir)
     combos = grid_params(grid, base)
     if GraspParams() not in combos:
         combos.append(GraspParams())  # Table I, the reference every plot highlights

@@ -98,22 +98,42 @@ def test_report_embeds_every_plot_and_needs_no_other_file(study):
 def test_a_resumed_study_redoes_nothing_finished(study, dataset, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(study, out)
-    stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/*.json")}
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")}
     again = _study(dataset, out)
     assert (again.studied, again.reused) == (0, 5)
-    assert {p: p.stat().st_mtime_ns for p in out.glob("*/*.json")} == stamps
-    # a bond whose row is missing (an interrupted run) is the only one redone
-    (out / "rows" / "b0003.json").unlink()
+    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.json")} == stamps
+    # a bond whose result is missing (an interrupted run) is the only one redone
+    (out / "results" / "b0003.json").unlink()
     again = _study(dataset, out)
     assert (again.studied, again.reused) == (1, 4)
     changed = {p for p, t in stamps.items() if p.stat().st_mtime_ns != t}
-    assert changed == {out / "rows" / "b0003.json", out / "results" / "b0003.json"}
+    assert changed == {out / "results" / "b0003.json"}
     timings = [n for n in NAMES if n.endswith("_s")]
     assert (
         pq.read_table(out / "bonds.parquet")
         .drop(timings)
         .equals(pq.read_table(study / "bonds.parquet").drop(timings))
     )
+
+
+def test_two_dask_workers_give_the_serial_table_but_for_timings(study, dataset, tmp_path):
+    out = tmp_path / "dask"
+    code = main(["study", str(dataset.parent), "--out", str(out), "--scheduler", "local",
+                 "--workers", "2"])  # fmt: skip
+    assert code == 0
+    timings = [n for n in NAMES if n.endswith("_s")]
+    serial = pq.read_table(study / "bonds.parquet")
+    dask = pq.read_table(out / "bonds.parquet")
+    assert dask.drop(timings).equals(serial.drop(timings))
+    for bond in ("b0001", "b0005"):  # and the result files, field by field
+        a = json.loads((study / "results" / f"{bond}.json").read_text())
+        b = json.loads((out / "results" / f"{bond}.json").read_text())
+        for doc in (a, b):
+            doc.pop("timing_s")
+            doc.pop("provenance")
+            for name in timings:
+                doc["study_row"].pop(name)
+        assert a == b
 
 
 def test_a_corrupt_image_becomes_a_failed_row_and_the_study_goes_on(dataset, tmp_path, capsys):
@@ -127,6 +147,7 @@ def test_a_corrupt_image_becomes_a_failed_row_and_the_study_goes_on(dataset, tmp
     rows = {r["id"]: r for r in pq.read_table(out / "bonds.parquet").to_pylist()}
     assert "c2.png" in rows["b0002"]["error"] and rows["b0002"]["legal"] is None
     assert not (out / "results" / "b0002.json").exists()
+    assert {p.name for p in (out / "results").iterdir()} == {f"b000{i}.json" for i in (1, 3, 4, 5)}
     assert all(
         rows[i]["error"] is None and rows[i]["legal"] is not None for i in rows if i != "b0002"
     )
