@@ -16,7 +16,6 @@ it and "checking" the solve against it would only test the workbench against its
 from __future__ import annotations
 
 import logging
-import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -168,10 +167,19 @@ def evaluation_stage(dataset: Dataset, detections: Path, out: Path) -> Path | No
     return write_json(out, {**evaluate_results(dataset.source, detections), KEY: block})
 
 
-def study_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -> Path:
-    """Study every bond with the solved calibration: table, summary, plots, ``report.html``."""
-    if overwrite:
-        shutil.rmtree(out / "rows", ignore_errors=True)
+def study_stage(
+    dataset_dir: Path,
+    calib: Path,
+    out: Path,
+    *,
+    workers: int | None,
+    scheduler: str | None = None,
+    overwrite: bool,
+) -> Path:
+    """Study every bond with the calibration used: table, summary, plots, ``report.html``.
+
+    Bonds whose study results are current are kept, as in the detection stage.
+    """
     outputs = run_study(
         dataset_dir / "dataset.json",
         out,
@@ -179,6 +187,9 @@ def study_stage(dataset_dir: Path, calib: Path, out: Path, *, overwrite: bool) -
         preprocess=PreprocessConfig(),
         grasp=GraspParams(),
         calib_path=calib,
+        workers=workers,
+        scheduler=scheduler,
+        overwrite=overwrite,
     )
     return outputs.report
 
@@ -238,7 +249,10 @@ def run_pipeline(
     evaluation = evaluation_stage(dataset, detections, out_dir / "evaluation.json")
     if evaluation is None:
         (out_dir / "evaluation.json").unlink(missing_ok=True)
-    study = study_stage(dataset_dir, calib, out_dir / "study", overwrite=overwrite)
+    study = study_stage(
+        dataset_dir, calib, out_dir / "study", workers=workers, scheduler=scheduler,
+        overwrite=overwrite,
+    )  # fmt: skip
     return PipelineOutputs(
         sequence=chosen if chosen is None else _sequence_file(chosen),
         calib=calib,

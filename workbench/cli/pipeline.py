@@ -20,9 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "sequence and compare it with the dataset's calibration (the sequence named by "
         "--sequence; for a dataset marked synthetic, one rendered from its true cameras; "
         "otherwise the dataset's calib.json is used as given), detect and plan the grasp of "
-        "every bond (Table I), score the results against the dataset's truth files, then "
-        "study every bond (morphology table, plots, OUT/study/report.html). Stages whose "
-        "outputs are current are kept.",
+        "every bond (Table I), score the results against the dataset's truth files, and study "
+        "every bond (morphology table, plots, OUT/study/report.html). Stages whose outputs are "
+        "current are kept.",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder of dataset.json")
