@@ -33,6 +33,7 @@ from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstru
 from recon.multiview.views import sweep_views
 from recon.polyline import resample
 from recon.types import Fibers3D
+from workbench.study.morphology import bond_morphology
 
 logger = logging.getLogger("fiberbond.crosscheck")
 
@@ -153,13 +154,13 @@ def one_sided_um(a_um: np.ndarray, b_um: np.ndarray) -> np.ndarray:
 
 
 def bond_height_um(fibers: Fibers3D) -> float:
-    """At the bond point's xy, the z of the upper fibre's centreline minus the lower one's."""
-    xy = fibers.bond_point_um[:2]
-    z = []
-    for line in (fibers.fiber_a_um, fibers.fiber_b_um):
-        dense = resample(line, 0.5)
-        z.append(float(dense[np.argmin(np.linalg.norm(dense[:, :2] - xy, axis=1)), 2]))
-    return abs(z[0] - z[1])
+    """At the bond point's xy, the z of the upper fibre's centreline minus the lower one's.
+
+    Measured as the study measures it (`workbench.study.morphology.bond_morphology`).
+    """
+    return bond_morphology(
+        fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um
+    ).bond_height_um
 
 
 def compare(

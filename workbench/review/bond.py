@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from grasp.params import GraspParams
@@ -27,6 +26,7 @@ from recon.io.images import read_image
 from recon.io.result import DetectResult, read_result
 from recon.io.truth import Truth, read_truth
 from recon.polyline import arc_length_um
+from workbench.study.bond import bond_widths
 
 logger = logging.getLogger("fiberbond.review")
 
@@ -41,7 +41,7 @@ class ReviewBond:
     detection: Detection  # the detection re-run with the result's parameters
     calib: Calibration
     grasp_params: GraspParams
-    widths_um: dict[str, float]  # "A", "B" -> mean width from the binary image (µm)
+    widths_um: dict[str, float]  # "A", "B" -> mean width, as the study measures it (µm)
     truth: Truth | None
     multiview_um: dict[str, np.ndarray] | None  # "A", "B" -> (N, 3), a cross-check's fibres
 
@@ -87,27 +87,6 @@ def configs_from_params(
     return pre, detect, grasp
 
 
-def mean_width_um(
-    binary: np.ndarray,
-    fiber_px: np.ndarray,
-    crossing_px: np.ndarray,
-    *,
-    exclude_px: float,
-    pixel_size_um: float,
-) -> float:
-    """Mean fibre width along a skeleton path: twice the distance to the background (µm).
-
-    Samples within ``exclude_px`` of the crossing are left out: there the distance transform
-    measures the overlap of both fibres, not one. NaN when no sample is left.
-    """
-    distance = cv2.distanceTransform(binary.astype(np.uint8), cv2.DIST_L2, 5)
-    far = np.linalg.norm(fiber_px - crossing_px, axis=1) > exclude_px
-    uv = np.rint(fiber_px[far]).astype(int)
-    if len(uv) == 0:
-        return float("nan")
-    return float(2.0 * distance[uv[:, 1], uv[:, 0]].mean() * pixel_size_um)
-
-
 def grasp_section_um(fiber_um: np.ndarray, point_um: np.ndarray, length_um: float) -> np.ndarray:
     """The stretch of ``fiber_um`` centred on its vertex nearest ``point_um``, ``length_um`` long.
 
@@ -134,18 +113,12 @@ def gather_bond(
     )
     pre, detect, grasp = configs_from_params(result.params, source=result_path)
     detection = detect_bond(images[0], images[1], calib, detect, pre)
-    widths: dict[str, float] = {}
-    view = detection.views[0] if detection.views else None
-    if view is not None and view.bond is not None:
-        pixel_um = calib.pixel_size_um()
-        for name, fiber_px in zip(("A", "B"), view.bond.fibers_px, strict=True):
-            widths[name] = mean_width_um(
-                view.binary,
-                fiber_px,
-                view.bond.crossing_px,
-                exclude_px=2 * pre.W_um / pixel_um,
-                pixel_size_um=pixel_um,
-            )
+    measured = bond_widths(detection, calib, pre)
+    widths = {
+        name: width
+        for name, width in (("A", measured.fiber_a_width_um), ("B", measured.fiber_b_width_um))
+        if width is not None
+    }
     multiview = None
     if multiview_path is not None and multiview_path.is_file():
         cross = read_result(multiview_path)

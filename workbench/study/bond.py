@@ -128,7 +128,7 @@ def result_row(
                 bond_morphology(result.fibers_um["A"], result.fibers_um["B"], result.bond_point_um)
             )
         )
-        row.update(asdict(_widths(detection, calib, preprocess)))
+        row.update(asdict(bond_widths(detection, calib, preprocess)))
     grasp = result.grasp
     if grasp is not None:
         row["summed_distance_um"] = float(grasp["summed_distance_um"])
@@ -143,7 +143,7 @@ def result_row(
     return row
 
 
-def _widths(detection: Detection, calib: Calibration, preprocess: PreprocessConfig) -> Widths:
+def bond_widths(detection: Detection, calib: Calibration, preprocess: PreprocessConfig) -> Widths:
     """Width samples of A and B pooled over both views (C1's F is A; C2's partners of F, F')."""
     views = detection.views
     pairs: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray], float]] = []
