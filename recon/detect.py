@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.centreline import refine_centreline
 from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
 from recon.io.calib import FRAMES, Calibration
@@ -189,14 +190,27 @@ def detect_bond(
     if pairing.reason is not None or pairing.fibers_c2_px is None:
         return fail("pairing", pairing)
     t0 = time.perf_counter()
+    fibers1, fibers2 = bond1.fibers_px, pairing.fibers_c2_px
+    sigma1 = sigma2 = None
+    if config.correspond.centreline == "profile":
+        # The profile reaches past half the widest fibre (W) by its own half again: the blur.
+        reach_px = 0.75 * preprocess.W_um / pixel_um
+        lines1 = [refine_centreline(image_c1, f, half_window_px=reach_px) for f in fibers1]
+        lines2 = [refine_centreline(image_c2, f, half_window_px=reach_px) for f in fibers2]
+        fibers1 = tuple(c.points_px for c in lines1)
+        fibers2 = tuple(c.points_px for c in lines2)
+        sigma1 = tuple(c.sigma_px for c in lines1)
+        sigma2 = tuple(c.sigma_px for c in lines2)
     corr = match_fibers(
-        bond1.fibers_px,
-        pairing.fibers_c2_px,
+        fibers1,
+        fibers2,
         P1,
         P2,
         config.correspond,
         pixel_size_um=pixel_um,
         t_c_px=calib.t_c_px,
+        sigma1_px=sigma1,
+        sigma2_px=sigma2,
     )
     if corr[0] is None or corr[1] is None:
         timing["reconstruct"] = time.perf_counter() - t0

@@ -35,6 +35,8 @@ def match_fibers(
     *,
     pixel_size_um: float,
     t_c_px: np.ndarray,
+    sigma1_px: tuple[np.ndarray, ...] | None = None,
+    sigma2_px: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[FiberCorrespondence | None, ...]:
     """Pair the points of each fibre seen in C1 and C2 (partners ordered the same way).
 
@@ -45,6 +47,8 @@ def match_fibers(
     config : matcher choice and parameters.
     pixel_size_um : µm per pixel, converting the µm parameters to samples.
     t_c_px : (2,) the C1 -> C2 translation, for the first guess of the epipolar matcher.
+    sigma1_px, sigma2_px : per fibre (K,) the 1-sigma uncertainty of each centreline point
+        (`recon.centreline`), weighing the epipolar matcher's height fits; None: all alike.
 
     Returns
     -------
@@ -58,8 +62,9 @@ def match_fibers(
             for f1, f2 in zip(fibers1_px, fibers2_px, strict=True)
         )
     return epipolar.match_fibers(
-        fibers1_px, fibers2_px, P1, P2, config, pixel_size_um=pixel_size_um, t_c_px=t_c_px
-    )
+        fibers1_px, fibers2_px, P1, P2, config, pixel_size_um=pixel_size_um, t_c_px=t_c_px,
+        sigma1_px=sigma1_px, sigma2_px=sigma2_px,
+    )  # fmt: skip
 
 
 def match_fiber(

@@ -9,6 +9,7 @@ import numpy as np
 
 Matcher = Literal["epipolar", "curvature"]
 Fallback = Literal["depth", "curvature"]
+Centreline = Literal["profile", "skeleton"]
 
 
 @dataclass(frozen=True)
@@ -17,6 +18,9 @@ class CorrespondConfig:
 
     matcher: Matcher = "epipolar"
     """Which matcher pairs the points: "epipolar" (default, more accurate) or "curvature"."""
+    centreline: Centreline = "profile"
+    """Fibre centrelines matched: "profile" (sub-pixel, from the edges across each fibre in the
+    grey image, `recon.centreline`) or "skeleton" (the skeleton pixels, the paper's)."""
     smooth_2d_px: float = 1.5
     """Gaussian sigma (px) smoothing each skeleton along its length before matching."""
     k_um: float = 30.0

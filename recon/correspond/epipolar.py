@@ -26,6 +26,9 @@ from recon.correspond.config import CorrespondConfig, FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
 from recon.polyline import arc_length_um, local_linear_support, point_at, smooth_resample
 
+PRECISE_PX = 0.05
+"""1-sigma (px) of a centreline sample that weighs fully (`recon.centreline.SIGMA_FLOOR_PX`)."""
+
 # (c1, c2, F, guess_j, *, max_jump) -> (j, sin_angle), as `epipolar_crossings`.
 Crossings = Callable[..., tuple[np.ndarray, np.ndarray]]
 
@@ -134,6 +137,7 @@ class _Crossings:
     epi: np.ndarray  # (E, 2) monotone reliable crossings (C1 index, fractional C2 index)
     sin_angle: np.ndarray  # (E,) sine of the crossing angle of each
     points_um: np.ndarray  # (E, 3) the crossings triangulated
+    precision: np.ndarray  # (E,) 0-1, weight of each crossing for its centrelines' uncertainty
 
 
 def match_fibers(
@@ -146,8 +150,15 @@ def match_fibers(
     pixel_size_um: float,
     t_c_px: np.ndarray,
     crossings: Crossings | None = None,
+    sigma1_px: tuple[np.ndarray, ...] | None = None,
+    sigma2_px: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[FiberCorrespondence | None, ...]:
     """Pair the points of each fibre by epipolar crossings; see `recon.correspond.match_fibers`.
+
+    ``sigma1_px``, ``sigma2_px`` (per fibre, (K,) along its given polyline) are the centrelines'
+    1-sigma uncertainties (`recon.centreline`): a crossing then weighs in the plane and height
+    fits by ``min(1, 2 PRECISE_PX^2 / (sigma1^2 + sigma2^2))`` besides its angle, so bridged
+    stretches of a centreline count for little where measured ones are near.
 
     The fibres of one bond share the sample plane, so the "depth" fallback fits that plane
     to the reliable crossings of all of them: a fibre running along the epipolar lines then
@@ -166,8 +177,11 @@ def match_fibers(
             pixel_size_um=pixel_size_um,
             t_c_px=t_c_px,
             crossings=crossings or epipolar_crossings,
+            sigmas=(
+                None if sigma1_px is None or sigma2_px is None else (sigma1_px[k], sigma2_px[k])
+            ),
         )
-        for f1, f2 in zip(fibers1_px, fibers2_px, strict=True)
+        for k, (f1, f2) in enumerate(zip(fibers1_px, fibers2_px, strict=True))
     ]
     plane = None
     if config.fallback == "depth":
@@ -175,7 +189,7 @@ def match_fibers(
         if usable:
             plane = _fit_plane(
                 np.concatenate([p.points_um for p in usable]),
-                np.concatenate([p.sin_angle**2 for p in usable]),
+                np.concatenate([p.sin_angle**2 * p.precision for p in usable]),
                 config.depth_max_dev_um,
             )
     return tuple(
@@ -195,6 +209,7 @@ def _prepare(
     pixel_size_um: float,
     t_c_px: np.ndarray,
     crossings: Crossings,
+    sigmas: tuple[np.ndarray, np.ndarray] | None,
 ) -> _Crossings | None:
     c1 = smooth_resample(fiber1_px, config.smooth_2d_px)
     c2 = smooth_resample(fiber2_px, config.smooth_2d_px)
@@ -207,7 +222,18 @@ def _prepare(
     good = good[monotone_index(np.c_[good, j[good]])]
     epi = np.c_[good, j[good]]
     points = triangulate(P1, P2, c1[good], point_at(c2, j[good])) if len(good) else np.zeros((0, 3))
-    return _Crossings(c1, c2, epi, sin_angle[good], points)
+    precision = np.ones(len(good))
+    if sigmas is not None:
+        s1 = _along(sigmas[0], len(c1))[good]
+        s2 = np.interp(j[good], np.arange(len(c2)), _along(sigmas[1], len(c2)))
+        precision = np.minimum(1.0, 2 * PRECISE_PX**2 / np.maximum(s1**2 + s2**2, 1e-12))
+    return _Crossings(c1, c2, epi, sin_angle[good], points, precision)
+
+
+def _along(values: np.ndarray, n: int) -> np.ndarray:
+    """``values`` given along a polyline, taken at ``n`` even steps of its length (by index)."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.interp(np.linspace(0, len(values) - 1, n), np.arange(len(values)), values)
 
 
 def _pairs(
@@ -296,7 +322,7 @@ def _depth_fill(
     i_rel = p.epi[:, 0].astype(np.int64)
     X = p.points_um
     above = X[:, 2] - (plane[0] + X[:, :2] @ plane[1:])
-    w = p.sin_angle**2 * (np.abs(above) <= max_dev_um)
+    w = p.sin_angle**2 * p.precision * (np.abs(above) <= max_dev_um)
     s_all = np.arange(len(c1), dtype=np.float64)
     s_rel = i_rel.astype(np.float64)
     h = np.full(len(c1), np.nan)
