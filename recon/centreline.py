@@ -237,7 +237,7 @@ def _smooth_centres(
     """Inverse-variance weighted local linear smoothing of the kept centres along the fibre.
 
     Each sample takes the narrowest of `SCALES` whose summed weight reaches `MIN_SUPPORT`
-    samples of the median uncertainty; samples no scale supports keep the skeleton's position.
+    samples of `SIGMA_FLOOR_PX`; samples no scale supports keep the skeleton's position.
     The result is resampled at 1 px of arc. Returns the points, their sigma (the fit's standard
     error, at least `SIGMA_FLOOR_PX` at the narrowest scale and `BRIDGE_PX` at a wider one,
     and a pixel where nothing supports it) and whether each sample's own edge pair was kept.
@@ -249,8 +249,9 @@ def _smooth_centres(
     kept &= _long_runs(kept, MIN_RUN)
     if not np.any(kept):
         return line, np.full(len(line), 1.0), kept
-    ref = float(np.median(sigma[kept]))
-    # Capped at one sample's worth: a single sharp edge pair must not outweigh its neighbours.
+    # Inverse variance with the floor's precision counting as one sample: the profile noise
+    # alone would let a single sharp edge pair outweigh its neighbours.
+    ref = SIGMA_FLOOR_PX
     weight = np.where(kept, np.minimum((ref / np.where(kept, sigma, 1.0)) ** 2, 1.0), 0.0)
     # One round of outlier rejection: a centre far off the line through its neighbours had
     # edges that were not this fibre's (mostly next to the crossing).
