@@ -28,13 +28,14 @@ from pathlib import Path
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from grasp.validate import check_on_truth, match_fibers
+from grasp.validate import check_on_truth
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, detect_bond
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
 from recon.io.truth import read_truth
+from recon.polyline import match_to_truth
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,7 @@ def _score(fibers, truth, params: GraspParams) -> _Plan:
     if not plan.graspable or plan.primary is None or plan.secondary is None:
         return _Plan(False, None, None, None)
     true = {n: truth.fibers[n].centerline_um for n in ("A", "B")}
-    claimed = match_fibers({"A": fibers.fiber_a_um, "B": fibers.fiber_b_um}, true)[
+    claimed = match_to_truth({"A": fibers.fiber_a_um, "B": fibers.fiber_b_um}, true).names[
         str(plan.primary_fiber)
     ]
     literal = replace(params, margin="fixed", margin_um=0.0)
