@@ -40,7 +40,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from recon.polyline import arc_length_um, local_linear, local_linear_support, smooth_resample
 
@@ -104,17 +103,26 @@ def refine_centreline(
         At least 2 points; where no sample could be kept the smoothed skeleton itself, with
         ``measured`` all False and the sigma of a pixel.
     """
-    img = np.ascontiguousarray(image, dtype=np.float32)
     line = smooth_resample(np.asarray(fiber_px, dtype=np.float64), smooth_px)
     if len(line) < 3:
         return Centreline(line, np.full(len(line), 1.0), np.zeros(len(line), bool), float("nan"))
+    # Only the fibre's bounding box (and the profiles' reach) is converted to float.
+    pad = int(np.ceil(half_window_px)) + 4
+    height, width_img = image.shape
+    u0, v0 = (max(int(np.floor(line[:, k].min())) - pad, 0) for k in (0, 1))
+    u1 = min(int(np.ceil(line[:, 0].max())) + pad + 1, width_img)
+    v1 = min(int(np.ceil(line[:, 1].max())) + pad + 1, height)
+    origin = np.array([u0, v0], dtype=np.float64)
+    img = np.ascontiguousarray(image[v0:v1, u0:u1], dtype=np.float32)
+    line = line - origin
     offsets = np.arange(-half_window_px, half_window_px + STEP_PX / 2, STEP_PX)
     centre, sigma, width = _edge_pairs(img, line, offsets, min_slope_noise, width_tolerance)
     refined, out_sigma, measured = _smooth_centres(line, centre, sigma, along_sigma_px)
     centre, sigma, width = _edge_pairs(img, refined, offsets, min_slope_noise, width_tolerance)
     refined, out_sigma, measured = _smooth_centres(refined, centre, sigma, along_sigma_px)
     kept = width[np.isfinite(sigma)]
-    return Centreline(refined, out_sigma, measured, float(np.median(kept)) if kept.size else np.nan)
+    median_width = float(np.median(kept)) if kept.size else np.nan
+    return Centreline(refined + origin, out_sigma, measured, median_width)
 
 
 def _normals(line: np.ndarray) -> np.ndarray:
@@ -144,8 +152,12 @@ def _edge_pairs(
     map_u = np.ascontiguousarray(grid[..., 0], dtype=np.float32)
     map_v = np.ascontiguousarray(grid[..., 1], dtype=np.float32)
     profile = cv2.remap(img, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    profile = gaussian_filter1d(profile.astype(np.float64), PROFILE_SIGMA_PX / STEP_PX, axis=1)
-    slope = np.gradient(profile, STEP_PX, axis=1)  # DN per px
+    sigma = PROFILE_SIGMA_PX / STEP_PX
+    size = 2 * int(np.ceil(4 * sigma)) + 1
+    profile = cv2.GaussianBlur(
+        profile, (size, 1), sigma, sigmaY=0.0, borderType=cv2.BORDER_REPLICATE
+    )
+    slope = np.gradient(profile.astype(np.float64), STEP_PX, axis=1)  # DN per px
     # The noise of a smoothed profile's slope, from the slopes far out on both sides (mostly
     # background); a robust spread, so the odd dust or neighbouring fibre does not inflate it.
     outer = np.r_[slope[:, :3].ravel(), slope[:, -3:].ravel()]
@@ -205,18 +217,38 @@ def _local_quadratic(
     idx = np.minimum(idx, s_in.size - 1)
     ds = (s_in[idx] - s_out[:, None]) / sigma
     w = np.exp(-0.5 * ds**2) * valid * weights[idx]
-    basis = np.stack([np.ones_like(ds), ds, ds * ds], axis=2)  # (n_out, width, 3)
-    gram = np.einsum("owi,ow,owj->oij", basis, w, basis)
-    rhs = np.einsum("owi,ow,owd->oid", basis, w, values[idx])
-    support = w.sum(1)
-    ok = np.linalg.cond(gram) < 1e8
+    v = values[idx]  # (n_out, width, D)
+    wd = w * ds
+    wdd = wd * ds
+    m = np.stack([w.sum(1), wd.sum(1), wdd.sum(1), (wdd * ds).sum(1), (wdd * ds * ds).sum(1)], 1)
+    gram = m[:, [[0, 1, 2], [1, 2, 3], [2, 3, 4]]]  # (n_out, 3, 3) moments of the window
+    rhs = np.stack([np.einsum("ow,owd->od", x, v) for x in (w, wd, wdd)], axis=1)
+    support = m[:, 0]
+    # The window's points fix a parabola when its moment matrix is well conditioned; the
+    # determinant relative to the support cubed is scale-free (offsets are in sigmas).
+    ok = np.linalg.det(gram) > 1e-6 * np.maximum(support, 1e-300) ** 3
     fit = np.zeros((len(s_out), values.shape[1]))
     if np.any(ok):
-        fit[ok] = np.linalg.solve(gram[ok], rhs[ok])[:, 0, :]
+        fit[ok] = np.einsum("oi,oid->od", _first_row_of_inverse(gram[ok]), rhs[ok])
     if not np.all(ok):
         linear, _ = local_linear_support(s_in, values, s_out[~ok], sigma, weights=weights)
         fit[~ok] = linear
     return fit, support
+
+
+def _first_row_of_inverse(m: np.ndarray) -> np.ndarray:
+    """First row of the inverse of each symmetric 3x3 matrix (n, 3, 3), by cofactors, (n, 3).
+
+    The fit's value at the window's centre is that row times the right-hand side; cofactors
+    are one vectorised expression where a batched solve calls LAPACK once per matrix.
+    """
+    a, b, c = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    d, e, f = m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    return np.stack([c00, c01, c02], axis=1) / det[:, None]
 
 
 def _long_runs(mask: np.ndarray, min_run: int) -> np.ndarray:
