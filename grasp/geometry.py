@@ -6,6 +6,7 @@ The polyline basics (points at arc lengths, distances to segments) are in recon.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import KDTree
 
 from recon.polyline import point_at_arc_length
 
@@ -39,13 +40,11 @@ def line_angle_between_rad(a_rad: np.ndarray, b_rad: np.ndarray) -> np.ndarray:
 
 
 def nearest_distance_um(query_um: np.ndarray, vertices_um: np.ndarray) -> np.ndarray:
-    """Distance from each query point to the nearest vertex, by Open3D's KD-tree, (N,) µm."""
-    # Imported here: Open3D takes most of a second to load and only this query needs it.
-    import open3d as o3d
+    """Distance from each query point to the nearest vertex, by a KD-tree, (N,) µm.
 
-    nns = o3d.core.nns.NearestNeighborSearch(
-        o3d.core.Tensor.from_numpy(np.ascontiguousarray(vertices_um))
-    )
-    nns.knn_index()
-    _, d2 = nns.knn_search(o3d.core.Tensor.from_numpy(np.ascontiguousarray(query_um)), 1)
-    return np.sqrt(d2.numpy()[:, 0])
+    SciPy's KD-tree rather than Open3D's: the answers are the same (a test holds them to each
+    other), but importing Open3D costs every detection worker about 200 MB of memory for this
+    one query (docs/benchmarks.md, issue 14). Open3D stays at the edges: LineSet export and
+    the cross-check's fibre distances.
+    """
+    return np.asarray(KDTree(np.asarray(vertices_um)).query(np.asarray(query_um))[0], float)

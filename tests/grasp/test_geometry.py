@@ -49,3 +49,16 @@ def test_kd_tree_distance_matches_brute_force():
     query = rng.uniform(0, 1000, (300, 3))
     expected = np.linalg.norm(query[:, None] - vertices[None], axis=2).min(axis=1)
     np.testing.assert_allclose(nearest_distance_um(query, vertices), expected, rtol=1e-12)
+
+
+def test_kd_tree_distance_matches_open3d_nearest_neighbour_search():
+    import open3d as o3d
+
+    rng = np.random.default_rng(4)
+    vertices = rng.uniform(0, 1000, (400, 3))
+    query = rng.uniform(-100, 1100, (250, 3))
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor.from_numpy(vertices))
+    nns.knn_index()
+    _, d2 = nns.knn_search(o3d.core.Tensor.from_numpy(query), 1)
+    np.testing.assert_allclose(nearest_distance_um(query, vertices), np.sqrt(d2.numpy()[:, 0]),
+                               rtol=1e-9)  # fmt: skip

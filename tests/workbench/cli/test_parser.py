@@ -55,6 +55,20 @@ def test_only_the_running_command_is_imported_and_detect_starts_without_open3d()
     assert "recon.detect" in loaded
 
 
+def test_detecting_and_planning_a_graspable_bond_never_imports_open3d(tmp_path):
+    # A detection worker's memory: Open3D alone is about 200 MB (docs/benchmarks.md, issue 14).
+    sample = ROOT / "datasets" / "sample"
+    out = tmp_path / "result.json"
+    code = (
+        "from workbench.cli import main\n"
+        f"main(['detect', '{sample}/b0003/c1.png', '{sample}/b0003/c2.png',"
+        f" '--calib', '{sample}/calib.json', '--out', '{out}'])"
+    )
+    loaded = _loaded_after(code)
+    assert '"graspable": true' in out.read_text()
+    assert "grasp.conditions" in loaded and "open3d" not in loaded
+
+
 def test_the_command_is_the_first_word_that_is_not_an_option():
     assert named_command(["-v", "-v", "detect", "--out", "x"]) == "detect"
     assert named_command(["--help"]) is None
