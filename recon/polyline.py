@@ -151,13 +151,35 @@ def project_arc_length_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.
     return s[segment] + t * (s[segment + 1] - s[segment])
 
 
+_SAMPLE_UM = 0.5  # sampling of the curves whose distances the evaluation reports
+_BOUND_STRIDE = 10  # every how many samples the naming's lower bound queries exactly
+
+
 def symmetric_mean_distance_um(a_um: np.ndarray, b_um: np.ndarray) -> float:
     """Mean of the two one-sided mean distances between polylines (sampled every 0.5 µm)."""
-    a = resample(a_um, 0.5)
-    b = resample(b_um, 0.5)
-    ab = np.asarray(KDTree(b).query(a)[0])
-    ba = np.asarray(KDTree(a).query(b)[0])
+    a, b = resample(a_um, _SAMPLE_UM), resample(b_um, _SAMPLE_UM)
+    return _symmetric_mean(a, KDTree(a), b, KDTree(b))
+
+
+def _symmetric_mean(a: np.ndarray, tree_a: KDTree, b: np.ndarray, tree_b: KDTree) -> float:
+    ab = np.asarray(tree_b.query(a)[0])
+    ba = np.asarray(tree_a.query(b)[0])
     return 0.5 * (float(ab.mean()) + float(ba.mean()))
+
+
+def _one_sided_mean_lower_bound(a: np.ndarray, tree_b: KDTree) -> float:
+    """A lower bound of the mean distance from the samples ``a`` to the tree's points.
+
+    Only every `_BOUND_STRIDE`-th sample is queried. The distance to a fixed set changes by no
+    more than the step between neighbouring samples (at most 0.5 µm apart along a resampled
+    polyline), so a sample k steps from a queried one is at least that one's distance minus
+    k * 0.5 µm. Far curves are the KD-tree's slow case; this makes them cheap.
+    """
+    queried = np.arange(0, len(a), _BOUND_STRIDE)
+    d = np.asarray(tree_b.query(a[queried])[0])
+    nearest = np.minimum(np.rint(np.arange(len(a)) / _BOUND_STRIDE).astype(int), len(queried) - 1)
+    steps = np.abs(np.arange(len(a)) - queried[nearest])
+    return float(np.mean(d[nearest] - steps * _SAMPLE_UM))
 
 
 @dataclass(frozen=True)
@@ -178,15 +200,36 @@ def match_to_truth(reconstructed: dict[str, np.ndarray], true: dict[str, np.ndar
     It is also the fibre error the evaluation reports, so a bond is scored, and its grasp
     checked, under the one naming that minimises that error (two rules could disagree on a
     poor reconstruction, scoring it under one naming and checking its grasp under the other).
+    The crossed assignment is computed exactly only when a lower bound of its cost does not
+    already exceed the straight one's, so the answer is always that of the exact rule.
 
     Parameters
     ----------
     reconstructed, true : ``A`` and ``B`` as (N, 3) polylines in one frame.
     """
-    d = {(r, t): symmetric_mean_distance_um(reconstructed[r], true[t]) for r in "AB" for t in "AB"}
+    curves = {
+        (side, name): resample(lines[name], _SAMPLE_UM)
+        for side, lines in (("r", reconstructed), ("t", true))
+        for name in "AB"
+    }
+    trees = {key: KDTree(curve) for key, curve in curves.items()}
+
+    def exact(r: str, t: str) -> float:
+        return _symmetric_mean(curves["r", r], trees["r", r], curves["t", t], trees["t", t])
+
+    def bound(r: str, t: str) -> float:
+        return 0.5 * (
+            _one_sided_mean_lower_bound(curves["r", r], trees["t", t])
+            + _one_sided_mean_lower_bound(curves["t", t], trees["r", r])
+        )
+
+    d = {("A", "A"): exact("A", "A"), ("B", "B"): exact("B", "B")}
     straight = d["A", "A"] + d["B", "B"]
-    crossed = d["A", "B"] + d["B", "A"]
-    names = {"A": "A", "B": "B"} if straight <= crossed else {"A": "B", "B": "A"}
+    names = {"A": "A", "B": "B"}
+    if bound("A", "B") + bound("B", "A") < straight:
+        d["A", "B"], d["B", "A"] = exact("A", "B"), exact("B", "A")
+        if d["A", "B"] + d["B", "A"] < straight:
+            names = {"A": "B", "B": "A"}
     return FiberMatch(names=names, distance_um={r: d[r, t] for r, t in names.items()})
 
 

@@ -76,3 +76,31 @@ def test_fibres_are_matched_by_shape_not_by_name():
     assert match.names == {"A": "A", "B": "B"}
     assert 1.0 < match.distance_um["A"] < 3.0 and 1.0 < match.distance_um["B"] < 3.0
     assert match_to_truth({"A": jitter["B"], "B": jitter["A"]}, true).names == {"A": "B", "B": "A"}
+
+
+def _exact_naming(reconstructed: dict, true: dict) -> dict[str, str]:
+    d = {(r, t): symmetric_mean_distance_um(reconstructed[r], true[t]) for r in "AB" for t in "AB"}
+    straight = d["A", "A"] + d["B", "B"] <= d["A", "B"] + d["B", "A"]
+    return {"A": "A", "B": "B"} if straight else {"A": "B", "B": "A"}
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_naming_with_its_lower_bound_equals_the_exact_rule(seed):
+    # Random wiggly fibres, some far apart, some nearly on top of each other (near ties).
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, 60)[:, None]
+
+    def wiggly() -> np.ndarray:
+        ends = rng.uniform(0, 800, (2, 3))
+        return ends[0] + t * (ends[1] - ends[0]) + rng.normal(0, 15, (1, 3)) * np.sin(6 * t)
+
+    true = {"A": wiggly(), "B": wiggly()}
+    mix = rng.uniform(0.3, 0.7) if seed % 3 == 0 else float(seed % 2)
+    reconstructed = {
+        "A": (1 - mix) * true["A"] + mix * true["B"] + rng.normal(0, 2, true["A"].shape),
+        "B": mix * true["A"] + (1 - mix) * true["B"] + rng.normal(0, 2, true["B"].shape),
+    }
+    match = match_to_truth(reconstructed, true)
+    assert match.names == _exact_naming(reconstructed, true)
+    for r, name in match.names.items():
+        assert match.distance_um[r] == symmetric_mean_distance_um(reconstructed[r], true[name])

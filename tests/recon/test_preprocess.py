@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from recon.errors import InputError
-from recon.preprocess import clean_mask, threshold_fast, threshold_literal
+from recon.preprocess import background_distance, clean_mask, threshold_fast, threshold_literal
 from tests.recon._images import curve, render
 
 
@@ -214,3 +214,18 @@ def test_dense_image_takes_the_opencv_labelling_and_still_matches():
     for variant in ("paper", "ignore-small"):
         lit = _assert_same(image, diameter_px=10, variant=variant)
         assert lit.reason is None and lit.levels_walked >= 3
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_distance_over_the_bounding_box_equals_the_whole_image_transform(seed):
+    rng = np.random.default_rng(seed)
+    mask = np.zeros((120, 160), np.uint8)
+    for _ in range(3):  # thick random strokes, some running off the image's edges
+        p, q = rng.integers(-20, 180, 2), rng.integers(-20, 180, 2)
+        cv2.line(mask, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), 1, int(rng.integers(3, 25)))
+    whole = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    distance = background_distance(mask > 0)
+    v, u = np.mgrid[0:120, 0:160]
+    points = np.c_[u.ravel(), v.ravel()].astype(float)
+    np.testing.assert_allclose(distance.at(points), whole.ravel(), rtol=1e-6)  # float32 ulps
+    assert background_distance(np.zeros((5, 5), bool)).at(np.array([[2.0, 2.0]]))[0] == 0.0

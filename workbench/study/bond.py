@@ -27,6 +27,7 @@ from recon.io.dataset import BondEntry
 from recon.io.result import DetectResult, result_document
 from recon.io.truth import Truth, read_truth
 from recon.polyline import match_to_truth
+from recon.preprocess import background_distance
 from workbench.detection import read_pair
 from workbench.evaluate import grasp_valid_on_truth
 from workbench.result import result_from_detection
@@ -154,8 +155,13 @@ def bond_widths(detection: Detection, calib: Calibration, preprocess: Preprocess
     samples: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])
     for binary, (fa, fb), pixel_um in pairs:
         clear = preprocess.W_um
-        samples[0].append(width_samples_um(binary, fa, fb, pixel_size_um=pixel_um, clear_um=clear))
-        samples[1].append(width_samples_um(binary, fb, fa, pixel_size_um=pixel_um, clear_um=clear))
+        distance = background_distance(binary)
+        samples[0].append(
+            width_samples_um(distance, fa, fb, pixel_size_um=pixel_um, clear_um=clear)
+        )
+        samples[1].append(
+            width_samples_um(distance, fb, fa, pixel_size_um=pixel_um, clear_um=clear)
+        )
     return fiber_widths(
         np.concatenate([np.empty(0), *samples[0]]), np.concatenate([np.empty(0), *samples[1]])
     )

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from scipy.spatial import KDTree
 
 from recon.polyline import arc_length_um, point_at_arc_length, project_arc_length_um
+from recon.preprocess import BackgroundDistance
 
 TANGENT_HALF_ARC_UM = 50.0
 
@@ -93,7 +93,7 @@ def bond_morphology(
 
 
 def width_samples_um(
-    binary: np.ndarray,
+    distance: BackgroundDistance,
     fiber_px: np.ndarray,
     other_px: np.ndarray,
     *,
@@ -109,7 +109,7 @@ def width_samples_um(
 
     Parameters
     ----------
-    binary : (H, W) bool mask of the bond in one view.
+    distance : the distance transform of the view's bond mask (`background_distance`).
     fiber_px, other_px : (K, 2) and (L, 2) centrelines ``[u, v]`` of the fibre and the other.
     pixel_size_um : µm per pixel of this view on the sample plane.
     clear_um : how far from the crossing and the ends a sample must be (µm).
@@ -118,17 +118,12 @@ def width_samples_um(
     -------
     (S,) widths in µm, possibly empty.
     """
-    distance = cv2.distanceTransform(
-        np.asarray(binary, dtype=np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
-    )
     points = np.asarray(fiber_px, dtype=np.float64)
     clear_px = clear_um / pixel_size_um
     s = arc_length_um(points)
     keep = (s >= clear_px) & (s <= s[-1] - clear_px)
     keep &= np.asarray(KDTree(np.asarray(other_px)).query(points)[0]) > clear_px
-    cols = np.clip(np.rint(points[keep, 0]).astype(int), 0, binary.shape[1] - 1)
-    rows = np.clip(np.rint(points[keep, 1]).astype(int), 0, binary.shape[0] - 1)
-    d = distance[rows, cols].astype(np.float64)
+    d = distance.at(points[keep])
     return (2.0 * d[d > 0] - 1.0) * pixel_size_um
 
 

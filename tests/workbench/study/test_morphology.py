@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from recon.preprocess import background_distance
 from workbench.study.morphology import bond_morphology, fiber_widths, width_samples_um
 
 
@@ -43,8 +44,12 @@ def test_widths_of_two_drawn_bands_come_from_the_distance_transform():
     a = np.c_[np.arange(20, 581), np.full(561, 200)].astype(float)
     b = np.c_[np.full(361, 300), np.arange(20, 381)].astype(float)
     pixel_um = 2.0
-    wa = width_samples_um(mask > 0, a, b, pixel_size_um=pixel_um, clear_um=50.0)
-    wb = width_samples_um(mask > 0, b, a, pixel_size_um=pixel_um, clear_um=50.0)
+    wa = width_samples_um(
+        background_distance(mask > 0), a, b, pixel_size_um=pixel_um, clear_um=50.0
+    )
+    wb = width_samples_um(
+        background_distance(mask > 0), b, a, pixel_size_um=pixel_um, clear_um=50.0
+    )
     widths = fiber_widths(wa, wb)
     assert widths.fiber_a_width_um == pytest.approx(15 * pixel_um, rel=0.07)
     assert widths.fiber_b_width_um == pytest.approx(9 * pixel_um, rel=0.07)
