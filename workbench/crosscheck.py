@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import KDTree
 
 from recon.analyse import PreprocessConfig, analyse_image
 from recon.errors import InputError
@@ -150,7 +149,23 @@ class CrossCheck:
 
 def one_sided_um(a_um: np.ndarray, b_um: np.ndarray) -> np.ndarray:
     """Distance from each point of polyline ``a`` to polyline ``b`` (both sampled every 0.5 µm)."""
-    return np.asarray(KDTree(resample(b_um, 0.5)).query(resample(a_um, 0.5))[0])
+    return nearest_um(resample(a_um, 0.5), b_um)
+
+
+def nearest_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
+    """Distance from each of the (n, 3) points to the polyline sampled every 0.5 µm, (n,).
+
+    An Open3D KD-tree over the polyline's samples answers all the queries in one batch; the
+    sampling makes the distance at most 0.25 µm longer than the exact point-to-segment one.
+    """
+    import open3d as o3d
+
+    samples = o3d.core.Tensor(np.ascontiguousarray(resample(polyline_um, 0.5), np.float64))
+    search = o3d.core.nns.NearestNeighborSearch(samples)
+    search.knn_index()
+    queries = np.ascontiguousarray(np.asarray(points_um, np.float64).reshape(-1, 3))
+    _, squared = search.knn_search(o3d.core.Tensor(queries), 1)
+    return np.sqrt(squared.numpy()[:, 0])
 
 
 def bond_height_um(fibers: Fibers3D) -> float:
@@ -172,7 +187,7 @@ def compare(
 ) -> CrossCheck:
     """Compare a stereo result with the multi-view centrelines of the same bond (one frame).
 
-    Per fibre the symmetric mean and the Hausdorff distance; at each grasp point of the stereo
+    Per fibre the symmetric mean and the Hausdorff distance (Open3D KD-tree queries); at each grasp point of the stereo
     plan its distance to the multi-view centreline of its fibre; the stereo bond point's
     distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
     point (from which Condition 2's distances are measured) is further than ``threshold_um``
@@ -197,14 +212,12 @@ def compare(
         points = [*stereo.grasp["primary"], stereo.grasp["secondary"]]
         owners = [primary, primary, secondary]
         grasp_gap = max(
-            float(KDTree(resample(mv[owner], 0.5)).query(np.asarray(point))[0])
+            float(nearest_um(np.asarray(point), mv[owner])[0])
             for point, owner in zip(points, owners, strict=True)
         )
     # to the nearer multi-view centreline: along the fibres the bond point of a shallow
     # crossing is poorly defined, across them (in depth) it is what the grippers need
-    bond_gap = min(
-        float(KDTree(resample(line, 0.5)).query(stereo.bond_point_um)[0]) for line in mv.values()
-    )
+    bond_gap = min(float(nearest_um(stereo.bond_point_um, line)[0]) for line in mv.values())
     stereo_fibers = Fibers3D(
         multiview.frame, stereo.fibers_um["A"], stereo.fibers_um["B"], stereo.bond_point_um
     )

@@ -107,11 +107,16 @@ def to_reconstruction(
     return rec
 
 
-def refine_points(rec) -> np.ndarray:
-    """Bundle-adjust the points alone (poses, rig, intrinsics held); (n, 3) in insertion order."""
+def refine_points(rec, *, num_threads: int = 1) -> np.ndarray:
+    """Bundle-adjust the points alone (poses, rig, intrinsics held); (n, 3) in insertion order.
+
+    One thread by default: a sweep's few thousand points take well under a second, and one
+    thread makes the result reproducible to the bit.
+    """
     import pycolmap
 
     options = pycolmap.BundleAdjustmentOptions()
+    options.ceres.solver_options.num_threads = num_threads
     for name in (
         "refine_focal_length",
         "refine_principal_point",
