@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{entry.id:8} {row['stereo_vs_truth_median_um']:9.2f} "
             f"{row['multiview_vs_truth_median_um']:9.2f} {true_height:7.1f} "
             f"{row['bond_height_stereo_err_um']:9.1f} {row['bond_height_multiview_err_um']:8.1f} "
-            f"{str(check.suspect):>7} {wall:7.1f} {cpu:6.1f}",
+            f"{check.suspect!s:>7} {wall:7.1f} {cpu:6.1f}",
             flush=True,
         )
     done = [r for r in rows if "error" not in r]
@@ -104,8 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label}: stereo {s:.2f}, multi-view {m:.2f} (target <= {target}, "
               f"and better than stereo: {verdict})")  # fmt: skip
     print(
-        f"per sweep: wall {median('wall_s'):.1f} s median (max {max(r['wall_s'] for r in done):.1f}),"
-        f" CPU {median('cpu_s'):.1f} s median; {len(done)} of {len(rows)} bonds"
+        f"per sweep: wall {median('wall_s'):.1f} s median "
+        f"(max {max(r['wall_s'] for r in done):.1f}), CPU {median('cpu_s'):.1f} s median; "
+        f"{len(done)} of {len(rows)} bonds"
     )
     if args.json is not None:
         write_json(args.json, {"rows": rows})

@@ -28,6 +28,7 @@ from recon.io.result import TIMING_KEYS, DetectResult, read_result, write_result
 from recon.io.sweep import read_sweep
 from recon.io.truth import read_truth
 from recon.multiview.colmap import refine_points, to_reconstruction
+from recon.multiview.occlusion import half_widths_px
 from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstruct_multiview
 from recon.multiview.views import sweep_views
 from recon.polyline import resample
@@ -38,6 +39,10 @@ logger = logging.getLogger("fiberbond.crosscheck")
 
 SUSPECT_UM = 15.0
 CROSSCHECK_FORMAT = "fiberbond-crosscheck/1"
+
+
+class NoMultiview(InputError):
+    """A sweep read and analysed, but too few of its views show the bond to reconstruct it."""
 
 
 def multiview_stage(
@@ -53,8 +58,9 @@ def multiview_stage(
     Raises
     ------
     InputError
-        A bad sweep, calibration or image (naming the file), or a bond that the reference view
-        (C1 at angle 0) or too few others show as legal.
+        A bad sweep, calibration or image (naming the file).
+    NoMultiview
+        The reference view (C1 at angle 0) or too few others show the bond as legal.
     """
     start = time.perf_counter()
     sweep = read_sweep(sweep_path)
@@ -70,8 +76,11 @@ def multiview_stage(
         k = int(np.flatnonzero(sweep.angles_rad == view.angle_rad)[0])
         image = read_image(sweep.images[view.camera][k], size=calib.image_size)
         analysis = analyse_image(image, preprocess, pixel_size_um=pixel_um)
+        bond = analysis.bond
         skeletons.append(
-            ViewSkeleton(view, None if analysis.bond is None else analysis.bond.fibers_px)
+            ViewSkeleton(view, None)
+            if bond is None
+            else ViewSkeleton(view, bond.fibers_px, half_widths_px(analysis.binary, bond.fibers_px))
         )
     skeletons.sort(key=lambda s: (s.view.angle_rad != 0.0, s.view.camera != "C1"))
     if calib.stage is None:
@@ -81,7 +90,7 @@ def multiview_stage(
     )
     if result is None:
         legal = sum(s.fibers_px is not None for s in skeletons)
-        raise InputError(
+        raise NoMultiview(
             sweep_path,
             f"no multi-view reconstruction: the bond is legal in {legal} of {len(skeletons)} "
             "views (C1 at angle 0 among them?) or a fibre was tracked through too few",
@@ -160,11 +169,13 @@ def nearest_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
     """
     import open3d as o3d
 
-    samples = o3d.core.Tensor(np.ascontiguousarray(resample(polyline_um, 0.5), np.float64))
+    samples = o3d.core.Tensor.from_numpy(
+        np.ascontiguousarray(resample(polyline_um, 0.5), np.float64)
+    )
     search = o3d.core.nns.NearestNeighborSearch(samples)
     search.knn_index()
     queries = np.ascontiguousarray(np.asarray(points_um, np.float64).reshape(-1, 3))
-    _, squared = search.knn_search(o3d.core.Tensor(queries), 1)
+    _, squared = search.knn_search(o3d.core.Tensor.from_numpy(queries), 1)
     return np.sqrt(squared.numpy()[:, 0])
 
 
@@ -187,9 +198,9 @@ def compare(
 ) -> CrossCheck:
     """Compare a stereo result with the multi-view centrelines of the same bond (one frame).
 
-    Per fibre the symmetric mean and the Hausdorff distance (Open3D KD-tree queries); at each grasp point of the stereo
-    plan its distance to the multi-view centreline of its fibre; the stereo bond point's
-    distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
+    Per fibre the symmetric mean and the Hausdorff distance (Open3D KD-tree queries); at each
+    grasp point of the stereo plan its distance to the multi-view centreline of its fibre;
+    the stereo bond point's distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
     point (from which Condition 2's distances are measured) is further than ``threshold_um``
     from the multi-view answer.
     """
@@ -261,7 +272,23 @@ def crosscheck_stage(
     threshold_um: float = SUSPECT_UM,
 ) -> tuple[Path, CrossCheck]:
     """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``."""
-    stereo = read_result(stereo_path)
+    return crosscheck_bond(
+        sweep_path, read_result(stereo_path), out, preprocess=preprocess, config=config,
+        threshold_um=threshold_um, stereo_label=str(stereo_path),
+    )  # fmt: skip
+
+
+def crosscheck_bond(
+    sweep_path: Path,
+    stereo: DetectResult,
+    out: Path,
+    *,
+    preprocess: PreprocessConfig,
+    config: MultiviewConfig,
+    threshold_um: float = SUSPECT_UM,
+    stereo_label: str,
+) -> tuple[Path, CrossCheck]:
+    """`crosscheck_stage` of a stereo result in memory (``stereo_label`` names it in the file)."""
     multiview = read_result(
         multiview_stage(sweep_path, out, preprocess=preprocess, config=config, frame=stereo.frame)
     )
@@ -277,7 +304,7 @@ def crosscheck_stage(
     check = compare(stereo, mv, truth_lines=truth_lines, threshold_um=threshold_um)
     doc = {
         "format": CROSSCHECK_FORMAT,
-        "stereo": str(stereo_path),
+        "stereo": stereo_label,
         "sweep": str(sweep_path),
         "threshold_um": threshold_um,
         **asdict(check),

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from recon.camera import rays_at_height
+from recon.multiview.occlusion import in_junction
 from recon.multiview.tracks import MAX_JUMP_PX, MIN_ANGLE_DEG, assign_fibers, track_fiber
 from recon.multiview.triangulate import MAX_RESIDUAL_PX, robust_tracks
 from recon.multiview.views import SweepView
@@ -32,6 +33,9 @@ class MultiviewConfig:
     """A point must be seen in at least this share of the views that show the bond: near the
     fibre ends, where skeletons of different views end at different places, fewer views
     cross the fibre and the few that do are the least reliable."""
+    junction_margin_px: float = 2.0
+    """Observations of a fibre closer to the other fibre's centreline than the sum of the
+    half-widths plus this are dropped (the merged silhouettes' skeleton follows neither) (px)."""
     smooth_um: float = 15.0
     """Gaussian sigma of the smoothing of the triangulated points along the fibre (µm)."""
     spacing_um: float = 5.0
@@ -44,6 +48,7 @@ class ViewSkeleton:
 
     view: SweepView
     fibers_px: tuple[np.ndarray, np.ndarray] | None
+    half_widths_px: np.ndarray | None = None  # (2,) of F and F' (`occlusion.half_widths_px`)
 
 
 @dataclass(frozen=True)
@@ -82,8 +87,11 @@ def reconstruct_multiview(
             item.view.P,
             plane_z_um=plane_z_um,
         )
-        others.append((item.view, ordered))
-    views = (ref.view, *(v for v, _ in others))
+        reach = _reach_px(item, config)
+        others.append((item.view, ordered, reach))
+    views = (ref.view, *(v for v, _, _ in others))
+    fibers_of_view = [ref_fibers, *(f for _, f, _ in others)]
+    reach_of_view = [_reach_px(ref, config), *(r for _, _, r in others)]
     Ps = np.stack([v.P for v in views])
     out: dict[str, dict[str, np.ndarray]] = {"points": {}, "obs": {}, "rms": {}, "line": {}}
     for index, name in enumerate(("A", "B")):
@@ -91,12 +99,16 @@ def reconstruct_multiview(
         tracked = track_fiber(
             ref_px,
             ref.view.P,
-            [(v.P, fibers[index]) for v, fibers in others],
+            [(v.P, fibers[index]) for v, fibers, _ in others],
             plane_z_um=plane_z_um,
             max_jump_px=config.max_jump_px,
             min_angle_deg=config.min_angle_deg,
         )
         obs = np.concatenate([ref_px[None], tracked], axis=0)
+        if config.junction_margin_px >= 0:
+            for k, (fibers, reach) in enumerate(zip(fibers_of_view, reach_of_view, strict=True)):
+                if reach is not None:
+                    obs[k, in_junction(obs[k], fibers[1 - index], reach_px=reach)] = np.nan
         hint = rays_at_height(ref.view.P, ref_px, np.full(len(ref_px), plane_z_um))
         points, rms, kept = robust_tracks(
             Ps, obs, hint, max_residual_px=config.max_residual_px,
@@ -117,6 +129,12 @@ def reconstruct_multiview(
         out["rms"],
         views,
     )
+
+
+def _reach_px(item: ViewSkeleton, config: MultiviewConfig) -> float | None:
+    if item.half_widths_px is None:
+        return None
+    return float(np.sum(item.half_widths_px)) + config.junction_margin_px
 
 
 def centreline(points_um: np.ndarray, index: np.ndarray, config: MultiviewConfig) -> np.ndarray:

@@ -92,3 +92,55 @@ def test_a_stereo_result_30um_too_deep_at_the_bond_is_suspect(bond, checked, tmp
     assert doc["bond_point_disagreement_um"] > 15.0
     assert checked[1]["bond_point_disagreement_um"] < 15.0
     assert checked[1]["max_grasp_point_disagreement_um"] < 15.0
+
+
+def test_study_crosscheck_puts_suspect_and_the_disagreement_in_the_table(bond, tmp_path):
+    import pyarrow.parquet as pq
+
+    root, _, _ = bond
+    out = tmp_path / "study"
+    assert (
+        main(["study", str(root / "ds"), "--out", str(out), "--crosscheck", "--workers", "1"]) == 0
+    )
+    row = pq.read_table(out / "bonds.parquet").to_pylist()[0]
+    doc = json.loads((out / "crosscheck" / row["id"] / "crosscheck.json").read_text())
+    assert doc["stereo"] == f"results/{row['id']}.json"
+    assert row["crosscheck_suspect"] is doc["suspect"] is False
+    assert row["crosscheck_mean_um"] == doc["stereo_vs_multiview_mean_um"] < 8.0
+    assert row["crosscheck_hausdorff_um"] == doc["stereo_vs_multiview_hausdorff_um"]
+    assert row["crosscheck_grasp_point_um"] == doc["max_grasp_point_disagreement_um"] < 15.0
+    assert row["crosscheck_bond_point_um"] == doc["bond_point_disagreement_um"]
+    assert row["bond_height_multiview_um"] == doc["bond_height_multiview_um"]
+    assert row["multiview_vs_truth_median_um"] == doc["multiview_vs_truth_median_um"] < 2.0
+    assert row["crosscheck_error"] is None
+    result = json.loads((out / "results" / f"{row['id']}.json").read_text())
+    assert (
+        "sweep" in result["provenance"]["inputs"]
+        and "sweep_C2_07" in result["provenance"]["inputs"]
+    )
+    plain = tmp_path / "plain"
+    assert main(["study", str(root / "ds"), "--out", str(plain), "--workers", "1"]) == 0
+    row = pq.read_table(plain / "bonds.parquet").to_pylist()[0]
+    assert row["crosscheck_suspect"] is None and not (plain / "crosscheck").exists()
+
+
+def test_a_sweep_whose_reference_view_shows_no_bond_is_a_crosscheck_error(bond, tmp_path):
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    from recon.io.images import read_image, write_png
+
+    root, sweep, _ = bond
+    data = tmp_path / "ds"
+    shutil.copytree(root / "ds", data)
+    reference = data / sweep.relative_to(root / "ds").parent / "sweep" / "c1_00.png"
+    image = read_image(reference)
+    write_png(reference, np.full_like(image, int(np.median(image))))  # the background alone
+    out = tmp_path / "study"
+    assert main(["study", str(data), "--out", str(out), "--crosscheck", "--workers", "1"]) == 0
+    row = pq.read_table(out / "bonds.parquet").to_pylist()[0]
+    assert row["legal"] is True and row["error"] is None  # the stereo pair is untouched
+    assert row["crosscheck_suspect"] is None
+    assert "no multi-view reconstruction" in row["crosscheck_error"]
+    assert "sweep.json" in row["crosscheck_error"]

@@ -22,7 +22,7 @@ def test_kd_tree_distances_are_the_exact_ones_within_the_sampling():
 
 def test_one_sided_distances_of_two_parallel_lines_are_their_gap():
     a = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
-    b = a + [0.0, 0.0, 3.0]  # 3 µm above
+    b = a + np.array([0.0, 0.0, 3.0])  # 3 µm above
     np.testing.assert_allclose(one_sided_um(a, b), 3.0, atol=1e-9)
     longer = np.array([[-20.0, 0.0, 3.0], [100.0, 0.0, 3.0]])
     d = one_sided_um(longer, a)

@@ -20,16 +20,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "timings and, with truth, the errors) as DIR/bonds.parquet and DIR/bonds.csv, "
         "DIR/summary.json, the plots DIR/plots/*.png and DIR/report.html. Bonds whose results "
         "are current (same images, calibration, truth, parameters and code) are not redone; a "
-        "bond that fails becomes a row with its error and the exit code is 1.",
+        "bond that fails becomes a row with its error and the exit code is 1. With "
+        "--crosscheck every legal bond with a sweep is also reconstructed from its sweep and "
+        "checked against the stereo (as the crosscheck command, outputs in "
+        "DIR/crosscheck/<id>/), and suspect and the disagreement go in the table.",
         formatter_class=HelpFormatter,
     )
     parser.add_argument("dataset", type=Path, metavar="DATASET", help="folder or dataset.json")
     parser.add_argument("--out", type=Path, required=True, help="study folder")
     parser.add_argument(
-        "--config", default=None, help="TOML file with [preprocess], [detect] and [grasp] tables"
+        "--config",
+        default=None,
+        help="TOML file with [preprocess], [detect], [grasp] and (for --crosscheck) "
+        "[multiview] tables",
     )
     parser.add_argument(
         "--calib", default=None, help="calib.json to use instead of the dataset's own"
+    )
+    parser.add_argument(
+        "--crosscheck",
+        action="store_true",
+        help="cross-check every legal bond that has a sweep against its multi-view "
+        "reconstruction (tens of seconds per bond)",
+    )
+    parser.add_argument(
+        "--threshold-um",
+        type=float,
+        default=15.0,
+        help="with --crosscheck: grasp- or bond-point disagreement that is suspect (µm)",
     )
     add_executor_flags(parser)
     parser.set_defaults(run=_run)
@@ -52,15 +70,20 @@ def add_executor_flags(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def load_stage_configs(path: str | None) -> tuple[Any, Any, Any]:
-    """The (DetectConfig, PreprocessConfig, GraspParams) of a TOML file (defaults for None)."""
+def load_stage_configs(
+    path: str | None, *, extra_tables: tuple[str, ...] = ()
+) -> tuple[Any, Any, Any]:
+    """The (DetectConfig, PreprocessConfig, GraspParams) of a TOML file (defaults for None).
+
+    Tables other than [preprocess], [detect], [grasp] and ``extra_tables`` are refused.
+    """
     from grasp.params import load_grasp_params
     from recon.analyse import PreprocessConfig
     from recon.detect import load_detect_config
     from recon.io.config import check_toml_tables, config_from_toml
 
     if path is not None:
-        check_toml_tables(path, ("preprocess", "detect", "grasp"))
+        check_toml_tables(path, ("preprocess", "detect", "grasp", *extra_tables))
     return (
         load_detect_config(path),
         config_from_toml(PreprocessConfig, path, section="preprocess"),
@@ -94,9 +117,17 @@ def progress_reporter(command: str) -> Any:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from recon.io.config import config_from_toml
+    from recon.multiview.reconstruct import MultiviewConfig
+    from workbench.study.bond import StudyCrosscheck
     from workbench.study.run import run_study
 
-    config, preprocess, grasp = load_stage_configs(args.config)
+    tables = ("multiview",) if args.crosscheck else ()
+    config, preprocess, grasp = load_stage_configs(args.config, extra_tables=tables)
+    crosscheck = None
+    if args.crosscheck:
+        multiview = config_from_toml(MultiviewConfig, args.config, section="multiview")
+        crosscheck = StudyCrosscheck(multiview, args.out / "crosscheck", args.threshold_um)
     outputs = run_study(
         dataset_file(args.dataset),
         args.out,
@@ -108,6 +139,7 @@ def _run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         overwrite=args.overwrite,
         progress=progress_reporter("study"),
+        crosscheck=crosscheck,
     )
     print(summary_line(outputs))
     print(f"report: {outputs.report}")

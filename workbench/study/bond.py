@@ -2,8 +2,11 @@
 
 `StudyWork` is the per-bond work the study gives the bond executor (`workbench.executor`):
 it decodes the bond's images, runs the detection and the grasp plan as ``detect`` does, and
-returns the bond's ``result.json`` document with its table row under ``study_row``. It
-pickles, so the same work runs in this process, in local workers or on Dask.
+returns the bond's ``result.json`` document with its table row under ``study_row``. With a
+`StudyCrosscheck`, a legal bond with a sweep is also cross-checked against its multi-view
+reconstruction (`workbench.crosscheck`), its outputs written to ``<crosscheck dir>/<id>/``
+and ``suspect`` and the disagreement put in the row. It pickles, so the same work runs in
+this process, in local workers or on Dask.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import logging
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,7 +30,9 @@ from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry
 from recon.io.result import DetectResult, result_document
 from recon.io.truth import Truth, read_truth
+from recon.multiview.reconstruct import MultiviewConfig
 from recon.polyline import match_to_truth
+from workbench.crosscheck import SUSPECT_UM, NoMultiview, crosscheck_bond
 from workbench.detection import read_pair
 from workbench.evaluate import grasp_valid_on_truth
 from workbench.result import result_from_detection
@@ -58,6 +64,16 @@ TRUTH_ERRORS = (
 
 
 @dataclass(frozen=True)
+class StudyCrosscheck:
+    """``study --crosscheck``: the multi-view settings and where the cross-checks go."""
+
+    config: MultiviewConfig
+    out_dir: Path  # a bond's crosscheck outputs go to out_dir/<id>/ (as `crosscheck --out`)
+    threshold_um: float = SUSPECT_UM
+    """Grasp-point or bond-point disagreement beyond which a bond is suspect (µm)."""
+
+
+@dataclass(frozen=True)
 class StudyWork:
     """The study's work on one bond, for `workbench.executor.run_bonds`."""
 
@@ -65,6 +81,7 @@ class StudyWork:
     config: DetectConfig
     preprocess: PreprocessConfig
     grasp: GraspParams
+    crosscheck: StudyCrosscheck | None = None
 
     def load(self, entry: BondEntry) -> tuple[np.ndarray, np.ndarray]:
         """Decode the bond's two images."""
@@ -76,6 +93,8 @@ class StudyWork:
         row = result_row(entry.id, result, detection, self.calib, self.preprocess)
         if entry.truth is not None:
             row.update(truth_columns(result, row, read_truth(entry.truth)))
+        if self.crosscheck is not None and entry.sweep is not None:
+            row.update(crosscheck_columns(entry, result, self.preprocess, self.crosscheck))
         return {**result_document(result), ROW_KEY: row}
 
     def summarise(self, doc: Mapping[str, Any]) -> dict[str, Any]:
@@ -141,6 +160,35 @@ def result_row(
     for key, column in TIMING_COLUMNS.items():
         row[column] = float(result.timing_s[key])
     return row
+
+
+def crosscheck_columns(
+    entry: BondEntry, result: DetectResult, preprocess: PreprocessConfig, settings: StudyCrosscheck
+) -> dict[str, Any]:
+    """The cross-check columns of a bond with a sweep; none when the stereo found no bond.
+
+    A sweep whose views show the bond too rarely for a reconstruction gives
+    ``crosscheck_error`` (the study goes on); a bad sweep file or image fails the bond.
+    """
+    if entry.sweep is None or not result.legal or result.fibers_um is None:
+        return {}
+    try:
+        _, check = crosscheck_bond(
+            entry.sweep, result, settings.out_dir / entry.id, preprocess=preprocess,
+            config=settings.config, threshold_um=settings.threshold_um,
+            stereo_label=f"results/{entry.id}.json",
+        )  # fmt: skip
+    except NoMultiview as exc:
+        return {"crosscheck_error": str(exc)}
+    return {
+        "crosscheck_suspect": check.suspect,
+        "crosscheck_mean_um": check.stereo_vs_multiview_mean_um,
+        "crosscheck_hausdorff_um": check.stereo_vs_multiview_hausdorff_um,
+        "crosscheck_grasp_point_um": check.max_grasp_point_disagreement_um,
+        "crosscheck_bond_point_um": check.bond_point_disagreement_um,
+        "bond_height_multiview_um": check.bond_height_multiview_um,
+        "multiview_vs_truth_median_um": check.multiview_vs_truth_median_um,
+    }
 
 
 def bond_widths(detection: Detection, calib: Calibration, preprocess: PreprocessConfig) -> Widths:

@@ -20,9 +20,10 @@ from recon.io.calib import read_calib
 from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry, read_dataset
 from recon.io.jsonfile import write_json
+from recon.io.sweep import read_sweep
 from workbench.detection import check_out_dir
 from workbench.executor import BondOutcome, run_bonds
-from workbench.study.bond import StudyWork
+from workbench.study.bond import StudyCrosscheck, StudyWork
 from workbench.study.morphology import TANGENT_HALF_ARC_UM
 from workbench.study.plots import write_plots
 from workbench.study.report import render_report, write_report
@@ -63,6 +64,7 @@ def run_study(
     scheduler: str | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    crosscheck: StudyCrosscheck | None = None,
 ) -> StudyOutputs:
     """Study every bond of a dataset into ``out_dir`` and write the table, plots and report.
 
@@ -72,7 +74,9 @@ def run_study(
     (``"local"`` or ``tcp://host:port``). A bond that raises becomes a row with its error and
     the study goes on. ``calib_path`` replaces the dataset's own calibration (e.g. one solved
     from its calibration sequence). A bad dataset or calibration, or an unwritable
-    ``out_dir``, stops the study before anything is written.
+    ``out_dir``, stops the study before anything is written. With ``crosscheck`` every legal
+    bond with a sweep is cross-checked (`workbench.study.bond.crosscheck_columns`); the sweep
+    and its images are then inputs of the bond's provenance.
     """
     dataset = read_dataset(dataset_path)
     calib_file = Path(dataset.calib if calib_path is None else calib_path)
@@ -84,17 +88,30 @@ def run_study(
         **config_to_dict(grasp),
         "tangent_half_arc_um": TANGENT_HALF_ARC_UM,
     }
+    if crosscheck is not None:
+        params["crosscheck"] = {
+            **config_to_dict(crosscheck.config),
+            "threshold_um": crosscheck.threshold_um,
+        }
 
     def inputs(entry: BondEntry) -> dict[str, Path]:
         truth = {} if entry.truth is None else {"truth": entry.truth}
-        return {**entry.images, "calib": calib_file, **truth}
+        sweep: dict[str, Path] = {}
+        if crosscheck is not None and entry.sweep is not None:
+            images = read_sweep(entry.sweep).images
+            sweep = {"sweep": entry.sweep} | {
+                f"sweep_{cam}_{k:02d}": Path(p)
+                for cam, ps in images.items()
+                for k, p in enumerate(ps)
+            }
+        return {**entry.images, "calib": calib_file, **truth, **sweep}
 
     def report(outcome: BondOutcome, done: int, to_run: int) -> None:
         if progress is not None:
             progress(outcome.id, done, to_run)
 
     outcomes = run_bonds(
-        StudyWork(calib, config, preprocess, grasp),
+        StudyWork(calib, config, preprocess, grasp, crosscheck),
         dataset.bonds,
         folder / "results",
         stage=STAGE,

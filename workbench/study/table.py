@@ -74,6 +74,21 @@ COLUMNS: tuple[Column, ...] = (
     Column("reconstruct_s", "float", "s", "seconds of correspondence and triangulation"),
     Column("grasp_s", "float", "s", "seconds of grasp planning"),
     Column("total_s", "float", "s", "seconds of the whole detection and plan"),
+    Column("crosscheck_suspect", "bool", "", "study --crosscheck: crosscheck.json suspect "
+           "(a grasp point or the bond point further than the threshold from the multi-view "
+           "centrelines); null without a sweep, without --crosscheck or without a cross-check"),
+    Column("crosscheck_mean_um", "float", "µm", "crosscheck.json "
+           "stereo_vs_multiview_mean_um"),
+    Column("crosscheck_hausdorff_um", "float", "µm", "crosscheck.json "
+           "stereo_vs_multiview_hausdorff_um"),
+    Column("crosscheck_grasp_point_um", "float", "µm", "crosscheck.json "
+           "max_grasp_point_disagreement_um (null without a plan)"),
+    Column("crosscheck_bond_point_um", "float", "µm", "crosscheck.json "
+           "bond_point_disagreement_um"),
+    Column("bond_height_multiview_um", "float", "µm", "crosscheck.json "
+           "bond_height_multiview_um (bond_height_um measured on the multi-view centrelines)"),
+    Column("crosscheck_error", "string", "", "why a legal bond with a sweep has no "
+           "cross-check (too few views show the bond)"),
     Column("case", "string", "", "truth: how the bond was made (synthetic sets)"),
     Column("truth_legal", "bool", "", "truth: legal"),
     Column("truth_graspable", "bool", "", "truth: graspable on the true centrelines"),
@@ -89,6 +104,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("fiber_b_curl_err", "float", "1", "B's curl minus the true fibre's"),
     Column("crossing_angle_err_deg", "float", "deg", "crossing angle minus the true one"),
     Column("bond_height_err_um", "float", "µm", "bond height minus the true one"),
+    Column("multiview_vs_truth_median_um", "float", "µm", "crosscheck.json "
+           "multiview_vs_truth_median_um (the sweep has truth)"),
 )  # fmt: skip
 NAMES = tuple(c.name for c in COLUMNS)
 SCHEMA = pa.schema([pa.field(c.name, _ARROW[c.kind]) for c in COLUMNS])

@@ -54,7 +54,9 @@ def _views_and_tracks(rec):
         image = rec.image(i)
         P = TO_INDEX @ rec.camera(image.camera_id).calibration_matrix()
         # the frame index stands in for the stage angle: it only keys the frame
-        views.append(SweepView(names[image.camera_id], float(k), P @ image.cam_from_world().matrix()))
+        views.append(
+            SweepView(names[image.camera_id], float(k), P @ image.cam_from_world().matrix())
+        )
     row = {i: v for v, (_, i) in enumerate(order)}
     ids = sorted(rec.point3D_ids())
     obs = np.full((len(views), len(ids), 2), np.nan)
@@ -75,7 +77,7 @@ def _run(noisy):
 
 def test_the_rig_and_frames_rebuilt_from_matrices_are_colmaps_own():
     truth, _ = _synthetic(seed=5, noise_px=0.0)
-    views, order, _, _, rec, _ = _run(truth)
+    _, order, _, _, rec, _ = _run(truth)
     assert (rec.num_rigs(), rec.num_frames(), rec.num_images()) == (1, 12, 24)
     for ours, gt_id in enumerate(order, start=1):
         np.testing.assert_allclose(
@@ -85,7 +87,9 @@ def test_the_rig_and_frames_rebuilt_from_matrices_are_colmaps_own():
         )
     c2 = pycolmap.sensor_t(type=pycolmap.SensorType.CAMERA, id=2)
     np.testing.assert_allclose(
-        rec.rig(1).sensor_from_rig(c2).matrix(), truth.rig(1).sensor_from_rig(c2).matrix(), atol=1e-12
+        rec.rig(1).sensor_from_rig(c2).matrix(),
+        truth.rig(1).sensor_from_rig(c2).matrix(),
+        atol=1e-12,
     )
 
 

@@ -104,3 +104,20 @@ def test_the_pycolmap_reconstruction_holds_the_rig_refines_points_and_reads_back
     K0 = np.array([[K[0, 0], 0, K[0, 2]], [0, K[1, 1], K[1, 2]], [0, 0, 1.0]])
     expected = project(K0 @ np.linalg.inv(K) @ views[-2].P, points)
     np.testing.assert_allclose(xy, expected, atol=1e-6)
+
+
+def test_half_widths_and_the_junction_of_two_crossing_bars():
+    from recon.multiview.occlusion import half_widths_px, in_junction
+
+    binary = np.zeros((200, 300), dtype=bool)
+    binary[95:106, 20:280] = True  # a bar 11 px wide along u
+    binary[10:190, 145:166] = True  # one 21 px wide along v, crossing it
+    a = np.c_[np.arange(20, 280), np.full(260, 100)].astype(float)
+    b = np.c_[np.full(180, 155), np.arange(10, 190)].astype(float)
+    np.testing.assert_allclose(half_widths_px(binary, (a, b)), [5.5, 10.5], atol=0.3)
+    hidden = in_junction(a, b, reach_px=5.5 + 10.5)
+    # a point of A is in the junction where B's centreline is nearer than the two half-widths
+    np.testing.assert_array_equal(hidden, np.abs(a[:, 0] - 155) < 16)
+    with_gaps = a.copy()
+    with_gaps[::7] = np.nan
+    assert not in_junction(with_gaps, b, reach_px=16)[::7].any()
