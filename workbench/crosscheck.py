@@ -200,9 +200,9 @@ def compare(
 
     Per fibre the symmetric mean and the Hausdorff distance (Open3D KD-tree queries); at each
     grasp point of the stereo plan its distance to the multi-view centreline of its fibre;
-    the stereo bond point's distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
-    point (from which Condition 2's distances are measured) is further than ``threshold_um``
-    from the multi-view answer.
+    the stereo bond point's distance to the nearer multi-view centreline. ``suspect`` when a
+    grasp point or the bond point (from which Condition 2's distances are measured) is further
+    than ``threshold_um`` from the multi-view answer.
     """
     if stereo.fibers_um is None or stereo.bond_point_um is None:
         raise InputError(stereo.source, "the stereo result has no fibres to check", key="fibers")
