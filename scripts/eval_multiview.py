@@ -22,6 +22,7 @@ import numpy as np
 
 from recon.analyse import PreprocessConfig
 from recon.errors import InputError
+from recon.io.config import config_from_toml
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import write_json
 from recon.io.truth import read_truth
@@ -40,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("results", type=Path, help="folder of the stereo <id>.json results")
     parser.add_argument("--out", type=Path, required=True, help="folder for the cross-checks")
     parser.add_argument("--json", type=Path, default=None, help="write the rows as JSON here")
+    parser.add_argument("--config", default=None, help="TOML file with a [multiview] table")
     args = parser.parse_args(argv)
+    config = config_from_toml(MultiviewConfig, args.config, section="multiview")
     dataset = args.dataset / "dataset.json" if args.dataset.is_dir() else args.dataset
     rows = []
     print(
@@ -55,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             _, check = crosscheck_stage(
                 entry.sweep, stereo, args.out / entry.id,
-                preprocess=PreprocessConfig(), config=MultiviewConfig(),
+                preprocess=PreprocessConfig(), config=config,
             )  # fmt: skip
         except InputError as exc:
             print(f"{entry.id:8} failed: {exc}")

@@ -30,6 +30,7 @@ from recon.io.truth import read_truth
 from recon.multiview.colmap import refine_points, to_reconstruction
 from recon.multiview.occlusion import half_widths_px
 from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstruct_multiview
+from recon.multiview.sift import SiftConfig, sift_reconstruction
 from recon.multiview.views import sweep_views
 from recon.polyline import resample
 from recon.types import Fibers3D
@@ -39,6 +40,10 @@ logger = logging.getLogger("fiberbond.crosscheck")
 
 SUSPECT_UM = 15.0
 CROSSCHECK_FORMAT = "fiberbond-crosscheck/1"
+SIFT_ON_FIBER_UM = 10.0  # a SIFT point this close to a multi-view centreline is on a fibre
+SIFT_COVER_UM = 20.0  # a centreline sample this close to a SIFT point on a fibre is covered
+SIFT_MIN_POINTS = 10  # fewer SIFT points on the fibres than this: the path failed
+SIFT_MIN_COVERAGE = 0.5  # a smaller share of the centrelines covered: the path failed
 
 
 class NoMultiview(InputError):
@@ -138,6 +143,93 @@ def _write_point_cloud(path: Path, points_um: np.ndarray) -> Path:
         raise InputError(path, "could not write the point cloud")
     partial.replace(path)
     return path
+
+
+def sift_stage(
+    sweep_path: Path,
+    out: Path,
+    multiview: Fibers3D,
+    *,
+    config: SiftConfig,
+    truth_lines: dict[str, np.ndarray] | None,
+) -> dict[str, object]:
+    """pycolmap's own SIFT, matching and known-pose triangulation of every view of the sweep.
+
+    Writes the Reconstruction with the SIFT points to ``out/sift/`` and returns the report of
+    `crosscheck.json`'s ``sift``: what SIFT found and how much of the fibres it covers. It
+    ``failed`` when fewer than `SIFT_MIN_POINTS` points lie within `SIFT_ON_FIBER_UM` of the
+    multi-view centrelines or they cover less than `SIFT_MIN_COVERAGE` of their length (a
+    centreline sample within `SIFT_COVER_UM` of such a point is covered).
+    """
+    sweep = read_sweep(sweep_path)
+    calib = read_calib(sweep.calib)
+    views = tuple(sweep_views(calib, multiview.frame, sweep.angles_rad))
+    images = [
+        read_image(sweep.images[v.camera][_angle_index(sweep.angles_rad, v.angle_rad)],
+                   size=calib.image_size)
+        for v in views
+    ]  # fmt: skip
+    known = to_reconstruction(
+        views, calib.image_size, np.zeros((0, 3)), np.zeros((len(views), 0, 2))
+    )
+    rec, outcome = sift_reconstruction(images, views, calib.image_size, known, config=config)
+    (out / "sift").mkdir(parents=True, exist_ok=True)
+    rec.write(str(out / "sift"))
+    lines = (multiview.fiber_a_um, multiview.fiber_b_um)
+    points = outcome.points_um
+    if len(points):
+        to_line = np.min([nearest_um(points, line) for line in lines], axis=0)
+    else:
+        to_line = np.zeros(0)
+    on = points[to_line <= SIFT_ON_FIBER_UM]
+    samples = np.concatenate([resample(line, 5.0) for line in lines])
+    covered = 0.0
+    if len(on):
+        covered = float(np.mean(_nearest_point_um(samples, on) <= SIFT_COVER_UM))
+    to_truth = None
+    if truth_lines is not None and len(on):
+        to_truth = float(np.median(np.min([nearest_um(on, t) for t in truth_lines.values()], 0)))
+    why = None
+    if len(on) < SIFT_MIN_POINTS:
+        why = f"{len(on)} SIFT points on the fibres (fewer than {SIFT_MIN_POINTS})"
+    elif covered < SIFT_MIN_COVERAGE:
+        why = (
+            f"the SIFT points cover {covered:.0%} of the fibres (less than {SIFT_MIN_COVERAGE:.0%})"
+        )
+    if why is not None:
+        logger.warning("%s: the SIFT path failed on the fibres: %s", sweep_path, why)
+    return {
+        "keypoints_median": int(np.median(outcome.keypoints)),
+        "image_pairs": outcome.image_pairs,
+        "verified_pairs": outcome.verified_pairs,
+        "points": len(points),
+        "points_on_fibers": len(on),
+        "coverage": covered,
+        "median_to_multiview_um": float(np.median(to_line[to_line <= SIFT_ON_FIBER_UM]))
+        if len(on)
+        else None,
+        "median_to_truth_um": to_truth,
+        "reprojection_px": outcome.reprojection_px,
+        "failed": why is not None,
+        "why": why,
+    }
+
+
+def _angle_index(angles_rad: np.ndarray, angle_rad: float) -> int:
+    return int(np.flatnonzero(angles_rad == angle_rad)[0])
+
+
+def _nearest_point_um(queries_um: np.ndarray, points_um: np.ndarray) -> np.ndarray:
+    """Distance from each query to the nearest of the (m, 3) points (an Open3D KD-tree)."""
+    import open3d as o3d
+
+    search = o3d.core.nns.NearestNeighborSearch(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(points_um, np.float64))
+    )
+    search.knn_index()
+    queries = np.ascontiguousarray(np.asarray(queries_um, np.float64).reshape(-1, 3))
+    _, squared = search.knn_search(o3d.core.Tensor.from_numpy(queries), 1)
+    return np.sqrt(squared.numpy()[:, 0])
 
 
 @dataclass(frozen=True)
@@ -270,11 +362,15 @@ def crosscheck_stage(
     preprocess: PreprocessConfig,
     config: MultiviewConfig,
     threshold_um: float = SUSPECT_UM,
+    sift: SiftConfig | None = None,
 ) -> tuple[Path, CrossCheck]:
-    """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``."""
+    """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``.
+
+    With ``sift``, `sift_stage` runs too and its report is ``crosscheck.json``'s ``sift``.
+    """
     return crosscheck_bond(
         sweep_path, read_result(stereo_path), out, preprocess=preprocess, config=config,
-        threshold_um=threshold_um, stereo_label=str(stereo_path),
+        threshold_um=threshold_um, stereo_label=str(stereo_path), sift=sift,
     )  # fmt: skip
 
 
@@ -287,6 +383,7 @@ def crosscheck_bond(
     config: MultiviewConfig,
     threshold_um: float = SUSPECT_UM,
     stereo_label: str,
+    sift: SiftConfig | None = None,
 ) -> tuple[Path, CrossCheck]:
     """`crosscheck_stage` of a stereo result in memory (``stereo_label`` names it in the file)."""
     multiview = read_result(
@@ -309,4 +406,6 @@ def crosscheck_bond(
         "threshold_um": threshold_um,
         **asdict(check),
     }
+    if sift is not None:
+        doc["sift"] = sift_stage(sweep_path, out, mv, config=sift, truth_lines=truth_lines)
     return write_json(out / "crosscheck.json", doc), check

@@ -47,11 +47,10 @@ def to_reconstruction(
     import pycolmap
 
     parts = {cam: decompose(next(v for v in views if v.camera == cam).P) for cam in CAMERA_IDS}
-    skew_fix = {}
+    skew_fix = observation_maps(views)
     rec = pycolmap.Reconstruction()
     for cam, (K, _, _) in parts.items():
-        K0 = np.array([[K[0, 0], 0.0, K[0, 2]], [0.0, K[1, 1], K[1, 2]], [0.0, 0.0, 1.0]])
-        skew_fix[cam] = K0 @ np.linalg.inv(K)
+        K0 = skew_fix[cam] @ K
         params = [K0[0, 0], K0[1, 1], K0[0, 2] + HALF_PIXEL, K0[1, 2] + HALF_PIXEL]
         camera = pycolmap.Camera(
             model="PINHOLE",
@@ -84,7 +83,7 @@ def to_reconstruction(
         for i in members:
             cam = views[i].camera
             image_of_view[i] = len(image_of_view) + 1
-            keypoints = np.array([_to_colmap(skew_fix[cam], m) for m in obs_px[i, seen[i]]])
+            keypoints = to_colmap_px(skew_fix[cam], obs_px[i, seen[i]])
             image = pycolmap.Image(
                 name=f"{cam.lower()}_{k:02d}",
                 keypoints=keypoints.reshape(-1, 2),
@@ -105,6 +104,30 @@ def to_reconstruction(
             track.add_element(image_of_view[int(i)], int(point2d_index[i, j]))
         rec.add_point3D(point, track)
     return rec
+
+
+def observation_maps(views: tuple[SweepView, ...]) -> dict[str, np.ndarray]:
+    """Per camera the (3, 3) map K0 K^-1 that takes its pixels (index convention) to the
+    skew-free PINHOLE camera of the Reconstruction (K0 is K without its skew)."""
+    out = {}
+    for cam in CAMERA_IDS:
+        K, _, _ = decompose(next(v for v in views if v.camera == cam).P)
+        K0 = np.array([[K[0, 0], 0.0, K[0, 2]], [0.0, K[1, 1], K[1, 2]], [0.0, 0.0, 1.0]])
+        out[cam] = K0 @ np.linalg.inv(K)
+    return out
+
+
+def to_colmap_px(fix: np.ndarray, m_px: np.ndarray) -> np.ndarray:
+    """(n, 2) pixels (index convention) mapped by ``fix`` into COLMAP's (centres at + 0.5)."""
+    m = np.c_[np.asarray(m_px, np.float64).reshape(-1, 2), np.ones(len(m_px))] @ fix.T
+    return m[:, :2] / m[:, 2:] + HALF_PIXEL
+
+
+def from_colmap_px(fix: np.ndarray, m_colmap: np.ndarray) -> np.ndarray:
+    """The inverse of `to_colmap_px`."""
+    m = np.asarray(m_colmap, np.float64).reshape(-1, 2) - HALF_PIXEL
+    m = np.c_[m, np.ones(len(m))] @ np.linalg.inv(fix).T
+    return m[:, :2] / m[:, 2:]
 
 
 def refine_points(rec, *, num_threads: int = 1) -> np.ndarray:
@@ -128,8 +151,3 @@ def refine_points(rec, *, num_threads: int = 1) -> np.ndarray:
     options.print_summary = False
     pycolmap.bundle_adjustment(rec, options)
     return np.array([rec.point3D(i).xyz for i in sorted(rec.point3D_ids())])
-
-
-def _to_colmap(fix: np.ndarray, m_px: np.ndarray) -> np.ndarray:
-    m = fix @ np.r_[m_px, 1.0]
-    return m[:2] / m[2] + HALF_PIXEL

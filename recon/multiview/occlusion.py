@@ -1,12 +1,13 @@
 """Where a view's skeleton of one fibre cannot be trusted: the junction of the two silhouettes.
 
-Near the crossing the two fibres' silhouettes merge into one blob. The top fibre hides the
-lower one there, and the skeleton of the blob follows neither fibre: a point of fibre F whose
-distance to the other fibre's centreline is less than the sum of their half-widths has the
-other fibre's edge nearer than its own, so its medial-axis position is pulled towards the
-junction. Such points give no observation in that view. The lower fibre is hidden there in
-every view (the stage axis is nearly parallel to the optical axes, so a turn does not look
-under the top fibre); both fibres are bridged over the junction from their visible stretches.
+Near the crossing the two fibres' silhouettes merge into one blob. Inside the top fibre's
+silhouette the lower fibre is hidden, and the skeleton of the blob follows neither fibre: the
+concave corners where the edges of the two fibres meet pull its branches into a junction.
+A point of fibre F nearer the other fibre's centreline than the other's half-width (plus a
+margin for the blur and the skeleton's junction) lies in the other's silhouette and gives no
+observation in that view. The lower fibre is hidden there in every view (the stage axis is
+nearly parallel to the optical axes, so a turn does not look under the top fibre); both
+fibres are bridged over the junction from their visible stretches.
 """
 
 from __future__ import annotations

@@ -33,9 +33,11 @@ class MultiviewConfig:
     """A point must be seen in at least this share of the views that show the bond: near the
     fibre ends, where skeletons of different views end at different places, fewer views
     cross the fibre and the few that do are the least reliable."""
-    junction_margin_px: float = 2.0
-    """Observations of a fibre closer to the other fibre's centreline than the sum of the
-    half-widths plus this are dropped (the merged silhouettes' skeleton follows neither) (px)."""
+    junction_margin_px: float = 3.0
+    """Observations of a fibre closer to the other fibre's centreline than the other's
+    half-width plus this are dropped: inside the other's silhouette the lower fibre is hidden
+    and the skeleton of the merged silhouettes follows neither fibre; the margin covers the
+    blur and the skeleton's junction (px)."""
     smooth_um: float = 15.0
     """Gaussian sigma of the smoothing of the triangulated points along the fibre (µm)."""
     spacing_um: float = 5.0
@@ -87,11 +89,11 @@ def reconstruct_multiview(
             item.view.P,
             plane_z_um=plane_z_um,
         )
-        reach = _reach_px(item, config)
-        others.append((item.view, ordered, reach))
+        swapped = ordered[0] is not smoothed[0]
+        others.append((item.view, ordered, _reach_px(item, config, swapped=swapped)))
     views = (ref.view, *(v for v, _, _ in others))
     fibers_of_view = [ref_fibers, *(f for _, f, _ in others)]
-    reach_of_view = [_reach_px(ref, config), *(r for _, _, r in others)]
+    reach_of_view = [_reach_px(ref, config, swapped=False), *(r for _, _, r in others)]
     Ps = np.stack([v.P for v in views])
     out: dict[str, dict[str, np.ndarray]] = {"points": {}, "obs": {}, "rms": {}, "line": {}}
     for index, name in enumerate(("A", "B")):
@@ -108,7 +110,8 @@ def reconstruct_multiview(
         if config.junction_margin_px >= 0:
             for k, (fibers, reach) in enumerate(zip(fibers_of_view, reach_of_view, strict=True)):
                 if reach is not None:
-                    obs[k, in_junction(obs[k], fibers[1 - index], reach_px=reach)] = np.nan
+                    hidden = in_junction(obs[k], fibers[1 - index], reach_px=reach[index])
+                    obs[k, hidden] = np.nan
         hint = rays_at_height(ref.view.P, ref_px, np.full(len(ref_px), plane_z_um))
         points, rms, kept = robust_tracks(
             Ps, obs, hint, max_residual_px=config.max_residual_px,
@@ -131,10 +134,13 @@ def reconstruct_multiview(
     )
 
 
-def _reach_px(item: ViewSkeleton, config: MultiviewConfig) -> float | None:
+def _reach_px(item: ViewSkeleton, config: MultiviewConfig, *, swapped: bool) -> np.ndarray | None:
+    """Per fibre (A, B) of the view how near the other's centreline its points are dropped:
+    the other's half-width (inside the other's silhouette) plus the margin."""
     if item.half_widths_px is None:
         return None
-    return float(np.sum(item.half_widths_px)) + config.junction_margin_px
+    half = item.half_widths_px[::-1] if swapped else item.half_widths_px
+    return half[::-1] + config.junction_margin_px
 
 
 def centreline(points_um: np.ndarray, index: np.ndarray, config: MultiviewConfig) -> np.ndarray:

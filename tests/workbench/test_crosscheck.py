@@ -144,3 +144,23 @@ def test_a_sweep_whose_reference_view_shows_no_bond_is_a_crosscheck_error(bond, 
     assert row["crosscheck_suspect"] is None
     assert "no multi-view reconstruction" in row["crosscheck_error"]
     assert "sweep.json" in row["crosscheck_error"]
+
+
+def test_the_sift_path_triangulates_with_the_known_poses_and_says_how_it_did(bond, tmp_path):
+    pycolmap = pytest.importorskip("pycolmap")
+    _, sweep, stereo = bond
+    out = tmp_path / "cc"
+    argv = ["crosscheck", str(sweep), "--stereo", str(stereo), "--out", str(out), "--sift"]
+    assert main(argv) == 0
+    report = json.loads((out / "crosscheck.json").read_text())["sift"]
+    rec = pycolmap.Reconstruction(str(out / "sift"))
+    assert rec.num_images() == 16 and rec.num_frames() == 8
+    assert rec.num_points3D() == report["points"] >= report["points_on_fibers"]
+    assert report["keypoints_median"] > 0 and report["image_pairs"] == 16 * 15 // 2
+    failed = report["points_on_fibers"] < 10 or report["coverage"] < 0.5
+    assert report["failed"] is failed and (report["why"] is None) is (not failed)
+    # SIFT finds the fibres' ends, the crossing and dust, not their length: measured 5 %
+    assert report["coverage"] < 0.5 and report["failed"] is True
+    # where it does find the fibres it agrees with the truth: poses, skew and pixel centres
+    # of the second path are right (measured 0.3 µm)
+    assert report["points_on_fibers"] >= 5 and report["median_to_truth_um"] < 2.0

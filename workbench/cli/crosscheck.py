@@ -29,7 +29,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--threshold-um", type=float, default=15.0, help="grasp-point disagreement that is suspect"
     )
     parser.add_argument(
-        "--config", default=None, help="TOML file with [preprocess] and [multiview] tables"
+        "--sift",
+        action="store_true",
+        help="also run pycolmap's own SIFT extraction, matching and known-pose triangulation "
+        "of every view as a second, independent path (tens of seconds per sweep); its report "
+        "is crosscheck.json's sift, its model OUT/sift/",
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        help="TOML file with [preprocess], [multiview] and (for --sift) [sift] tables",
     )
     parser.set_defaults(run=_run)
 
@@ -37,17 +46,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from recon.analyse import PreprocessConfig
     from recon.io.config import config_from_toml
+    from recon.io.jsonfile import load_json
     from recon.multiview.reconstruct import MultiviewConfig
+    from recon.multiview.sift import SiftConfig
     from workbench.crosscheck import crosscheck_stage
 
     preprocess = config_from_toml(PreprocessConfig, args.config, section="preprocess")
     config = config_from_toml(MultiviewConfig, args.config, section="multiview")
+    sift = config_from_toml(SiftConfig, args.config, section="sift") if args.sift else None
     path, check = crosscheck_stage(
         Path(args.sweep), Path(args.stereo), Path(args.out), preprocess=preprocess,
-        config=config, threshold_um=args.threshold_um,
+        config=config, threshold_um=args.threshold_um, sift=sift,
     )  # fmt: skip
     print(
         f"stereo vs multi-view: mean {check.stereo_vs_multiview_mean_um:.2f} µm, Hausdorff "
         f"{check.stereo_vs_multiview_hausdorff_um:.1f} µm; suspect: {check.suspect}; {path}"
     )
+    if sift is not None:
+        report = load_json(path)["sift"]
+        verdict = f"FAILED on the fibres: {report['why']}" if report["failed"] else "usable"
+        print(
+            f"SIFT path: {report['points']} points, {report['points_on_fibers']} on the fibres "
+            f"covering {report['coverage']:.0%} of them; {verdict}"
+        )
     return 0
