@@ -3,11 +3,15 @@
 Near the crossing the two fibres' silhouettes merge into one blob. Inside the top fibre's
 silhouette the lower fibre is hidden, and the skeleton of the blob follows neither fibre: the
 concave corners where the edges of the two fibres meet pull its branches into a junction.
-A point of fibre F nearer the other fibre's centreline than the other's half-width (plus a
-margin for the blur and the skeleton's junction) lies in the other's silhouette and gives no
+A point of either fibre nearer the other's centreline than the sum of the two half-widths
+(plus a margin for the blur) has the other fibre's silhouette touching its own and gives no
 observation in that view. The lower fibre is hidden there in every view (the stage axis is
 nearly parallel to the optical axes, so a turn does not look under the top fibre); both
-fibres are bridged over the junction from their visible stretches.
+fibres are bridged over the junction from their visible stretches (`reconstruct.centreline`).
+
+The reach was chosen on a development set (seed 5150, 8 bonds) among the other fibre's
+half-width plus 3 or 6 px and the sum of both plus 2 px: the sum gave the smallest bond-height
+error (docs/benchmarks.md, issue 11).
 """
 
 from __future__ import annotations

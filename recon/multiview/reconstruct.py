@@ -33,11 +33,9 @@ class MultiviewConfig:
     """A point must be seen in at least this share of the views that show the bond: near the
     fibre ends, where skeletons of different views end at different places, fewer views
     cross the fibre and the few that do are the least reliable."""
-    junction_margin_px: float = 3.0
-    """Observations of a fibre closer to the other fibre's centreline than the other's
-    half-width plus this are dropped: inside the other's silhouette the lower fibre is hidden
-    and the skeleton of the merged silhouettes follows neither fibre; the margin covers the
-    blur and the skeleton's junction (px)."""
+    junction_margin_px: float = 2.0
+    """Observations of a fibre closer to the other fibre's centreline than the sum of the two
+    half-widths plus this are dropped (`recon.multiview.occlusion`); negative: none (px)."""
     smooth_um: float = 15.0
     """Gaussian sigma of the smoothing of the triangulated points along the fibre (µm)."""
     spacing_um: float = 5.0
@@ -89,11 +87,10 @@ def reconstruct_multiview(
             item.view.P,
             plane_z_um=plane_z_um,
         )
-        swapped = ordered[0] is not smoothed[0]
-        others.append((item.view, ordered, _reach_px(item, config, swapped=swapped)))
+        others.append((item.view, ordered, _reach_px(item, config)))
     views = (ref.view, *(v for v, _, _ in others))
     fibers_of_view = [ref_fibers, *(f for _, f, _ in others)]
-    reach_of_view = [_reach_px(ref, config, swapped=False), *(r for _, _, r in others)]
+    reach_of_view = [_reach_px(ref, config), *(r for _, _, r in others)]
     Ps = np.stack([v.P for v in views])
     out: dict[str, dict[str, np.ndarray]] = {"points": {}, "obs": {}, "rms": {}, "line": {}}
     for index, name in enumerate(("A", "B")):
@@ -110,7 +107,7 @@ def reconstruct_multiview(
         if config.junction_margin_px >= 0:
             for k, (fibers, reach) in enumerate(zip(fibers_of_view, reach_of_view, strict=True)):
                 if reach is not None:
-                    hidden = in_junction(obs[k], fibers[1 - index], reach_px=reach[index])
+                    hidden = in_junction(obs[k], fibers[1 - index], reach_px=reach)
                     obs[k, hidden] = np.nan
         hint = rays_at_height(ref.view.P, ref_px, np.full(len(ref_px), plane_z_um))
         points, rms, kept = robust_tracks(
@@ -134,20 +131,21 @@ def reconstruct_multiview(
     )
 
 
-def _reach_px(item: ViewSkeleton, config: MultiviewConfig, *, swapped: bool) -> np.ndarray | None:
-    """Per fibre (A, B) of the view how near the other's centreline its points are dropped:
-    the other's half-width (inside the other's silhouette) plus the margin."""
+def _reach_px(item: ViewSkeleton, config: MultiviewConfig) -> float | None:
+    """How near the other fibre's centreline a point of either fibre of the view is dropped:
+    the sum of the half-widths (the two silhouettes touch) plus the margin."""
     if item.half_widths_px is None:
         return None
-    half = item.half_widths_px[::-1] if swapped else item.half_widths_px
-    return half[::-1] + config.junction_margin_px
+    return float(np.sum(item.half_widths_px)) + config.junction_margin_px
 
 
 def centreline(points_um: np.ndarray, index: np.ndarray, config: MultiviewConfig) -> np.ndarray:
     """Smooth track points along the reference fibre and resample at most ``spacing_um`` apart.
 
     ``index`` (k,) is each point's sample along the reference fibre (about a pixel apart), so
-    the smoothing runs along the fibre even where tracks are missing.
+    the smoothing runs along the fibre even where tracks are missing; across a stretch with
+    none (the junction of the two silhouettes) the centreline is the straight chord between
+    its visible ends.
     """
     s = index.astype(np.float64)
     step_um = float(np.median(np.linalg.norm(np.diff(points_um, axis=0), axis=1) / np.diff(s)))
