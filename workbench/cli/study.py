@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--crosscheck",
         action="store_true",
         help="cross-check every legal bond that has a sweep against its multi-view "
-        "reconstruction (tens of seconds per bond)",
+        "reconstruction (about 5 CPU seconds per full-resolution 12-angle sweep)",
     )
     parser.add_argument(
         "--threshold-um",
