@@ -30,7 +30,7 @@ from recon.calibration import calibrate_sequence
 from recon.calibration.compare import compare_calibrations
 from recon.io.calib import CAMERAS, read_calib
 
-SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301,)}
+SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302)}
 
 
 def render(kind: str, seed: int, out: Path, workers: int) -> Path:

@@ -32,9 +32,10 @@ from recon.io.calibration_check import (
     read_calibration_check,
     write_calibration_check,
 )
+from recon.io.calibration_report import REPORT_NAME, read_report, write_report
 from recon.io.config import config_to_dict
 from recon.io.dataset import Dataset, read_dataset
-from recon.io.jsonfile import load_json, write_json
+from recon.io.jsonfile import load_json, relative_path, write_json
 from recon.io.sequence import read_sequence
 from recon.io.summary import read_summary
 from recon.parallel import default_workers
@@ -60,6 +61,7 @@ class PipelineOutputs:
     evaluation: Path | None  # evaluation.json: results against the truth (None without truth)
     study: Path  # report.html of the study (morphology table, plots) of every bond
     mirrored: bool = False  # the solved cameras are C1/C2 swapped against the dataset's
+    calibration_report: Path | None = None  # calibration_report.json: every image's grid
 
 
 def is_synthetic(dataset: Dataset) -> bool:
@@ -98,7 +100,9 @@ def calibration_sequence_stage(dataset: Dataset, *, workers: int, overwrite: boo
 def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: bool) -> Path:
     """Solve ``calib.json`` from a calibration sequence (Section II.C), unless it is current.
 
-    Current: made from the same ``sequence.json`` and images, settings and code.
+    Current: made from the same ``sequence.json`` and images, settings and code, with its
+    ``calibration_report.json`` (every image's grid, docs/formats.md) beside it, which is
+    written with it.
     """
     config = CalibrateConfig()
     parsed = read_sequence(sequence)
@@ -108,14 +112,17 @@ def calibration_stage(sequence: Path, out: Path, *, workers: int, overwrite: boo
         config_to_dict(config),
         file_sets={"images": _sequence_images(parsed)},
     )
+    report_path = out.parent / REPORT_NAME
     if not overwrite and out.is_file():
         try:
-            if is_current(read_calib(out).extra, block):
+            if is_current(read_calib(out).extra, block) and read_report(report_path).calib == out:
                 return out
-        except FormatError as exc:  # damaged: solve again
+        except FormatError as exc:  # damaged or without its report: solve again
             log.info("solving the calibration again: %s", exc)
     report = calibrate_sequence(sequence, config=config, workers=workers)
     calibration = report.calibration
+    # The report first: a current calib.json then always has its own report beside it.
+    write_report(report_path, report, calib=out, config=config)
     return write_calib(out, replace(calibration, extra={**calibration.extra, KEY: block}))
 
 
@@ -229,7 +236,7 @@ def run_pipeline(
     mirrored = False
     if chosen is None:
         log.info("%s is not marked synthetic: its calib.json is used as given", dataset.source)
-        for stale in (solved, check_path):  # from an earlier run that calibrated
+        for stale in (solved, check_path, out_dir / REPORT_NAME):  # from a run that calibrated
             stale.unlink(missing_ok=True)
         calib, check = Path(dataset.calib), None
     else:
@@ -257,6 +264,7 @@ def run_pipeline(
         sequence=chosen if chosen is None else _sequence_file(chosen),
         calib=calib,
         calibration_check=check,
+        calibration_report=None if chosen is None else out_dir / REPORT_NAME,
         detections=detections,
         evaluation=evaluation,
         study=study,
@@ -300,6 +308,14 @@ def calibration_summary(outputs: PipelineOutputs) -> list[str]:
         lines.append(
             f"stage axis error {check.axis_point_error_um:.2f} µm,"
             f" {check.axis_angle_error_deg:.4f} deg"
+        )
+    if outputs.calibration_report is not None:
+        report = read_report(outputs.calibration_report)
+        lines.append(f"grid images: {len(report.detections)}, rejected: {len(report.rejected)}")
+        lines.extend(
+            f"  rejected {relative_path(d.image, outputs.calibration_report.parent)}: "
+            f"{d.reason} ({d.detail})"
+            for d in report.rejected
         )
     return lines
 

@@ -5,6 +5,7 @@ import shutil
 
 import pytest
 
+from recon.io.calibration_report import read_report
 from workbench.cli import main
 from workbench.synth.dataset import synth_dataset
 
@@ -42,6 +43,11 @@ def test_pipeline_answers_every_bond_and_keeps_finished_work(datasets, tmp_path,
         assert max(frame["reprojection_rms_px"].values()) < 0.05  # measured 0.006-0.010
         assert frame["triangulation_rms_um"] < 1.5  # measured 0.2-0.6
     assert check["t_c_error_px"] < 0.05  # measured 0.017
+    # Every grid image's detection beside the solved calibration, its count printed.
+    report = read_report(out / "calibration_report.json")
+    assert report.calib == out / "calib.json" and len(report.detections) == 3 * 64 + 2 * 6
+    assert all(d.found and d.dots is not None and d.dots > 16 for d in report.detections)
+    assert "grid images: 204, rejected: 0" in printed
     # The answers, bond by bond, with the solved calibration.
     summary = _doc(out / "detect" / "summary.json")
     assert summary["calib"] == str(out / "calib.json") and not summary["errors"]
@@ -67,10 +73,15 @@ def test_pipeline_answers_every_bond_and_keeps_finished_work(datasets, tmp_path,
     studied = _stamps(out / "study" / "results")
     assert _pipeline(a, out) == 0
     after = {**_stamps(out), **_stamps(out / "detect"), "seq": sequence.stat().st_mtime_ns}
-    for name in ("calib.json", "b0001.json", "b0002.json", "seq"):
+    for name in ("calib.json", "calibration_report.json", "b0001.json", "b0002.json", "seq"):
         assert after[name] == before[name], name
     assert _doc(out / "detect" / "summary.json")["resumed"] == 2
     assert _stamps(out / "study" / "results") == studied
+    # A solve whose report is lost is done again, so the report always matches calib.json.
+    (out / "calibration_report.json").unlink()
+    assert _pipeline(a, out) == 0
+    assert (out / "calib.json").stat().st_mtime_ns != before["calib.json"]
+    assert len(read_report(out / "calibration_report.json").detections) == 204
 
 
 def test_another_dataset_into_the_same_out_is_redone_from_its_own_inputs(
@@ -127,6 +138,11 @@ def test_a_dataset_not_marked_synthetic_is_used_with_its_calibration(datasets, t
     assert "solved calibration:" in capsys.readouterr().out
     assert _doc(out / "calibration_check.json")["reference"] == str(real / "calib.json")
     assert _doc(out / "detect" / "summary.json")["calib"] == str(out / "calib.json")
+    assert read_report(out / "calibration_report.json").calib == out / "calib.json"
+    # Back to the calibration as given: what the solve wrote is removed, not left to mislead.
+    assert _pipeline(real, out) == 0
+    for name in ("calib.json", "calibration_check.json", "calibration_report.json"):
+        assert not (out / name).exists(), name
 
 
 def test_a_bad_synthetic_marker_names_the_key(datasets, tmp_path, capsys):

@@ -4,6 +4,7 @@ import logging
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -143,10 +144,16 @@ def test_calibration_images_are_flat_field_corrected_before_the_grid_is_found(tm
     pattern = DotPattern(layout, rig.to_frame("N", np.zeros((1, 3)))[0], np.eye(3)[:2])
     clean = render_image(rig.image_size, P, [pattern], np.random.default_rng(3))
     h, w = clean.shape
-    xx = np.mgrid[0:h, 0:w][1]
-    # Light falling to an eighth across the field over an offset rising from 10 to 70 DN.
-    gain = 0.12 + 0.88 * (1 - xx / w)
-    dark = 10.0 + 60.0 * xx / w
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    # Light falling to an eighth across the field over an offset rising from 10 to 70 DN, and
+    # the soft shadows of three specks of dust on the sensor's window, each halving the light
+    # over a disc of 9 px radius that covers the edge of a dot (the origin among them): a
+    # local surround cannot tell such a shadow from the dot's own edge, the flat can.
+    shade = np.ones((h, w))
+    for u, v in project(P, pattern.dots_um[[0, 5, 11]]) + np.array([6.0, 3.0]):
+        shade[np.hypot(uu - u, vv - v) <= 9] -= 0.5
+    gain = (0.12 + 0.88 * (1 - uu / w)) * cv2.GaussianBlur(shade, (0, 0), 2.0)
+    dark = 10.0 + 60.0 * uu / w
     seen = np.clip(np.rint(clean * gain + dark), 0, 255).astype(np.uint8)
     flat = np.clip(np.rint(200.0 * gain + dark), 0, 254).astype(np.uint8)
     images = {"seen": seen, "clean": clean, "dark": np.rint(dark).astype(np.uint8), "flat": flat}
@@ -157,4 +164,8 @@ def test_calibration_images_are_flat_field_corrected_before_the_grid_is_found(tm
     got = _detect_file((paths["seen"], layout, size, DetectorConfig(), frames))
     assert want.reason is None and got.reason is None
     np.testing.assert_array_equal(got.index, want.index)
-    assert np.abs(got.dots_px - want.dots_px).max() < 0.1
+    assert np.abs(got.dots_px - want.dots_px).max() < 0.05  # measured 0.012
+    assert np.linalg.norm(got.origin_px - want.origin_px) < 0.02  # measured 0.003
+    # Uncorrected, the shadowed dots are found a pixel off (measured 1.0-1.4 px).
+    raw = _detect_file((paths["seen"], layout, size, DetectorConfig(), None))
+    assert not raw.found or np.linalg.norm(raw.origin_px - want.origin_px) > 0.3  # meas. 0.67

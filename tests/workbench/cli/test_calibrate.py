@@ -2,7 +2,6 @@
 
 import json
 import shutil
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 
 from recon.camera import project
 from recon.io.calib import CAMERAS, read_calib
+from recon.io.calibration_report import read_report
 from workbench.cli import main
 from workbench.synth.calibration_scene import transfer_points
 
@@ -59,14 +59,13 @@ def test_calibrate_writes_calib_and_prints_the_report(run, capsys):
     assert report["rejected_images"] == [{"image": "S/c2_04.png", "reason": "no-dots"}]
     assert report["config"]["warn_rms_px"] == 0.2
     # Beside calib.json, every image's detection: the rejected one with why.
-    full = json.loads((calib_path.parent / "calibration_report.json").read_text())
-    assert full["format"] == "fiberbond-calibration-report/1"
-    assert full["images"] == 3 * 64 + 2 * 6 and full["rejected"] == 1
-    by_image = {d["image"]: d for d in full["detections"]}
-    lost = by_image[str(Path("seq") / "S" / "c2_04.png")]
-    assert lost["found"] is False and lost["reason"] == "no-dots"
-    kept = by_image[str(Path("seq") / "N" / "c1_00.png")]
-    assert kept["found"] is True and kept["dots"] == 17 and kept["missing"] == []
+    full = read_report(calib_path.parent / "calibration_report.json")
+    assert full.calib == calib_path and full.sequence == seq / "sequence.json"
+    assert len(full.detections) == 3 * 64 + 2 * 6
+    assert [(d.image, d.reason) for d in full.rejected] == [(seq / "S" / "c2_04.png", "no-dots")]
+    kept = next(d for d in full.detections if d.image == seq / "N" / "c1_00.png")
+    assert kept.found and kept.dots == 17 and kept.missing.shape == (0, 2)
+    assert kept.origin_px is not None and kept.fit_rms_px is not None and kept.fit_rms_px < 0.1
 
 
 def test_too_few_correspondences_fail_naming_the_rejected_images(run, tmp_path, capsys):
