@@ -21,9 +21,10 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from grasp.align import apply_stage_move
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from grasp.transfer import gripper_targets
+from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, detect_bond, detect_params
 from recon.io.calib import Calibration
@@ -70,6 +71,13 @@ class RunSettings:
     """How far the west gripper pulls, µm."""
     align_tol_deg: float = 2.0
     """Largest turn the re-detection may still ask for; beyond it the first plan's targets."""
+    fuse_depth: bool = True
+    """Give each re-detected grasp point the mean height of both stereo views of it: the
+    re-detection's and the first detection's carried through the stage move (`fused_heights`).
+    False: the re-detection's height alone, as the paper."""
+    fuse_max_xy_um: float = 10.0
+    """Largest xy distance from a re-detected point to the first detection's carried fibres
+    for the two heights to be taken as one point's, µm."""
     safe_z_um: dict[str, float] = field(default_factory=dict)
     """Per gripper the sensor z of the safe height (jaws clear of the sample)."""
     timeout_s: float | None = None
@@ -213,14 +221,17 @@ class Run:
                            exposure_ms=cam.exposure_ms)  # fmt: skip
             images.append(frame)
         self._check_time()
-        start = time.perf_counter()
+        # CPU seconds of the process, not wall time: on a host shared with other work the wall
+        # clock counts their share too, the CPU time only this computation's (on an idle host
+        # the two agree for this single-threaded code; extra threads only add to CPU time).
+        start = time.process_time()
         detection = detect_bond(
             images[0], images[1], self.calib, self.detect_config, self.preprocess
         )
         plan = None
         if detection.fibers is not None:
             plan = plan_grasp(detection.fibers, self.grasp_params, self.calib)
-        compute_s = time.perf_counter() - start
+        compute_s = time.process_time() - start
         # The computation is part of the test's time: it passes on the simulated clock too.
         self.clock.advance(compute_s)
         params = {**detect_params(self.detect_config, self.preprocess),
@@ -258,10 +269,24 @@ class Run:
             return predicted
         grasp = again.grasp
         # Aligned: the re-detected points are where the jaws go, without a further turn.
-        targets = gripper_targets(
-            self.calib, again.frame, np.asarray(grasp["primary"]), np.asarray(grasp["secondary"])
-        )
-        self._decision("targets", source="detect_2", targets=targets)
+        points = _to_n(self.calib, again.frame,
+                       np.vstack([grasp["primary"], grasp["secondary"]]))  # fmt: skip
+        depth: dict[str, Any] = {"fused": False}
+        if self.settings.fuse_depth and plan.fibers_um is not None and plan.stage_move:
+            point, direction = stage_axis_um(self.calib, "N")
+            move = plan.stage_move
+            carried = [
+                apply_stage_move(_to_n(self.calib, plan.frame, f), move["xy_shift_um"],
+                                 move["alpha_rad"], point, direction)
+                for f in plan.fibers_um.values()
+            ]  # fmt: skip
+            z_first = fused_heights(points, carried, max_xy_um=self.settings.fuse_max_xy_um)
+            fused = ~np.isnan(z_first)
+            depth = {"fused": fused.tolist(), "z_detect_2_um": points[:, 2].copy(),
+                     "z_detect_1_um": np.where(fused, z_first, points[:, 2])}  # fmt: skip
+            points[fused, 2] = (points[fused, 2] + z_first[fused]) / 2
+        targets = gripper_targets(self.calib, "N", points[:2], points[2])
+        self._decision("targets", source="detect_2", targets=targets, depth=depth)
         return targets
 
     def _approach(self, name: str, target: np.ndarray) -> None:
@@ -406,6 +431,46 @@ class Run:
         self.log.write("end", self._t(), outcome=outcome, phases_s=self._phase_s,
                        test_s=test_s, detail=detail)  # fmt: skip
         return RunOutcome(outcome, dict(self._phase_s), test_s, pull, detail)
+
+
+def fused_heights(
+    points_um: np.ndarray, fibres_um: list[np.ndarray], *, max_xy_um: float
+) -> np.ndarray:
+    """The height of each point on the nearest of other views' fibres, in xy; NaN if none near.
+
+    The fibres are another stereo reconstruction of the same bond carried into the points'
+    pose; each point's height there is interpolated along the fibre segment nearest to it in
+    xy (a grasp point lies at least d_a from the other fibre, so the nearest is its own).
+
+    Parameters
+    ----------
+    points_um : (K, 3) points, frame N.
+    fibres_um : (M_i, 3) polylines in the same frame and pose.
+    max_xy_um : points farther than this in xy from every fibre get NaN.
+
+    Returns
+    -------
+    (K,) µm heights.
+    """
+    out = np.full(len(points_um), np.nan)
+    for i, p in enumerate(np.asarray(points_um, float)):
+        best = max_xy_um
+        for line in fibres_um:
+            a, b = line[:-1], line[1:]
+            ab = (b - a)[:, :2]
+            t = np.einsum("ij,ij->i", p[:2] - a[:, :2], ab) / np.maximum((ab * ab).sum(1), 1e-12)
+            t = np.clip(t, 0.0, 1.0)
+            q = a + t[:, None] * (b - a)
+            d = np.linalg.norm(q[:, :2] - p[:2], axis=1)
+            k = int(np.argmin(d))
+            if d[k] <= best:
+                best, out[i] = float(d[k]), float(q[k, 2])
+    return out
+
+
+def _to_n(calib: Calibration, frame: str, points_um: np.ndarray) -> np.ndarray:
+    points = np.asarray(points_um, float).reshape(-1, 3)
+    return points.copy() if frame == "N" else transfer_points(calib, points, frame, "N")
 
 
 def _axis_towards(R: np.ndarray, direction: np.ndarray) -> tuple[int, float]:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import write_json
@@ -47,10 +49,36 @@ class BondRow:
     strength_mN: float | None  # measured (peak of the pull curve)
     true_strength_mN: float | None  # the simulator's breaking force
     detail: str
+    grips: dict[str, dict[str, Any]] | None = None  # the simulator's account of each closing
+    calibration_error: dict[str, Any] | None = None  # the run's calibration against the truth
+
+    @property
+    def cause(self) -> str:
+        """Why a judged-graspable run did not break its bond, from the simulator's account."""
+        if self.outcome in ("broken", "ungraspable"):
+            return ""
+        if self.grips is None:
+            return self.detail
+        empty = [g for g, grip in self.grips.items() if grip["held"] is None]
+        pinched = [g for g, grip in self.grips.items() if grip["pinched"]]
+        if empty or pinched:
+            parts = [f"{g} held nothing" for g in empty] + [f"{g} pinched a second fibre"
+                                                             for g in pinched]  # fmt: skip
+            return "; ".join(parts)
+        p = {g: grip["slip_probability"] for g, grip in self.grips.items()}
+        worst = max(p, key=lambda g: p[g])
+        return (f"slipped (slip probability {100 * (1 - np.prod([1 - v for v in p.values()])):.0f}"
+                f" %, largest {worst} at {self.grips[worst]['misalign_deg']:.0f} deg, "
+                f"{self.grips[worst]['offcentre_um']:.1f} µm off-centre)")  # fmt: skip
 
 
 def validate(
-    dataset: Path, out: Path, *, motion: Motion = "safe", sim: SimSettings | None = None
+    dataset: Path,
+    out: Path,
+    *,
+    motion: Motion = "safe",
+    fuse_depth: bool = True,
+    sim: SimSettings | None = None,
 ) -> tuple[list[BondRow], dict[str, Any]]:
     """Run every bond with a truth on the simulated platform; write the summary; return both."""
     sim = SimSettings() if sim is None else sim
@@ -66,8 +94,11 @@ def validate(
         if run_dir.exists():
             for old in sorted(run_dir.iterdir()):
                 old.unlink()
-        outcome, account = run_simulated(ds_path, entry.id, run_dir, motion=motion, sim=sim)
-        errors = jaw_errors(read_run_log(run_dir / "log.jsonl"), calib, read_truth(entry.truth))
+        outcome, account = run_simulated(
+            ds_path, entry.id, run_dir, motion=motion, fuse_depth=fuse_depth, sim=sim
+        )
+        log = read_run_log(run_dir / "log.jsonl")
+        errors = jaw_errors(log, calib, read_truth(entry.truth))
         peak = None if outcome.pull is None else float(outcome.pull["peak_mN"])
         rows.append(
             BondRow(
@@ -79,10 +110,12 @@ def validate(
                 strength_mN=peak if outcome.outcome == "broken" else None,
                 true_strength_mN=account["f_break_mN"],
                 detail=outcome.detail,
+                grips=account["grips"],
+                calibration_error=log.start["config"].get("calibration_error"),
             )
         )
         logger.info("%s: %s", entry.id, outcome.outcome)
-    summary = summarise(rows, motion)
+    summary = summarise(rows, motion) | {"fuse_depth": fuse_depth}
     write_json(out / "summary.json", summary)
     return rows, summary
 
@@ -104,6 +137,27 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         for p in PHASES
         if any(p in r.phases_s for r in judged)
     }
+    worst = [max(r.jaw_error_um.values()) for r in with_jaws]  # type: ignore[union-attr]
+    worst_jaw = None
+    if worst:
+        worst_jaw = {"median": float(np.median(worst)), "p95": float(np.percentile(worst, 95)),
+                     "max": float(max(worst))}  # fmt: skip
+    failures = [
+        {"bond": r.bond, "outcome": r.outcome, "cause": r.cause,
+         "worst_jaw_error_um": None if r.jaw_error_um is None else max(r.jaw_error_um.values())}
+        for r in judged
+        if r.outcome != "broken"
+    ]  # fmt: skip
+    errors = [r.calibration_error for r in rows if r.calibration_error]
+    matrices = [v for e in errors for f in e["matrix_rms_px"].values() for v in f.values()]
+    calibration = None
+    if matrices:
+        axis = [e["axis_point_error_um"] for e in errors if e["axis_point_error_um"] is not None]
+        calibration = {
+            "matrix_rms_px_median": float(np.median(matrices)),
+            "matrix_rms_px_max": float(max(matrices)),
+            "axis_point_error_um_max": float(max(axis)) if axis else None,
+        }
     return {
         "format": SUMMARY_FORMAT,
         "motion": motion,
@@ -115,6 +169,9 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         "outcomes": dict(Counter(r.outcome for r in rows)),
         "median_phase_s": phases,
         "jaws_within_15um_rate": len(within) / len(with_jaws) if with_jaws else None,
+        "worst_jaw_error_um": worst_jaw,
+        "failures": failures,
+        "calibration_error": calibration,
         "strength_rel_error_max": max(strength) if strength else None,
         "strength_rel_error_median": statistics.median(strength) if strength else None,
         "paper": PAPER,

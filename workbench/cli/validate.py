@@ -27,6 +27,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--motion", choices=("safe", "axis-by-axis"), default="safe", help="gripper motion order"
     )
+    parser.add_argument(
+        "--no-fuse-depth",
+        dest="fuse_depth",
+        action="store_false",
+        help="target heights from the re-detection alone (default: the mean of both detections' "
+        "heights of each grasp point, docs/runs.md)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
     parser.set_defaults(run=_run)
 
@@ -42,10 +49,14 @@ def _run(args: argparse.Namespace) -> int:
         )
         return 2
     rows, summary = validate(
-        args.dataset, args.out, motion=args.motion, sim=SimSettings(seed=args.seed)
+        args.dataset,
+        args.out,
+        motion=args.motion,
+        fuse_depth=args.fuse_depth,
+        sim=SimSettings(seed=args.seed),
     )
-    print("| bond | outcome | test s | jaw error N, S, W µm | strength mN (simulated) |")
-    print("| --- | --- | --- | --- | --- |")
+    print("| bond | outcome | test s | jaw error N, S, W µm | strength mN (simulated) | why |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for r in rows:
         test = "" if r.test_s is None else f"{r.test_s:.2f}"
         jaws = "" if r.jaw_error_um is None else ", ".join(
@@ -53,7 +64,8 @@ def _run(args: argparse.Namespace) -> int:
         )  # fmt: skip
         strength = "" if r.strength_mN is None else f"{r.strength_mN:.3f}"
         true = "" if r.true_strength_mN is None else f" ({r.true_strength_mN:.3f})"
-        print(f"| {r.bond} | {r.outcome} | {test} | {jaws} | {strength}{true} |")
+        why = r.cause if r.outcome != "ungraspable" else r.detail
+        print(f"| {r.bond} | {r.outcome} | {test} | {jaws} | {strength}{true} | {why} |")
     s = summary
     rate = s["success_rate_graspable"]
     time_s = s["median_time_per_test_s"]
@@ -70,5 +82,14 @@ def _run(args: argparse.Namespace) -> int:
     if s["strength_rel_error_max"] is not None:
         print(f"bond strength, measured against simulated: max error "
               f"{100 * s['strength_rel_error_max']:.1f} %")  # fmt: skip
+    if s["worst_jaw_error_um"] is not None:
+        w = s["worst_jaw_error_um"]
+        print(f"worst jaw error per run: median {w['median']:.1f} µm, 95th percentile "
+              f"{w['p95']:.1f} µm, max {w['max']:.1f} µm")  # fmt: skip
+    if s["calibration_error"] is not None:
+        c = s["calibration_error"]
+        print(f"run calibrations: matrices {c['matrix_rms_px_median']:.3f} px RMS from the truth "
+              f"(median; max {c['matrix_rms_px_max']:.3f}), stage axis within "
+              f"{c['axis_point_error_um_max'] or 0.0:.2f} µm")  # fmt: skip
     print(f"summary: {args.out / 'summary.json'}")
     return 0

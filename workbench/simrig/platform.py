@@ -177,7 +177,9 @@ def rig_config(geometry: Geometry, layout: PlatformLayout) -> RigConfig:
         channel=13, min_um=-9000.0, max_um=9000.0, speed_um_s=tm.stage_speed_um_s
     )
     return RigConfig(
-        mcs=McsLinkConfig(port="emulated", read_timeout_s=0.05, deadline_s=0.5),
+        # The emulator answers from a thread of this process: on a loaded host its reply can
+        # lag by most of a second (0.78 s seen at load 8), which is no fault of the link.
+        mcs=McsLinkConfig(port="emulated", read_timeout_s=0.05, deadline_s=2.0),
         manipulators=manipulators,
         rotary=RotaryAxisConfig(
             channel=12, min_rad=-3.3, max_rad=3.3, speed_rad_s=tm.rotary_speed_rad_s

@@ -19,6 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from grasp.transfer import transfer_points
+from recon.calibration.compare import compare_calibrations
+from recon.calibration.dlt import fit_camera_matrix
+from recon.camera import project
 from recon.errors import InputError
 from recon.io.calib import Calibration, StageAxis, read_calib
 from recon.io.config import config_to_dict
@@ -37,14 +41,46 @@ logger = logging.getLogger("fiberbond.simrig")
 
 @dataclass(frozen=True)
 class CalibrationError:
-    """How far the run's calibration is from the truth (one draw per bond)."""
+    """How far the run's calibration is from the truth: the calibration done again, with noise.
 
-    camera_px: float = 0.2
-    """Standard deviation of a pixel shift of each camera matrix, px."""
-    tool_um: float = 2.0
-    """Standard deviation of each tool-offset component, µm."""
-    axis_um: float = 3.0
-    """Standard deviation of the stage axis point's x and y, µm."""
+    Every camera matrix is solved again as `calibrate` solves it (Eq. 1: normalised DLT and
+    LM, `recon.calibration.dlt`) from ``positions`` grid positions of its gripper spread over
+    the working volume (a Latin-hypercube-like uniform draw over the central 60 % of the field,
+    100-1500 µm above the sample plane, as the calibration sequence spans it), with the grid
+    origin's pixels off by N(0, ``dot_px``) per coordinate and the sensor readings by
+    N(0, ``sensor_um``) per axis. The defaults give matrices 0.02-0.05 px RMS from the true
+    ones on held-out points of the working volume, the accuracy the project's calibrate is
+    reported to reach on full-resolution sequences (issue 16: 0.02-0.05 px, the stage axis to
+    about 0.1 µm); the figures of each draw are in the run log's ``start`` record
+    (``calibration_error``).
+    """
+
+    positions: int = 32
+    """Grid positions per gripper (Section V: 32)."""
+    dot_px: float = 0.05
+    """1-sigma error of a detected grid origin, px per coordinate."""
+    sensor_um: float = 0.05
+    """1-sigma error of a position reading during calibration, µm per axis."""
+    axis_um: float = 0.1
+    """1-sigma error of the stage axis point in x and y, µm (a circle fit to six turns)."""
+    axis_mrad: float = 0.05
+    """1-sigma tilt error of the stage axis direction about x and about y, mrad."""
+    tool_um: float = 1.0
+    """1-sigma error of each tool-offset component, µm (grid origin to closed-jaw centre)."""
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Errors of the SmarAct position sensors during a run, beyond the emulator's settling.
+
+    Each manipulator axis's reading is off from the mechanics by a constant drawn per run,
+    N(0, ``bias_um``): the reference mark's repeatability and the drift since the calibration.
+    The emulator's closed loop ends within ±20 nm of its target (``ChannelSpec.settle``), the
+    sensors' resolution-scale noise.
+    """
+
+    bias_um: float = 0.3
+    """1-sigma of each manipulator axis's reading error, µm."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +89,7 @@ class SimSettings:
 
     seed: int = 0
     calibration_error: CalibrationError = field(default_factory=CalibrationError)
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     layout: PlatformLayout = field(default_factory=PlatformLayout)
     contact: ContactParams = field(default_factory=ContactParams)
     mechanics: MechanicsParams = field(default_factory=MechanicsParams)
@@ -66,19 +103,54 @@ class SimSettings:
     faults: FaultInjector | None = None
 
 
-def perturb_calibration(calib: Calibration, rng: np.random.Generator, error: CalibrationError):
-    """A copy of ``calib`` with realistic errors: camera shifts, tool offsets, axis point."""
-    P = {}
-    for camera, frames in calib.P.items():
-        du, dv = rng.normal(0.0, error.camera_px, 2)
-        H = np.array([[1.0, 0.0, du], [0.0, 1.0, dv], [0.0, 0.0, 1.0]])
-        P[camera] = {f: H @ m for f, m in frames.items()}
-    tools = {f: v + rng.normal(0.0, error.tool_um, 3) for f, v in calib.tool_offsets_um.items()}
+def perturb_calibration(
+    calib: Calibration, rng: np.random.Generator, error: CalibrationError
+) -> Calibration:
+    """A calibration of the same rig solved again with realistic noise (`CalibrationError`)."""
+    if calib.stage is None:
+        raise ValueError("a simulated calibration error needs the calibration's stage axis")
     stage = calib.stage
-    if stage is not None:
-        shift = np.r_[rng.normal(0.0, error.axis_um, 2), 0.0]
-        stage = StageAxis(stage.frame, stage.point_um + shift, stage.direction)
-    return dataclasses.replace(calib, P=P, tool_offsets_um=tools, stage=stage)
+    a, d = stage.point_um, stage.direction
+    e1 = np.array([1.0, 0.0, 0.0]) - d[0] * d
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    half = 0.3 * np.asarray(calib.image_size, float) * calib.pixel_size_um("C1")
+    P: dict[str, dict[str, np.ndarray]] = {c: {} for c in calib.P}
+    for frame in calib.frames:
+        x, y = rng.uniform(-1.0, 1.0, (2, error.positions))
+        h = rng.uniform(100.0, 1500.0, error.positions)
+        centres = a + np.outer(x * half[0], e1) + np.outer(y * half[1], e2) + np.outer(h, d)
+        readings = transfer_points(calib, centres, stage.frame, frame)
+        noisy = readings + rng.normal(0.0, error.sensor_um, readings.shape)
+        for camera in calib.P:
+            pixels = project(calib.P[camera][frame], readings)
+            pixels = pixels + rng.normal(0.0, error.dot_px, pixels.shape)
+            P[camera][frame] = fit_camera_matrix(noisy, pixels).P
+    tools = {f: v + rng.normal(0.0, error.tool_um, 3) for f, v in calib.tool_offsets_um.items()}
+    tilt = rng.normal(0.0, error.axis_mrad / 1000.0, 2)
+    direction = d + tilt[0] * e1 + tilt[1] * e2
+    point = a + rng.normal(0.0, error.axis_um, 2) @ np.vstack([e1, e2])
+    moved = StageAxis(stage.frame, point, direction / np.linalg.norm(direction))
+    return dataclasses.replace(calib, P=P, tool_offsets_um=tools, stage=moved)
+
+
+def calibration_error_figures(run_calib: Calibration, calib: Calibration) -> dict[str, Any]:
+    """How far the run's calibration is from the truth, on held-out working-volume points."""
+    comparison = compare_calibrations(run_calib, calib)
+    tools = {f: float(np.linalg.norm(run_calib.tool_offset_um(f) - calib.tool_offset_um(f)))
+             for f in calib.frames}  # fmt: skip
+    return {
+        "matrix_rms_px": {
+            f.frame: {c: round(v, 4) for c, v in f.reprojection_rms_px.items()}
+            for f in comparison.frames
+        },
+        "triangulation_rms_um": {
+            f.frame: round(f.triangulation_rms_um, 3) for f in comparison.frames
+        },
+        "axis_point_error_um": comparison.axis_point_error_um,
+        "axis_angle_error_deg": comparison.axis_angle_error_deg,
+        "tool_offset_error_um": tools,
+    }
 
 
 def bond_seed(seed: int, bond_id: str) -> np.random.SeedSequence:
@@ -93,6 +165,7 @@ def run_simulated(
     out: Path,
     *,
     motion: Motion = "safe",
+    fuse_depth: bool = True,
     dry_run: bool = False,
     sim: SimSettings | None = None,
     timeout_s: float | None = None,
@@ -116,7 +189,7 @@ def run_simulated(
     calib = read_calib(ds.calib)
     truth = read_truth(entry.truth)
     geometry = geometry_from(calib, truth)
-    rngs = [np.random.default_rng(s) for s in bond_seed(sim.seed, bond_id).spawn(6)]
+    rngs = [np.random.default_rng(s) for s in bond_seed(sim.seed, bond_id).spawn(7)]
     run_calib = perturb_calibration(calib, rngs[0], sim.calibration_error)
     with SimulatedPlatform(
         geometry, layout=sim.layout, faults=sim.faults, end_stop=sim.end_stop,
@@ -125,6 +198,9 @@ def run_simulated(
         platform.rig.initialise()
         platform.world.set_origin()
         platform.world.jammed.update(sim.jammed)
+        platform.world.sensor_error_um.update(
+            {g: rngs[6].normal(0.0, sim.sensor_noise.bias_um, 3) for g in GRIPPERS}
+        )
         look, appearance = bond_look(rngs[2], geometry.fibers_um)
         cameras = tuple(
             SimulatedCamera(platform.world, c, look, appearance, rngs[3 + i],
@@ -137,16 +213,20 @@ def run_simulated(
             g: safe_z_reading(geometry, sim.layout, g, platform.world.sensor_um(g)[:2])
             for g in GRIPPERS
         }
-        settings = RunSettings(motion=motion, safe_z_um=safe, timeout_s=timeout_s)
+        settings = RunSettings(
+            motion=motion, fuse_depth=fuse_depth, safe_z_um=safe, timeout_s=timeout_s
+        )
         if sim.silent_after is not None:
             platform.server.mute_after = sim.silent_after
         config = {
             "dataset": str(ds.source),
             "bond": bond_id,
             "motion": motion,
+            "fuse_depth": fuse_depth,
             "dry_run": dry_run,
             "rig": "simulated",
             "sim": config_to_dict(sim) | {"faults": None},
+            "calibration_error": calibration_error_figures(run_calib, calib),
             "rig_config": dataclasses.asdict(platform.config),
         }
         run = Run(

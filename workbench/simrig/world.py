@@ -94,6 +94,9 @@ class World:
         self.emulator = emulator
         self.jammed: set[str] = set()
         """Grippers whose jaws do not close whatever the controller reports (a fault)."""
+        self.sensor_error_um: dict[str, np.ndarray] = {g: np.zeros(3) for g in GRIPPERS}
+        """Per gripper (3,) µm: how far its axes' readings are from the mechanics (reading
+        minus true position), constant through a run (`SensorNoise`)."""
         self._origin: tuple[np.ndarray, float] | None = None
 
     def set_origin(self) -> None:
@@ -118,13 +121,18 @@ class World:
         return {name: self.move(c) for name, c in self.geometry.fibers_um.items()}
 
     def sensor_um(self, gripper: str) -> np.ndarray:
-        """The gripper's true (physical) position in its own frame, µm."""
+        """The gripper's position in its own frame as its sensors measure it, µm.
+
+        The emulator's closed loop holds the sensor reading (in physical units, before the
+        controller's zero); the mechanics are off from it by ``sensor_error_um``.
+        """
         return np.array([self.emulator.channels[c].p / 1000.0 for c in LINEAR_CHANNELS[gripper]])
 
     def jaw_centre_um(self, gripper: str) -> np.ndarray:
-        """The gripper's closed-jaw centre in frame N (sensor position plus tool offset)."""
+        """The gripper's closed-jaw centre in frame N (true position plus tool offset)."""
         g = self.geometry
-        return g.to_n(gripper, self.sensor_um(gripper) + g.calib.tool_offset_um(gripper))[0]
+        true_um = self.sensor_um(gripper) - self.sensor_error_um[gripper]
+        return g.to_n(gripper, true_um + g.calib.tool_offset_um(gripper))[0]
 
     def gripper_closed(self, gripper: str, closed_value: int) -> bool:
         """Whether the gripper's jaws are closed (its channel at the closing value, not jammed)."""

@@ -3,6 +3,8 @@ controller, and a run killed by a real signal, each read back from its log."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -14,11 +16,13 @@ import numpy as np
 import pytest
 
 from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset, write_dataset
 from recon.io.runlog import read_run_log
 from recon.io.truth import read_truth
 from workbench.logcheck import jaw_errors
-from workbench.simrig.session import SimSettings, run_simulated
+from workbench.simrig.session import SensorNoise, SimSettings, run_simulated
 from workbench.synth.dataset import synth_dataset
+from workbench.validate import JAW_TOLERANCE_UM, validate
 
 BOND = "b0007"  # graspable, and its seeded run holds and breaks (checked below)
 ROOT = Path(__file__).resolve().parents[3]
@@ -27,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[3]
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("simrig") / "D"
-    synth_dataset(out, n=7, seed=4242, scale=0.5, cases=["legal"])
+    # Full resolution: at half resolution a pixel of disparity is 35 µm of depth.
+    synth_dataset(out, n=7, seed=4242, scale=1.0, cases=["legal"])
     assert read_truth(out / BOND / "truth.json").graspable
     return out
 
@@ -47,16 +52,33 @@ def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset
     assert all(len(g["sensor_um"]) == 3 and len(g["sample_shift_um"]) == 2 for g in grips)
     # The stage turned by the plan's alpha: the logged pose says so.
     detection = log.events("detection")[0]
+    # Aligned: the re-detection's points, each at the mean height of both detections.
+    targets = next(d for d in log.events("decision") if d["what"] == "targets")
+    assert targets["source"] == "detect_2" and targets["depth"]["fused"] == [True] * 3
     assert grips[0]["sample_turn_rad"] == pytest.approx(detection["alpha_rad"], abs=1e-4)
     errors = jaw_errors(
         log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
     )
-    # A hold needs the fibre within 25 µm off-centre and 30 µm in height of the jaw centre.
-    assert errors is not None and errors.worst_um <= float(np.hypot(25.0, 30.0))
+    # The issue's tolerance, from the log alone (the contact model would hold up to 39 µm).
+    assert errors is not None and errors.worst_um <= JAW_TOLERANCE_UM
     held = {g: account["grips"][g]["held"] for g in "NSW"}
     assert held == {"N": errors.primary, "S": errors.primary, "W": errors.secondary}
     for name in ("detect_1_c1.png", "detect_2_c2.png", "detect_1.json", "detect_2.json"):
         assert (tmp_path / "run" / name).is_file()
+
+
+def test_sensor_errors_move_the_jaws_and_not_the_readings(dataset, tmp_path):
+    """Readings hundreds of µm off the mechanics: the log (readings) says the jaws were on the
+    fibres, the mechanics missed them."""
+    sim = SimSettings(sensor_noise=SensorNoise(bias_um=300.0))
+    outcome, account = run_simulated(dataset, BOND, tmp_path / "bias", sim=sim)
+    log = read_run_log(tmp_path / "bias" / "log.jsonl")
+    errors = jaw_errors(
+        log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
+    )
+    assert errors is not None and errors.worst_um <= JAW_TOLERANCE_UM
+    assert outcome.outcome in ("missed", "slipped") and account["truth_outcome"] != "broken"
+    assert [account["grips"][g]["held"] for g in "NSW"].count(None) >= 1
 
 
 def test_a_dry_run_sends_no_move(dataset, tmp_path):
@@ -130,3 +152,25 @@ def test_a_killed_run_leaves_a_readable_log(dataset, tmp_path):
     text = log.describe()
     assert "INCOMPLETE" in text and f"last record '{log.records[-1]['event']}'" in text
     assert np.isfinite(log.records[-1]["t_s"])
+
+
+def test_validate_tables_each_bond_and_sums_up_against_the_paper(dataset, tmp_path):
+    ds = read_dataset(dataset / "dataset.json")
+    other = next(b for b in ds.bonds if b.truth and not read_truth(b.truth).graspable)
+    pair = write_dataset(
+        tmp_path / "pair.json", dataclasses.replace(ds, bonds=(ds.bond(BOND), other))
+    )
+    rows, summary = validate(pair, tmp_path / "v")
+    assert [r.bond for r in rows] == [BOND, other.id]
+    assert rows[0].outcome == "broken" and rows[0].cause == ""
+    assert rows[1].outcome == "ungraspable" and rows[1].jaw_error_um is None
+    assert json.loads((tmp_path / "v" / "summary.json").read_text()) == summary
+    assert (summary["n_bonds"], summary["n_graspable"], summary["n_broken"]) == (2, 1, 1)
+    assert summary["success_rate_graspable"] == 1.0 and summary["failures"] == []
+    assert summary["median_time_per_test_s"] == pytest.approx(rows[0].test_s)
+    assert summary["jaws_within_15um_rate"] == 1.0
+    assert summary["worst_jaw_error_um"]["max"] == pytest.approx(max(rows[0].jaw_error_um.values()))
+    assert summary["strength_rel_error_max"] < 0.05
+    assert 0.005 < summary["calibration_error"]["matrix_rms_px_median"] < 0.1
+    for bond in (BOND, other.id):
+        assert read_run_log(tmp_path / "v" / "runs" / bond / "log.jsonl").complete
