@@ -46,6 +46,10 @@ OUTCOMES = ("broken", "slipped", "missed", "ungraspable", "error", "planned")
 PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
 
 
+class ApproachError(RuntimeError):
+    """The planned approach fails a soft-limit or keep-out check; no gripper was moved."""
+
+
 class Clock(Protocol):
     """The run's time: the emulators' step clock, or real time on hardware."""
 
@@ -188,6 +192,12 @@ class Run:
                 targets = self._decide_targets(plan, again)
             step = "approach"
             with self._phase("approach"):
+                # The whole approach is checked before the first gripper moves: a plan whose
+                # last move would be refused must not leave two grippers down at the bond.
+                moves, problems = self._check_moves(targets)
+                if problems:
+                    self._decision("approach_check", moves=moves, problems=problems)
+                    raise ApproachError("; ".join(problems))
                 for name in ("N", "S", "W"):
                     self._approach(name, targets[name])
             step = "close"
@@ -341,6 +351,16 @@ class Run:
     def _dry_run(self, plan: DetectResult) -> RunOutcome:
         """Check every planned move against the soft limits and keep-out boxes; move nothing."""
         targets = {k: np.asarray(v) for k, v in (plan.grasp or {})["targets"].items()}
+        moves, problems = self._check_moves(targets)
+        self._decision("dry_run", stage_move=plan.stage_move, moves=moves, problems=problems)
+        self._traffic.flush(self.log, self._t())
+        outcome = "error" if problems else "planned"
+        return self._finish(outcome, None, None, detail="; ".join(problems))
+
+    def _check_moves(
+        self, targets: dict[str, np.ndarray]
+    ) -> tuple[list[dict[str, Any]], list[str]]:
+        """Every segment of the approach from the present positions, and what fails its checks."""
         positions = {n: m.position_um() for n, m in self.rig.manipulators.items()}
         problems = []
         moves = []
@@ -367,10 +387,7 @@ class Run:
                 except RigError as exc:
                     problems.append(str(exc))
                 positions[name] = end
-        self._decision("dry_run", stage_move=plan.stage_move, moves=moves, problems=problems)
-        self._traffic.flush(self.log, self._t())
-        outcome = "error" if problems else "planned"
-        return self._finish(outcome, None, None, detail="; ".join(problems))
+        return moves, problems
 
     # --- helpers ------------------------------------------------------------------------------
 

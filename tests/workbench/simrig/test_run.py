@@ -20,6 +20,7 @@ from recon.io.dataset import read_dataset, write_dataset
 from recon.io.runlog import read_run_log
 from recon.io.truth import read_truth
 from workbench.logcheck import jaw_errors
+from workbench.simrig.platform import PlatformLayout
 from workbench.simrig.session import SensorNoise, SimSettings, run_simulated
 from workbench.synth.dataset import synth_dataset
 from workbench.validate import JAW_TOLERANCE_UM, validate
@@ -91,6 +92,21 @@ def test_a_dry_run_sends_no_move(dataset, tmp_path):
     assert plan["problems"] == []
     traffic = [line for r in log.events("traffic") for line in r["lines"]]
     assert traffic and not any(" -> :M" in line for line in traffic)
+
+
+def test_an_approach_that_would_collide_moves_no_gripper(dataset, tmp_path):
+    """Jaws with 1.2 mm keep-out boxes cannot all reach a bond: found before the first move."""
+    sim = SimSettings(layout=PlatformLayout(keep_out_half_um=(600.0, 600.0, 150.0)))
+    outcome, _ = run_simulated(dataset, BOND, tmp_path / "clash", sim=sim)
+    assert outcome.outcome == "error" and "ApproachError" in outcome.detail
+    assert "keep-out" in outcome.detail
+    log = read_run_log(tmp_path / "clash" / "log.jsonl")
+    check = next(d for d in log.events("decision") if d["what"] == "approach_check")
+    assert check["problems"] and len(check["moves"]) >= 6
+    assert log.events("error")[0]["step"] == "approach"
+    sent = [x for r in log.events("traffic") for x in r["lines"] if " -> :MPA" in x]
+    assert not [x for x in sent if int(x.split(":MPA")[1].split(",")[0]) < 9]  # no axis of N, S, W
+    assert log.complete
 
 
 def test_an_end_stop_stops_all_axes_and_the_log_says_where(dataset, tmp_path):
