@@ -148,6 +148,12 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         for r in judged
         if r.outcome != "broken"
     ]  # fmt: skip
+    # The success the contact model allows at these grips: each run's chance that no grip slips
+    # (0 where a gripper held nothing), averaged over the judged-graspable runs that closed.
+    chances = [
+        float(np.prod([1.0 - g["slip_probability"] if g["held"] else 0.0 for g in grips]))
+        for grips in (list(r.grips.values()) for r in judged if r.grips)
+    ]
     errors = [r.calibration_error for r in rows if r.calibration_error]
     matrices = [v for e in errors for f in e["matrix_rms_px"].values() for v in f.values()]
     calibration = None
@@ -171,6 +177,7 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         "jaws_within_15um_rate": len(within) / len(with_jaws) if with_jaws else None,
         "worst_jaw_error_um": worst_jaw,
         "failures": failures,
+        "no_slip_chance_mean": float(np.mean(chances)) if chances else None,
         "calibration_error": calibration,
         "strength_rel_error_max": max(strength) if strength else None,
         "strength_rel_error_median": statistics.median(strength) if strength else None,

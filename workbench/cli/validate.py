@@ -76,6 +76,9 @@ def _run(args: argparse.Namespace) -> int:
               f"(paper {100 * PAPER['success_rate_graspable']:.0f} %)")  # fmt: skip
     if time_s is not None:
         print(f"median time per test ({args.motion}): {time_s:.2f} s (paper 10-15 s)")
+    if s["no_slip_chance_mean"] is not None:
+        print(f"success the contact model allows at these grips (mean chance of no slip): "
+              f"{100 * s['no_slip_chance_mean']:.0f} %")  # fmt: skip
     if s["jaws_within_15um_rate"] is not None:
         print(f"runs with every jaw within {JAW_TOLERANCE_UM:.0f} µm of its fibre: "
               f"{100 * s['jaws_within_15um_rate']:.0f} %")  # fmt: skip

@@ -27,6 +27,18 @@ def test_records_round_trip_and_a_complete_log_says_so(tmp_path):
         RunLogWriter(path)  # never rewritten
 
 
+def test_each_record_is_in_the_file_as_soon_as_it_is_written(tmp_path):
+    """A kill loses nothing already logged: no record waits in a buffer for the next."""
+    path = tmp_path / "log.jsonl"
+    with RunLogWriter(path) as log:
+        log.write("start", 0.0, **start_record({}, {}))
+        for i in range(3):
+            log.write("step", float(i), step="detect", done=False)
+            run = read_run_log(path)  # another handle, while the writer is open
+            assert len(run.records) == i + 2 and not run.torn_tail
+            assert run.records[-1]["t_s"] == float(i)
+
+
 def test_a_killed_run_reads_as_incomplete_with_its_torn_line_left_out(tmp_path):
     path = tmp_path / "log.jsonl"
     with RunLogWriter(path, fsync=False) as log:

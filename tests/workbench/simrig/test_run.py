@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +135,15 @@ def test_a_silent_controller_stops_everything_within_one_deadline(dataset, tmp_p
     # ... but all 15 stops went out back to back, then one deadline's wait for the replies.
     assert len(burst) >= 15 and burst[-1] - burst[-15] == 14
     assert "15 of 15 unanswered" in lines[burst[-1] + 1]
+
+    def stamp(line: str) -> datetime:
+        return datetime.fromisoformat(line.split()[0].replace("Z", "+00:00"))
+
+    # Every stop on the wire within milliseconds of the first, the wait bounded by one deadline.
+    deadline_s = log.start["config"]["rig_config"]["mcs"]["deadline_s"]
+    first, last, done = (stamp(lines[i]) for i in (burst[-15], burst[-1], burst[-1] + 1))
+    assert (last - first).total_seconds() < 0.05
+    assert deadline_s - 0.05 <= (done - first).total_seconds() <= deadline_s + 1.0
     raise_decision = [d for d in log.events("decision") if d["what"] == "raise"]
     assert raise_decision and raise_decision[-1]["done"] is False
 
@@ -164,6 +174,8 @@ def test_a_killed_run_leaves_a_readable_log(dataset, tmp_path):
             proc.wait()
     log = read_run_log(out / "log.jsonl")
     assert not log.complete
+    # Each record reached the file whole when it was written: the log ends on a record.
+    assert not log.torn_tail
     assert log.events("detection")
     text = log.describe()
     assert "INCOMPLETE" in text and f"last record '{log.records[-1]['event']}'" in text
@@ -183,6 +195,8 @@ def test_validate_tables_each_bond_and_sums_up_against_the_paper(dataset, tmp_pa
     assert json.loads((tmp_path / "v" / "summary.json").read_text()) == summary
     assert (summary["n_bonds"], summary["n_graspable"], summary["n_broken"]) == (2, 1, 1)
     assert summary["success_rate_graspable"] == 1.0 and summary["failures"] == []
+    p_slip = [g["slip_probability"] for g in rows[0].grips.values()]
+    assert summary["no_slip_chance_mean"] == pytest.approx(np.prod([1 - p for p in p_slip]))
     assert summary["median_time_per_test_s"] == pytest.approx(rows[0].test_s)
     assert summary["jaws_within_15um_rate"] == 1.0
     assert summary["worst_jaw_error_um"]["max"] == pytest.approx(max(rows[0].jaw_error_um.values()))
