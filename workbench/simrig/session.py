@@ -49,10 +49,10 @@ class CalibrationError:
     100-1500 µm above the sample plane, as the calibration sequence spans it), with the grid
     origin's pixels off by N(0, ``dot_px``) per coordinate and the sensor readings by
     N(0, ``sensor_um``) per axis. The defaults give matrices 0.02-0.05 px RMS from the true
-    ones on held-out points of the working volume, the accuracy the project's calibrate is
-    reported to reach on full-resolution sequences (issue 16: 0.02-0.05 px, the stage axis to
-    about 0.1 µm); the figures of each draw are in the run log's ``start`` record
-    (``calibration_error``).
+    ones on held-out points of the working volume, what the project's calibrate reaches on
+    full-resolution sequences with the jaws in view (docs/benchmarks.md, issue 16: 0.015-0.047
+    px, the axis within 0.05 µm); the figures of each draw are in the run log's ``start``
+    record (``calibration_error``).
     """
 
     positions: int = 32
