@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import KDTree
 
 from recon.analyse import PreprocessConfig, analyse_image
 from recon.errors import InputError
@@ -29,7 +28,9 @@ from recon.io.result import TIMING_KEYS, DetectResult, read_result, write_result
 from recon.io.sweep import read_sweep
 from recon.io.truth import read_truth
 from recon.multiview.colmap import refine_points, to_reconstruction
+from recon.multiview.occlusion import half_widths_px
 from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstruct_multiview
+from recon.multiview.sift import SiftConfig, sift_reconstruction
 from recon.multiview.views import sweep_views
 from recon.polyline import resample
 from recon.types import Fibers3D
@@ -39,6 +40,14 @@ logger = logging.getLogger("fiberbond.crosscheck")
 
 SUSPECT_UM = 15.0
 CROSSCHECK_FORMAT = "fiberbond-crosscheck/1"
+SIFT_ON_FIBER_UM = 10.0  # a SIFT point this close to a multi-view centreline is on a fibre
+SIFT_COVER_UM = 20.0  # a centreline sample this close to a SIFT point on a fibre is covered
+SIFT_MIN_POINTS = 10  # fewer SIFT points on the fibres than this: the path failed
+SIFT_MIN_COVERAGE = 0.5  # a smaller share of the centrelines covered: the path failed
+
+
+class NoMultiview(InputError):
+    """A sweep read and analysed, but too few of its views show the bond to reconstruct it."""
 
 
 def multiview_stage(
@@ -54,8 +63,9 @@ def multiview_stage(
     Raises
     ------
     InputError
-        A bad sweep, calibration or image (naming the file), or a bond that the reference view
-        (C1 at angle 0) or too few others show as legal.
+        A bad sweep, calibration or image (naming the file).
+    NoMultiview
+        The reference view (C1 at angle 0) or too few others show the bond as legal.
     """
     start = time.perf_counter()
     sweep = read_sweep(sweep_path)
@@ -71,8 +81,11 @@ def multiview_stage(
         k = int(np.flatnonzero(sweep.angles_rad == view.angle_rad)[0])
         image = read_image(sweep.images[view.camera][k], size=calib.image_size)
         analysis = analyse_image(image, preprocess, pixel_size_um=pixel_um)
+        bond = analysis.bond
         skeletons.append(
-            ViewSkeleton(view, None if analysis.bond is None else analysis.bond.fibers_px)
+            ViewSkeleton(view, None)
+            if bond is None
+            else ViewSkeleton(view, bond.fibers_px, half_widths_px(analysis.binary, bond.fibers_px))
         )
     skeletons.sort(key=lambda s: (s.view.angle_rad != 0.0, s.view.camera != "C1"))
     if calib.stage is None:
@@ -82,7 +95,7 @@ def multiview_stage(
     )
     if result is None:
         legal = sum(s.fibers_px is not None for s in skeletons)
-        raise InputError(
+        raise NoMultiview(
             sweep_path,
             f"no multi-view reconstruction: the bond is legal in {legal} of {len(skeletons)} "
             "views (C1 at angle 0 among them?) or a fibre was tracked through too few",
@@ -132,6 +145,93 @@ def _write_point_cloud(path: Path, points_um: np.ndarray) -> Path:
     return path
 
 
+def sift_stage(
+    sweep_path: Path,
+    out: Path,
+    multiview: Fibers3D,
+    *,
+    config: SiftConfig,
+    truth_lines: dict[str, np.ndarray] | None,
+) -> dict[str, object]:
+    """pycolmap's own SIFT, matching and known-pose triangulation of every view of the sweep.
+
+    Writes the Reconstruction with the SIFT points to ``out/sift/`` and returns the report of
+    `crosscheck.json`'s ``sift``: what SIFT found and how much of the fibres it covers. It
+    ``failed`` when fewer than `SIFT_MIN_POINTS` points lie within `SIFT_ON_FIBER_UM` of the
+    multi-view centrelines or they cover less than `SIFT_MIN_COVERAGE` of their length (a
+    centreline sample within `SIFT_COVER_UM` of such a point is covered).
+    """
+    sweep = read_sweep(sweep_path)
+    calib = read_calib(sweep.calib)
+    views = tuple(sweep_views(calib, multiview.frame, sweep.angles_rad))
+    images = [
+        read_image(sweep.images[v.camera][_angle_index(sweep.angles_rad, v.angle_rad)],
+                   size=calib.image_size)
+        for v in views
+    ]  # fmt: skip
+    known = to_reconstruction(
+        views, calib.image_size, np.zeros((0, 3)), np.zeros((len(views), 0, 2))
+    )
+    rec, outcome = sift_reconstruction(images, views, calib.image_size, known, config=config)
+    (out / "sift").mkdir(parents=True, exist_ok=True)
+    rec.write(str(out / "sift"))
+    lines = (multiview.fiber_a_um, multiview.fiber_b_um)
+    points = outcome.points_um
+    if len(points):
+        to_line = np.min([nearest_um(points, line) for line in lines], axis=0)
+    else:
+        to_line = np.zeros(0)
+    on = points[to_line <= SIFT_ON_FIBER_UM]
+    samples = np.concatenate([resample(line, 5.0) for line in lines])
+    covered = 0.0
+    if len(on):
+        covered = float(np.mean(_nearest_point_um(samples, on) <= SIFT_COVER_UM))
+    to_truth = None
+    if truth_lines is not None and len(on):
+        to_truth = float(np.median(np.min([nearest_um(on, t) for t in truth_lines.values()], 0)))
+    why = None
+    if len(on) < SIFT_MIN_POINTS:
+        why = f"{len(on)} SIFT points on the fibres (fewer than {SIFT_MIN_POINTS})"
+    elif covered < SIFT_MIN_COVERAGE:
+        why = (
+            f"the SIFT points cover {covered:.0%} of the fibres (less than {SIFT_MIN_COVERAGE:.0%})"
+        )
+    if why is not None:
+        logger.warning("%s: the SIFT path failed on the fibres: %s", sweep_path, why)
+    return {
+        "keypoints_median": int(np.median(outcome.keypoints)),
+        "image_pairs": outcome.image_pairs,
+        "verified_pairs": outcome.verified_pairs,
+        "points": len(points),
+        "points_on_fibers": len(on),
+        "coverage": covered,
+        "median_to_multiview_um": float(np.median(to_line[to_line <= SIFT_ON_FIBER_UM]))
+        if len(on)
+        else None,
+        "median_to_truth_um": to_truth,
+        "reprojection_px": outcome.reprojection_px,
+        "failed": why is not None,
+        "why": why,
+    }
+
+
+def _angle_index(angles_rad: np.ndarray, angle_rad: float) -> int:
+    return int(np.flatnonzero(angles_rad == angle_rad)[0])
+
+
+def _nearest_point_um(queries_um: np.ndarray, points_um: np.ndarray) -> np.ndarray:
+    """Distance from each query to the nearest of the (m, 3) points (an Open3D KD-tree)."""
+    import open3d as o3d
+
+    search = o3d.core.nns.NearestNeighborSearch(
+        o3d.core.Tensor.from_numpy(np.ascontiguousarray(points_um, np.float64))
+    )
+    search.knn_index()
+    queries = np.ascontiguousarray(np.asarray(queries_um, np.float64).reshape(-1, 3))
+    _, squared = search.knn_search(o3d.core.Tensor.from_numpy(queries), 1)
+    return np.sqrt(squared.numpy()[:, 0])
+
+
 @dataclass(frozen=True)
 class CrossCheck:
     """Stereo against multi-view (and each against the truth where there is one), µm."""
@@ -150,7 +250,25 @@ class CrossCheck:
 
 def one_sided_um(a_um: np.ndarray, b_um: np.ndarray) -> np.ndarray:
     """Distance from each point of polyline ``a`` to polyline ``b`` (both sampled every 0.5 µm)."""
-    return np.asarray(KDTree(resample(b_um, 0.5)).query(resample(a_um, 0.5))[0])
+    return nearest_um(resample(a_um, 0.5), b_um)
+
+
+def nearest_um(points_um: np.ndarray, polyline_um: np.ndarray) -> np.ndarray:
+    """Distance from each of the (n, 3) points to the polyline sampled every 0.5 µm, (n,).
+
+    An Open3D KD-tree over the polyline's samples answers all the queries in one batch; the
+    sampling makes the distance at most 0.25 µm longer than the exact point-to-segment one.
+    """
+    import open3d as o3d
+
+    samples = o3d.core.Tensor.from_numpy(
+        np.ascontiguousarray(resample(polyline_um, 0.5), np.float64)
+    )
+    search = o3d.core.nns.NearestNeighborSearch(samples)
+    search.knn_index()
+    queries = np.ascontiguousarray(np.asarray(points_um, np.float64).reshape(-1, 3))
+    _, squared = search.knn_search(o3d.core.Tensor.from_numpy(queries), 1)
+    return np.sqrt(squared.numpy()[:, 0])
 
 
 def bond_height_um(fibers: Fibers3D) -> float:
@@ -172,11 +290,11 @@ def compare(
 ) -> CrossCheck:
     """Compare a stereo result with the multi-view centrelines of the same bond (one frame).
 
-    Per fibre the symmetric mean and the Hausdorff distance; at each grasp point of the stereo
-    plan its distance to the multi-view centreline of its fibre; the stereo bond point's
-    distance to the nearer multi-view centreline. ``suspect`` when a grasp point or the bond
-    point (from which Condition 2's distances are measured) is further than ``threshold_um``
-    from the multi-view answer.
+    Per fibre the symmetric mean and the Hausdorff distance (Open3D KD-tree queries); at each
+    grasp point of the stereo plan its distance to the multi-view centreline of its fibre;
+    the stereo bond point's distance to the nearer multi-view centreline. ``suspect`` when a
+    grasp point or the bond point (from which Condition 2's distances are measured) is further
+    than ``threshold_um`` from the multi-view answer.
     """
     if stereo.fibers_um is None or stereo.bond_point_um is None:
         raise InputError(stereo.source, "the stereo result has no fibres to check", key="fibers")
@@ -197,14 +315,12 @@ def compare(
         points = [*stereo.grasp["primary"], stereo.grasp["secondary"]]
         owners = [primary, primary, secondary]
         grasp_gap = max(
-            float(KDTree(resample(mv[owner], 0.5)).query(np.asarray(point))[0])
+            float(nearest_um(np.asarray(point), mv[owner])[0])
             for point, owner in zip(points, owners, strict=True)
         )
     # to the nearer multi-view centreline: along the fibres the bond point of a shallow
     # crossing is poorly defined, across them (in depth) it is what the grippers need
-    bond_gap = min(
-        float(KDTree(resample(line, 0.5)).query(stereo.bond_point_um)[0]) for line in mv.values()
-    )
+    bond_gap = min(float(nearest_um(stereo.bond_point_um, line)[0]) for line in mv.values())
     stereo_fibers = Fibers3D(
         multiview.frame, stereo.fibers_um["A"], stereo.fibers_um["B"], stereo.bond_point_um
     )
@@ -246,9 +362,30 @@ def crosscheck_stage(
     preprocess: PreprocessConfig,
     config: MultiviewConfig,
     threshold_um: float = SUSPECT_UM,
+    sift: SiftConfig | None = None,
 ) -> tuple[Path, CrossCheck]:
-    """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``."""
-    stereo = read_result(stereo_path)
+    """Reconstruct the sweep and compare the stereo result with it into ``crosscheck.json``.
+
+    With ``sift``, `sift_stage` runs too and its report is ``crosscheck.json``'s ``sift``.
+    """
+    return crosscheck_bond(
+        sweep_path, read_result(stereo_path), out, preprocess=preprocess, config=config,
+        threshold_um=threshold_um, stereo_label=str(stereo_path), sift=sift,
+    )  # fmt: skip
+
+
+def crosscheck_bond(
+    sweep_path: Path,
+    stereo: DetectResult,
+    out: Path,
+    *,
+    preprocess: PreprocessConfig,
+    config: MultiviewConfig,
+    threshold_um: float = SUSPECT_UM,
+    stereo_label: str,
+    sift: SiftConfig | None = None,
+) -> tuple[Path, CrossCheck]:
+    """`crosscheck_stage` of a stereo result in memory (``stereo_label`` names it in the file)."""
     multiview = read_result(
         multiview_stage(sweep_path, out, preprocess=preprocess, config=config, frame=stereo.frame)
     )
@@ -264,9 +401,11 @@ def crosscheck_stage(
     check = compare(stereo, mv, truth_lines=truth_lines, threshold_um=threshold_um)
     doc = {
         "format": CROSSCHECK_FORMAT,
-        "stereo": str(stereo_path),
+        "stereo": stereo_label,
         "sweep": str(sweep_path),
         "threshold_um": threshold_um,
         **asdict(check),
     }
+    if sift is not None:
+        doc["sift"] = sift_stage(sweep_path, out, mv, config=sift, truth_lines=truth_lines)
     return write_json(out / "crosscheck.json", doc), check

@@ -3,22 +3,28 @@ controller, and a run killed by a real signal, each read back from its log."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from recon.io.calib import read_calib
+from recon.io.dataset import read_dataset, write_dataset
 from recon.io.runlog import read_run_log
 from recon.io.truth import read_truth
 from workbench.logcheck import jaw_errors
-from workbench.simrig.session import SimSettings, run_simulated
+from workbench.simrig.platform import PlatformLayout
+from workbench.simrig.session import SensorNoise, SimSettings, run_simulated
 from workbench.synth.dataset import synth_dataset
+from workbench.validate import JAW_TOLERANCE_UM, validate
 
 BOND = "b0007"  # graspable, and its seeded run holds and breaks (checked below)
 ROOT = Path(__file__).resolve().parents[3]
@@ -27,7 +33,8 @@ ROOT = Path(__file__).resolve().parents[3]
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("simrig") / "D"
-    synth_dataset(out, n=7, seed=4242, scale=0.5, cases=["legal"])
+    # Full resolution: at half resolution a pixel of disparity is 35 µm of depth.
+    synth_dataset(out, n=7, seed=4242, scale=1.0, cases=["legal"])
     assert read_truth(out / BOND / "truth.json").graspable
     return out
 
@@ -47,16 +54,33 @@ def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset
     assert all(len(g["sensor_um"]) == 3 and len(g["sample_shift_um"]) == 2 for g in grips)
     # The stage turned by the plan's alpha: the logged pose says so.
     detection = log.events("detection")[0]
+    # Aligned: the re-detection's points, each at the mean height of both detections.
+    targets = next(d for d in log.events("decision") if d["what"] == "targets")
+    assert targets["source"] == "detect_2" and targets["depth"]["fused"] == [True] * 3
     assert grips[0]["sample_turn_rad"] == pytest.approx(detection["alpha_rad"], abs=1e-4)
     errors = jaw_errors(
         log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
     )
-    # A hold needs the fibre within 25 µm off-centre and 30 µm in height of the jaw centre.
-    assert errors is not None and errors.worst_um <= float(np.hypot(25.0, 30.0))
+    # The issue's tolerance, from the log alone (the contact model would hold up to 39 µm).
+    assert errors is not None and errors.worst_um <= JAW_TOLERANCE_UM
     held = {g: account["grips"][g]["held"] for g in "NSW"}
     assert held == {"N": errors.primary, "S": errors.primary, "W": errors.secondary}
     for name in ("detect_1_c1.png", "detect_2_c2.png", "detect_1.json", "detect_2.json"):
         assert (tmp_path / "run" / name).is_file()
+
+
+def test_sensor_errors_move_the_jaws_and_not_the_readings(dataset, tmp_path):
+    """Readings hundreds of µm off the mechanics: the log (readings) says the jaws were on the
+    fibres, the mechanics missed them."""
+    sim = SimSettings(sensor_noise=SensorNoise(bias_um=300.0))
+    outcome, account = run_simulated(dataset, BOND, tmp_path / "bias", sim=sim)
+    log = read_run_log(tmp_path / "bias" / "log.jsonl")
+    errors = jaw_errors(
+        log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
+    )
+    assert errors is not None and errors.worst_um <= JAW_TOLERANCE_UM
+    assert outcome.outcome in ("missed", "slipped") and account["truth_outcome"] != "broken"
+    assert [account["grips"][g]["held"] for g in "NSW"].count(None) >= 1
 
 
 def test_a_dry_run_sends_no_move(dataset, tmp_path):
@@ -69,6 +93,21 @@ def test_a_dry_run_sends_no_move(dataset, tmp_path):
     assert plan["problems"] == []
     traffic = [line for r in log.events("traffic") for line in r["lines"]]
     assert traffic and not any(" -> :M" in line for line in traffic)
+
+
+def test_an_approach_that_would_collide_moves_no_gripper(dataset, tmp_path):
+    """Jaws with 1.2 mm keep-out boxes cannot all reach a bond: found before the first move."""
+    sim = SimSettings(layout=PlatformLayout(keep_out_half_um=(600.0, 600.0, 150.0)))
+    outcome, _ = run_simulated(dataset, BOND, tmp_path / "clash", sim=sim)
+    assert outcome.outcome == "error" and "ApproachError" in outcome.detail
+    assert "keep-out" in outcome.detail
+    log = read_run_log(tmp_path / "clash" / "log.jsonl")
+    check = next(d for d in log.events("decision") if d["what"] == "approach_check")
+    assert check["problems"] and len(check["moves"]) >= 6
+    assert log.events("error")[0]["step"] == "approach"
+    sent = [x for r in log.events("traffic") for x in r["lines"] if " -> :MPA" in x]
+    assert not [x for x in sent if int(x.split(":MPA")[1].split(",")[0]) < 9]  # no axis of N, S, W
+    assert log.complete
 
 
 def test_an_end_stop_stops_all_axes_and_the_log_says_where(dataset, tmp_path):
@@ -96,6 +135,15 @@ def test_a_silent_controller_stops_everything_within_one_deadline(dataset, tmp_p
     # ... but all 15 stops went out back to back, then one deadline's wait for the replies.
     assert len(burst) >= 15 and burst[-1] - burst[-15] == 14
     assert "15 of 15 unanswered" in lines[burst[-1] + 1]
+
+    def stamp(line: str) -> datetime:
+        return datetime.fromisoformat(line.split()[0].replace("Z", "+00:00"))
+
+    # Every stop on the wire within milliseconds of the first, the wait bounded by one deadline.
+    deadline_s = log.start["config"]["rig_config"]["mcs"]["deadline_s"]
+    first, last, done = (stamp(lines[i]) for i in (burst[-15], burst[-1], burst[-1] + 1))
+    assert (last - first).total_seconds() < 0.05
+    assert deadline_s - 0.05 <= (done - first).total_seconds() <= deadline_s + 1.0
     raise_decision = [d for d in log.events("decision") if d["what"] == "raise"]
     assert raise_decision and raise_decision[-1]["done"] is False
 
@@ -126,7 +174,33 @@ def test_a_killed_run_leaves_a_readable_log(dataset, tmp_path):
             proc.wait()
     log = read_run_log(out / "log.jsonl")
     assert not log.complete
+    # Each record reached the file whole when it was written: the log ends on a record.
+    assert not log.torn_tail
     assert log.events("detection")
     text = log.describe()
     assert "INCOMPLETE" in text and f"last record '{log.records[-1]['event']}'" in text
     assert np.isfinite(log.records[-1]["t_s"])
+
+
+def test_validate_tables_each_bond_and_sums_up_against_the_paper(dataset, tmp_path):
+    ds = read_dataset(dataset / "dataset.json")
+    other = next(b for b in ds.bonds if b.truth and not read_truth(b.truth).graspable)
+    pair = write_dataset(
+        tmp_path / "pair.json", dataclasses.replace(ds, bonds=(ds.bond(BOND), other))
+    )
+    rows, summary = validate(pair, tmp_path / "v")
+    assert [r.bond for r in rows] == [BOND, other.id]
+    assert rows[0].outcome == "broken" and rows[0].cause == ""
+    assert rows[1].outcome == "ungraspable" and rows[1].jaw_error_um is None
+    assert json.loads((tmp_path / "v" / "summary.json").read_text()) == summary
+    assert (summary["n_bonds"], summary["n_graspable"], summary["n_broken"]) == (2, 1, 1)
+    assert summary["success_rate_graspable"] == 1.0 and summary["failures"] == []
+    p_slip = [g["slip_probability"] for g in rows[0].grips.values()]
+    assert summary["no_slip_chance_mean"] == pytest.approx(np.prod([1 - p for p in p_slip]))
+    assert summary["median_time_per_test_s"] == pytest.approx(rows[0].test_s)
+    assert summary["jaws_within_15um_rate"] == 1.0
+    assert summary["worst_jaw_error_um"]["max"] == pytest.approx(max(rows[0].jaw_error_um.values()))
+    assert summary["strength_rel_error_max"] < 0.05
+    assert 0.005 < summary["calibration_error"]["matrix_rms_px_median"] < 0.1
+    for bond in (BOND, other.id):
+        assert read_run_log(tmp_path / "v" / "runs" / bond / "log.jsonl").complete
