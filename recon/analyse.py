@@ -69,8 +69,12 @@ class PreprocessConfig:
     direction_um: float = 50.0
     """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
     gap_rule: GapRule = "width"
-    """Branch points of one crossing at most the diagonal of the fibres' overlap apart, from
-    their measured widths and crossing angle ("width"), W/sin(angle) ("angle") or W ("paper")."""
+    """Branch points of one crossing at most as far apart as the overlap's geometry allows, from
+    the measured widths and crossing angle ("width", `recon.branches`), W/sin(angle) at most
+    2 W ("angle"), or W, the paper's literal rule ("paper")."""
+    corner_fill_um: float = 5.0
+    """"width" only: half-width (µm) below which the optics' blur (2.5-5 µm sigma), the
+    denoising and the mask smoothing close the acute dark wedge between two arms."""
 
     def __post_init__(self) -> None:
         if self.T != "auto" and not (isinstance(self.T, int) and 1 <= self.T <= 255):
@@ -84,8 +88,9 @@ class PreprocessConfig:
                 raise InputError(
                     None, f"expected a positive number, got {getattr(self, key)!r}", key=key
                 )
-        if not self.denoise_um >= 0:
-            raise InputError(None, f"expected 0 or more, got {self.denoise_um!r}", key="denoise_um")
+        for key in ("denoise_um", "corner_fill_um"):
+            if not getattr(self, key) >= 0:
+                raise InputError(None, f"expected 0 or more, got {getattr(self, key)!r}", key=key)
 
 
 @dataclass(frozen=True)
@@ -222,6 +227,7 @@ def analyse_image(
         direction_px=config.direction_um / pixel_size_um,
         gap_rule=config.gap_rule,
         binary=binary,
+        corner_fill_px=config.corner_fill_um / pixel_size_um,
     )
     t5 = time.perf_counter()
     times["sort"] = t5 - t4

@@ -5,23 +5,45 @@ maximum fibre width ``W``. Branch points (after pruning) closer than ``W`` form 
 three or more of them in one crossing (a small cycle at a messy overlap) are merged into a
 single branch point at their mean.
 
-The paper's limit W suits crossings near 90 degrees. Two fibres of width w crossing at an
-angle theta leave their skeleton's two branch points about w / sin(theta) apart (measured on
-synthetic bonds: 64 µm at 40 degrees for 35 µm fibres), so shallow crossings of wide fibres
-fail it. ``gap_rule="angle"`` allows W / sin(theta), at most 2 W (theta >= 30 degrees), with
-theta the angle between F and F' from the branch directions. Its cap still fails shallower
-crossings of wide fibres (a 26 degree crossing of 34 and 24 µm fibres had its branch points
-110-115 µm apart). ``gap_rule="width"``, the workbench's default
-(`recon.analyse.PreprocessConfig.gap_rule`), bounds the distance by the overlap itself: two
-bands of widths w1 and w2 crossing at theta overlap in a parallelogram of sides w2 / sin(theta)
-and w1 / sin(theta), and both branch points lie in it, so they are at most its long diagonal
-apart, sqrt(a^2 + b^2 + 2 a b |cos theta|), with the widths measured on the mask (twice the
-distance transform along each fibre's arms, clear of the crossing and of the tips) and theta
-from the branch directions (no less than `MIN_WIDTH_RULE_DEG`), both widths taken as the
-wider one's (a dim fibre's mask is narrower than the fibre), times `WIDTH_RULE_SLACK`; never
-less than W. The paper's
-literal limit rejected 12-15 % of legal synthetic bonds (all shallow crossings) and stays
-available as ``gap_rule="paper"``.
+The paper's limit W suits crossings near 90 degrees; at shallow angles the two branch points
+of one crossing lie much further apart. ``gap_rule="width"``, the workbench's default
+(`recon.analyse.PreprocessConfig.gap_rule`), bounds their distance by the geometry of the
+crossing, derived here for two straight ribbons F and F' of widths w1 and w2 whose centrelines
+cross at the acute angle theta (directions d1, d2):
+
+- They overlap in a parallelogram with sides a = w2 / sin(theta) along d1 and b =
+  w1 / sin(theta) along d2. Its two acute corners (angle theta) are where the two acute dark
+  wedges between the arms end; they are the ends of the long diagonal D = a d1 + b d2,
+  |D| = sqrt(a^2 + b^2 + 2 a b cos(theta)). The obtuse corners end the short diagonal.
+- Medial axis of the union: each arm's centreline is medial in to the foot of the acute corner
+  next to it on that centreline (there the arm's inscribed disk of radius w/2 first touches
+  the corner); from the foot a parabola (equidistant from the corner and the far edge) leads
+  into the overlap, and the two branch points are the points equidistant from one acute corner
+  and from the two edges (or obtuse corners) beyond it. For equal widths they are
+  |D| (1 - sin(theta/2)) / (1 + sin(theta/2)) apart; at 90 degrees they meet in the centre.
+- The thinning does not follow those parabolas (the ligatures of the reflex corners): Zhang-Suen
+  runs each arm straight along its centreline nearly to the foot and branches there (seen on
+  synthetic bonds at 20-40 degrees: the branch points 0.75-1.25 times the feet's distance
+  apart, about twice the medial axis's; the excess over 1 is the wedge fill below). The
+  branch points therefore lie between the medial ones and the feet, and the feet bound them:
+  the feet of the two acute corners on F's centreline are D . d1 = (w2 + w1 cos(theta)) /
+  sin(theta) apart, on F''s D . d2 = (w1 + w2 cos(theta)) / sin(theta); the larger is
+  (w_max + w_min cos(theta)) / sin(theta) (`crossing_gap_px`).
+- The image's blur, the denoising and the mask's majority smoothing close an acute wedge where
+  it is narrower than about 2 r (``corner_fill``): its corner moves out along the bisector by
+  r / sin(theta/2), each foot by r cot(theta/2), so the bound grows by 2 r cot(theta/2).
+- Pixels: each branch point is one pixel of its cluster and each foot is located to about a
+  pixel: `GAP_TOLERANCE_PX` more.
+
+The widths are the mask's own (twice the distance transform along each fibre's arms, clear of
+the crossing and of the tips, `fibre_widths_px`): the skeleton is the mask's, so a dim fibre
+thresholded narrow has its branch points correspondingly closer. theta is the angle between
+F and F' from the branch directions, no less than `MIN_WIDTH_RULE_DEG` (the bound grows as
+1 / sin). The limit is never less than W, so every crossing the paper accepts stays legal; an
+H-shaped skeleton (two junctions) whose branch points lie further apart than the bound is still
+refused. ``gap_rule="paper"`` is the literal limit W (it rejected 12-15 % of legal synthetic
+bonds, all shallow crossings) and ``"angle"`` an earlier compromise, W / sin(theta) but at most
+2 W.
 
 "Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
 ``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from
@@ -49,10 +71,9 @@ logger = logging.getLogger("fiberbond.branches")
 GapRule = Literal["paper", "angle", "width"]
 MIN_WIDTH_RULE_DEG = 15.0
 """The width rule's bound stops growing below this crossing angle (it grows as 1/sin)."""
-WIDTH_RULE_SLACK = 1.5
-"""Factor on the overlap's diagonal: thinning can leave a branch point past the notch corner,
-and a mask thresholded high is narrower than the fibre (measured: gaps up to 0.96 of the
-diagonal on synthetic bonds, 1.3 on blurred test strokes with peaked profiles)."""
+GAP_TOLERANCE_PX = 3.0
+"""Pixels added to the width rule's bound: a branch-point cluster is represented by one of its
+pixels and the thinning places each foot to about a pixel."""
 
 
 def sort_branches(
@@ -62,6 +83,7 @@ def sort_branches(
     direction_px: float,
     gap_rule: GapRule = "paper",
     binary: np.ndarray | None = None,
+    corner_fill_px: float = 0.0,
 ) -> tuple[Reason | None, BondSkeleton2D | None]:
     """Check a skeleton graph is a legal bond and split it into B1..B4 (B5) and F, F' (Eq. 5).
 
@@ -71,9 +93,12 @@ def sort_branches(
     max_width_px : the maximum fibre width W in pixels (Table I: 50 µm).
     direction_px : arc length along each branch at which its direction is measured (px).
     gap_rule : how far apart the branch points of one crossing may be: ``"paper"``, W;
-        ``"angle"``, W / sin(crossing angle), at most 2 W; ``"width"``, the diagonal of the
-        overlap of the two fibres' measured widths (module docstring).
+        ``"angle"``, W / sin(crossing angle), at most 2 W; ``"width"``, the distance of the
+        feet of the overlap's acute corners, from the measured widths and the crossing angle,
+        at least W (module docstring).
     binary : (H, W) bool, the mask that was thinned; needed by ``"width"``.
+    corner_fill_px : ``"width"`` only: half-width (px) below which blur and smoothing close an
+        acute dark wedge between two arms.
 
     Returns
     -------
@@ -110,12 +135,10 @@ def sort_branches(
     elif gap_rule == "width":
         if binary is None:
             raise ValueError('gap_rule "width" needs the binary mask')
-        width_f, width_g = fibre_widths_px(binary, [path for _, path in arms], direction_px)
+        widths = fibre_widths_px(binary, [path for _, path in arms], direction_px)
         theta = _crossing_angle(arms, direction_px)
-        # A dim fibre is thresholded narrower than it is; the overlap is as wide as the wider.
-        wider = max(width_f, width_g)
-        diagonal = overlap_diagonal_px(wider, wider, theta)
-        limit = max(max_width_px, WIDTH_RULE_SLACK * diagonal)
+        bound = crossing_gap_px(*widths, theta, corner_fill_px=corner_fill_px)
+        limit = max(max_width_px, bound + GAP_TOLERANCE_PX)
     if len(_groups(graph.nodes_px[junctions], limit)) != 1:
         return "branch-points", None
     internal = [
@@ -147,12 +170,27 @@ def sort_branches(
     return None, bond
 
 
-def overlap_diagonal_px(width_f_px: float, width_g_px: float, angle_rad: float) -> float:
-    """Long diagonal of the overlap of two bands crossing at ``angle_rad`` (module docstring)."""
-    sin = max(abs(np.sin(angle_rad)), np.sin(np.deg2rad(MIN_WIDTH_RULE_DEG)))
-    cos = np.sqrt(1.0 - sin**2)
-    a, b = width_g_px / sin, width_f_px / sin
-    return float(np.sqrt(a * a + b * b + 2 * a * b * cos))
+def crossing_gap_px(
+    width_f_px: float, width_g_px: float, angle_rad: float, *, corner_fill_px: float = 0.0
+) -> float:
+    """Farthest two branch points of one crossing of two ribbons can lie apart (module docstring).
+
+    ``(w_max + w_min cos(theta)) / sin(theta) + 2 r cot(theta / 2)``: the distance of the feet
+    of the overlap's two acute corners on the centreline of the narrower fibre, with each corner
+    moved out by a fill of half-width ``r = corner_fill_px``; theta is taken no less than
+    `MIN_WIDTH_RULE_DEG` (and its acute part).
+
+    Parameters
+    ----------
+    width_f_px, width_g_px : the two fibres' widths (px).
+    angle_rad : the angle between the fibres.
+    corner_fill_px : half-width (px) below which an acute dark wedge is closed.
+    """
+    floor = np.deg2rad(MIN_WIDTH_RULE_DEG)
+    theta = max(float(np.arccos(min(abs(np.cos(angle_rad)), 1.0))), floor)
+    wide, narrow = max(width_f_px, width_g_px), min(width_f_px, width_g_px)
+    feet = (wide + narrow * np.cos(theta)) / np.sin(theta)
+    return float(feet + 2.0 * corner_fill_px / np.tan(theta / 2))
 
 
 def fibre_widths_px(

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from recon.analyse import PreprocessConfig, analyse_image
-from recon.branches import fibre_widths_px, overlap_diagonal_px, sort_branches
+from recon.branches import GAP_TOLERANCE_PX, crossing_gap_px, fibre_widths_px, sort_branches
 from recon.skeleton import skeleton_graph
 from tests.recon._images import render, skeleton_from_polylines
 
@@ -169,45 +169,118 @@ def test_three_close_branch_points_merge_into_one_crossing():
         assert np.linalg.norm(np.diff(fibre, axis=0), axis=1).max() <= np.sqrt(2) + 1e-9
 
 
-def _strokes_at_25_deg(t_junction: bool, seed: int) -> np.ndarray:
-    """Fibres 14 and 10 px wide (34 and 24.5 µm at 2.45 µm/px) crossing at 25 degrees; with
-    ``t_junction`` the second starts on the first instead of crossing it."""
+PIXEL_UM = 2.45
+WIDE_PX, NARROW_PX = 14.0, 10.0  # 34 and 24.5 µm
+
+
+def _line(centre, angle_deg: float, back: float, forward: float) -> np.ndarray:
+    d = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
+    return np.linspace(centre - back * d, centre + forward * d, 200)
+
+
+def _crossing(angle_deg: float, seed: int, *, t_junction: bool = False) -> np.ndarray:
+    """Fibres 14 and 10 px wide crossing at ``angle_deg``; with ``t_junction`` the second starts
+    on the first instead of crossing it."""
     centre = np.array([350.0, 250.0])
-
-    def line(angle_deg: float, back: float, forward: float) -> np.ndarray:
-        d = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
-        return np.linspace(centre - back * d, centre + forward * d, 200)
-
-    second = line(25.0, 0.0, 300.0) if t_junction else line(25.0, 300.0, 300.0)
+    second = _line(centre, angle_deg, 0.0 if t_junction else 300.0, 300.0)
     rng = np.random.default_rng(seed)
-    return render([line(0.0, 300.0, 300.0), second], [14.0, 10.0], rng, shape=(500, 700),
-                  n_specks=0)  # fmt: skip
+    return render([_line(centre, 0.0, 300.0, 300.0), second], [WIDE_PX, NARROW_PX], rng,
+                  shape=(500, 700), n_specks=0)  # fmt: skip
+
+
+def _feet_px(w1: float, w2: float, angle_deg: float) -> tuple[float, float]:
+    """Feet of the overlap's acute corners on each centreline, built from the edge lines.
+
+    Independent of the closed form: intersect the ribbons' edge lines, take the two corners
+    where the acute wedges end, and project their difference onto each fibre's direction.
+    """
+    t = np.deg2rad(angle_deg)
+    d1, d2 = np.array([1.0, 0.0]), np.array([np.cos(t), np.sin(t)])
+    n1, n2 = np.array([0.0, 1.0]), np.array([-np.sin(t), np.cos(t)])
+
+    def corner(s1: float, s2: float) -> np.ndarray:
+        return np.linalg.solve(np.array([n1, n2]), [s1 * w1 / 2, s2 * w2 / 2])
+
+    corners = [corner(s1, s2) for s1 in (-1, 1) for s2 in (-1, 1)]
+    # The acute wedge between arms d1 and d2 ends at the corner furthest along d1 + d2.
+    acute = max(corners, key=lambda c: c @ (d1 + d2))
+    other = min(corners, key=lambda c: c @ (d1 + d2))
+    diagonal = acute - other
+    return abs(diagonal @ d1), abs(diagonal @ d2)
+
+
+def test_crossing_gap_is_the_feet_of_the_acute_corners_plus_the_fill():
+    for w1, w2, angle in ((14.0, 10.0, 25.0), (10.0, 10.0, 60.0), (8.0, 16.0, 38.0)):
+        expected = max(_feet_px(w1, w2, angle))
+        theta = np.deg2rad(angle)
+        assert crossing_gap_px(w1, w2, theta) == pytest.approx(expected, rel=1e-9)
+        assert crossing_gap_px(w1, w2, np.pi - theta) == pytest.approx(expected, rel=1e-9)
+        # A wedge closed to half-width r moves each corner r / sin(theta/2) out along the
+        # bisector: each foot r cot(theta/2) further out.
+        filled = crossing_gap_px(w1, w2, theta, corner_fill_px=2.0)
+        assert filled - expected == pytest.approx(4.0 / np.tan(theta / 2), rel=1e-9)
+    # Perpendicular: the feet are the wider fibre's width apart; below 15 degrees it stops growing.
+    assert crossing_gap_px(10.0, 6.0, np.pi / 2) == pytest.approx(10.0)
+    assert crossing_gap_px(10.0, 6.0, np.deg2rad(5)) == crossing_gap_px(10.0, 6.0, np.deg2rad(15))
+
+
+@pytest.mark.parametrize("angle_deg", [20.0, 25.0, 30.0, 40.0])
+def test_thinned_branch_points_sit_near_the_feet_within_the_bound(angle_deg):
+    analysis = analyse_image(_crossing(angle_deg, 0), PreprocessConfig(), pixel_size_um=PIXEL_UM)
+    assert analysis.reason is None and analysis.bond is not None
+    gap = float(np.linalg.norm(np.diff(analysis.bond.branch_points_px, axis=0)))
+    # The mask's widths (the threshold keeps the dimmer stroke narrower than drawn).
+    widths = fibre_widths_px(analysis.binary, list(analysis.bond.branches_px[:4]), 20.0)
+    assert 6.0 < min(widths) <= max(widths) < WIDE_PX + 2
+    feet = max(_feet_px(*widths, angle_deg))
+    fill_px = PreprocessConfig().corner_fill_um / PIXEL_UM
+    bound = crossing_gap_px(*widths, np.deg2rad(angle_deg), corner_fill_px=fill_px)
+    # Zhang-Suen branches near the feet (the medial axis's branch points are about half as
+    # far apart), and within the bound.
+    assert 0.8 * feet <= gap <= bound + GAP_TOLERANCE_PX
 
 
 def test_a_25_degree_crossing_of_known_widths_is_legal_and_a_t_junction_is_not():
+    literal = PreprocessConfig(gap_rule="paper")
     for seed in range(3):
-        crossing = _strokes_at_25_deg(False, seed)
-        width = analyse_image(crossing, PreprocessConfig(gap_rule="width"), pixel_size_um=2.45)
+        crossing = _crossing(25.0, seed)
+        width = analyse_image(crossing, PreprocessConfig(), pixel_size_um=PIXEL_UM)
         assert width.reason is None and width.bond is not None
         assert len(width.bond.branch_points_px) == 2
         # Its branch points are further apart than the angle rule's cap of 2 W allows.
         gap = np.linalg.norm(np.diff(width.bond.branch_points_px, axis=0))
-        assert gap > 2 * 50.0 / 2.45
-        angle = analyse_image(crossing, PreprocessConfig(gap_rule="angle"), pixel_size_um=2.45)
+        assert gap > 2 * 50.0 / PIXEL_UM
+        angle = analyse_image(crossing, PreprocessConfig(gap_rule="angle"), pixel_size_um=PIXEL_UM)
         assert angle.reason == "branch-points"
-        tee = _strokes_at_25_deg(True, seed)
-        assert analyse_image(tee, PreprocessConfig(), pixel_size_um=2.45).reason is not None
+        # The paper's literal rule: branch points further apart than W are no bond ...
+        assert analyse_image(crossing, literal, pixel_size_um=PIXEL_UM).reason == "branch-points"
+        # ... and the same skeleton is one once W exceeds their distance.
+        wide_w = PreprocessConfig(gap_rule="paper", W_um=(gap + 1) * PIXEL_UM)
+        assert analyse_image(crossing, wide_w, pixel_size_um=PIXEL_UM).reason is None
+        tee = _crossing(25.0, seed, t_junction=True)
+        for config in (PreprocessConfig(), literal):
+            assert analyse_image(tee, config, pixel_size_um=PIXEL_UM).reason == "end-points"
 
 
-def test_widths_come_from_the_mask_and_bound_the_overlap():
+def test_two_shallow_junctions_far_apart_stay_illegal_under_the_width_rule():
+    # Fibres B and C end on A at 25 degrees, 150 px apart on opposite sides: four ends and two
+    # branch points, like a shallow X, but twice as far apart as one crossing's feet can be.
+    centre = np.array([350.0, 250.0])
+    a = _line(centre, 0.0, 300.0, 300.0)
+    b = _line(centre - np.array([75.0, 0.0]), 205.0, 0.0, 250.0)
+    c = _line(centre + np.array([75.0, 0.0]), 25.0, 0.0, 250.0)
+    image = render([a, b, c], [WIDE_PX, NARROW_PX, NARROW_PX], np.random.default_rng(4),
+                   shape=(500, 700), n_specks=0)  # fmt: skip
+    analysis = analyse_image(image, PreprocessConfig(), pixel_size_um=PIXEL_UM)
+    assert analysis.graph is not None and len(analysis.graph.end_nodes) == 4
+    assert analysis.reason == "branch-points"
+    bound = crossing_gap_px(WIDE_PX, NARROW_PX, np.deg2rad(25.0), corner_fill_px=5 / PIXEL_UM)
+    assert 150.0 > 1.5 * (bound + GAP_TOLERANCE_PX)
+
+
+def test_widths_come_from_the_mask():
     mask = np.zeros((100, 200), bool)
     mask[40:51, :] = True  # 11 px wide along u
     arm = np.c_[np.arange(100.0, 200.0), np.full(100, 45.0)]
     widths = fibre_widths_px(mask, [arm, arm, arm, arm], direction_px=10.0)
     assert widths == pytest.approx((11.0, 11.0), abs=0.01)
-    # Two bands 10 px wide at right angles overlap in a 10 x 10 square: diagonal 10 sqrt(2).
-    assert overlap_diagonal_px(10.0, 10.0, np.pi / 2) == pytest.approx(10 * np.sqrt(2))
-    # At 30 degrees the rhombus has sides 20 and its long diagonal is 2 * 20 cos(15°).
-    assert overlap_diagonal_px(10.0, 10.0, np.deg2rad(30)) == pytest.approx(
-        40 * np.cos(np.deg2rad(15))
-    )

@@ -200,3 +200,90 @@ def test_reference_graspability_varies_over_legal_bonds(rig):
         bond = make_bond(np.random.default_rng([31, k]), rig, "legal")
         answers.append(bond_truth(bond, rig).graspable)
     assert set(answers) == {True, False}
+
+
+SHALLOW = SynthConfig(min_crossing_deg=20.0, junction_min_deg=20.0)
+
+
+def _segment_crossings(p: np.ndarray, q: np.ndarray) -> int:
+    """Intersections of polylines ``p`` and ``q`` (xy), by orientation tests.
+
+    ``q`` is nudged by a nanometre so that a crossing through a shared vertex (the generator
+    poses the fibres so) counts once, as a proper intersection.
+    """
+    q = q + np.array([1e-3, 2e-3])
+
+    def orient(a, b, c):
+        return np.sign((b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1])
+                       - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0]))  # fmt: skip
+
+    q0, q1 = q[:-1][None], q[1:][None]
+    count = 0
+    for start in range(0, len(p) - 1, 200):
+        p0 = p[start : start + 200][:, None]
+        p1 = p[start + 1 : start + 201][:, None]
+        p0 = p0[: len(p1)]
+        hit = (orient(p0, p1, q0) * orient(p0, p1, q1) < 0) & (
+            orient(q0, q1, p0) * orient(q0, q1, p1) < 0
+        )
+        count += int(np.count_nonzero(hit))
+    return count
+
+
+def _local_angle_deg(bond) -> float:
+    """Acute angle between A and B at their crossing (tangents over +-10 µm)."""
+    a, b = bond.fiber("A").centerline_um[:, :2], bond.fiber("B").centerline_um[:, :2]
+    distance, j = KDTree(b).query(a)
+    i = int(np.argmin(distance))
+    k = int(j[i])
+    ta, tb = (
+        a[min(i + 4, len(a) - 1)] - a[max(i - 4, 0)],
+        b[min(k + 4, len(b) - 1)] - b[max(k - 4, 0)],
+    )
+    cos = abs(ta @ tb) / np.linalg.norm(ta) / np.linalg.norm(tb)
+    return float(np.rad2deg(np.arccos(min(cos, 1.0))))
+
+
+def test_shallow_legal_crossings_cross_once_with_four_clear_ends(rig):
+    from workbench.synth.bond import END_GAP_UM
+
+    angles = []
+    for k in range(16):
+        bond = make_bond(np.random.default_rng([77, k]), rig, "legal", config=SHALLOW)
+        a, b = bond.fiber("A"), bond.fiber("B")
+        assert _segment_crossings(a.centerline_um[:, :2], b.centerline_um[:, :2]) == 1
+        for this, other in ((a, b), (b, a)):
+            gap = _xy_distance(this.centerline_um[[0, -1]], other.centerline_um)
+            assert gap.min() - (this.width_um + other.width_um) / 2 >= END_GAP_UM - 0.5
+        angles.append(_local_angle_deg(bond))
+    # Drawn on demand from 20 degrees up: shallow ones among them, none below.
+    assert 19.0 <= min(angles) < 25.0 and max(angles) > 50.0
+
+
+def test_crossing_count_sees_a_double_crossing():
+    from workbench.synth.bond import _contact_runs, _crossings, _Line
+
+    x = np.arange(0.0, 1000.0, 2.5)
+    straight = _Line("A", np.c_[x, np.zeros_like(x)], 30.0, 5.0)
+    once = _Line("B", np.c_[x, 0.3 * (x - 500.0)], 30.0, 5.0)
+    # Crosses at x = 400 and x = 600 and stays within 20 µm in between: one contact run.
+    twice = _Line("B", np.c_[x, 0.002 * (x - 500.0) ** 2 - 20.0], 30.0, 5.0)
+    assert _segment_crossings(twice.xy, straight.xy) == 2
+    # One stretch of contact, so counting contacts alone would pass it as one crossing.
+    assert _contact_runs(twice, straight, 80.0) == 1
+    assert _crossings(once, straight, 80.0) == 1 and _crossings(straight, once, 80.0) == 1
+    assert _crossings(twice, straight, 80.0) == 2 and _crossings(straight, twice, 80.0) == 2
+
+
+def test_t_junctions_meet_a_from_the_least_junction_angle_up(rig):
+    angles = []
+    for k in range(8):
+        bond = make_bond(np.random.default_rng([78, k]), rig, "t-junction", config=SHALLOW)
+        a, b = bond.fiber("A").centerline_um[:, :2], bond.fiber("B").centerline_um[:, :2]
+        i = int(KDTree(a).query(b[0])[1])
+        ta, tb = a[min(i + 4, len(a) - 1)] - a[max(i - 4, 0)], b[8] - b[0]
+        cos = abs(ta @ tb) / np.linalg.norm(ta) / np.linalg.norm(tb)
+        angles.append(float(np.rad2deg(np.arccos(min(cos, 1.0)))))
+    assert min(angles) >= 18.0 and min(angles) < 40.0
+    with pytest.raises(ValueError, match="junction_min_deg"):
+        SynthConfig(junction_min_deg=95.0)

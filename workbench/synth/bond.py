@@ -29,6 +29,9 @@ CASES = ("legal", "t-junction", "separate", "triple", "border")
 DEFAULT_MIX = {"legal": 0.7, "t-junction": 0.1, "separate": 0.1, "triple": 0.1}
 SAMPLE_STEP_UM = 2.5
 _MAX_TRIES = 400
+END_GAP_UM = 10.0
+"""Least dark gap between a legal bond's free end and the other fibre's edge, µm: over twice
+the optical blur, so the end shows as an end."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,10 @@ class SynthConfig:
     kink_probability: float = 0.2
     """Chance that a fibre has one kink (a sharp 20-50 degree turn)."""
     min_crossing_deg: float = 35.0
-    """Smallest angle between two crossing fibres, degrees."""
+    """Smallest angle between two crossing fibres, degrees (drawn uniformly up to 90)."""
+    junction_min_deg: float | None = None
+    """Smallest angle at which a T-junction's fibre or a triple's third fibre meets A, degrees
+    (None: ``min_crossing_deg`` + 10); drawn uniformly up to 90."""
     min_arm_um: float = 100.0
     """Least reach of a free end beyond the other fibre's edge, µm."""
     fiber_gap_um: float = 50.0
@@ -107,6 +113,8 @@ class SynthConfig:
                 raise ValueError(f"SynthConfig: need 0 < {low} <= {high}")
         if not 0 < self.min_crossing_deg < 90:
             raise ValueError("SynthConfig: min_crossing_deg must be between 0 and 90")
+        if self.junction_min_deg is not None and not 0 < self.junction_min_deg < 90:
+            raise ValueError("SynthConfig: junction_min_deg must be between 0 and 90")
         if not 0 <= self.kink_probability <= 1:
             raise ValueError("SynthConfig: kink_probability must be between 0 and 1")
         if not 0 <= self.blur_min_um <= self.blur_max_um:
@@ -381,6 +389,33 @@ def _contact_runs(a: _Line, b: _Line, clearance_um: float) -> int:
     return int(np.count_nonzero(np.diff(near.astype(np.int8)) == 1) + near[0])
 
 
+def _crossings(a: _Line, b: _Line, clearance_um: float) -> int:
+    """How often the centreline of ``a`` passes from one side of ``b``'s to the other.
+
+    Counted on the points of ``a`` within ``clearance_um`` of ``b`` (the side of a point is
+    that of the cross product with ``b``'s tangent at its nearest point), so two fibres that
+    cross, run side by side and cross back count two even when they never part further.
+    """
+    distance, j = KDTree(b.xy).query(a.xy)
+    tangent = np.gradient(b.xy, axis=0)[j]
+    offset = a.xy - b.xy[j]
+    side = np.sign(tangent[:, 0] * offset[:, 1] - tangent[:, 1] * offset[:, 0])
+    near = distance < clearance_um
+    flips = (side[1:] != side[:-1]) & (side[1:] != 0) & near[1:] & near[:-1]
+    return int(np.count_nonzero(flips))
+
+
+def _ends_clear(a: _Line, b: _Line, gap_um: float) -> bool:
+    """True when both ends of ``a`` lie at least ``gap_um`` outside the edge of ``b``.
+
+    A fibre curling back along the other one can bring its free end under it although its
+    arm is long enough by arc length; then the image shows three ends and the bond is no
+    legal crossing (the paper's four end points).
+    """
+    distance = KDTree(b.xy).query(a.xy[[0, -1]])[0]
+    return bool(np.all(distance >= (a.width_um + b.width_um) / 2 + gap_um))
+
+
 def _self_contact(line: _Line, gap_um: float) -> bool:
     """True where a fibre comes back within one width plus ``gap_um`` of itself."""
     r = line.width_um + gap_um
@@ -408,9 +443,21 @@ def _crossing_pair(rng: np.random.Generator, cfg: SynthConfig) -> tuple[_Line, _
     clearance = (a.width_um + b.width_um) / 2 + cfg.fiber_gap_um
     if _contact_runs(a, b, clearance) != 1 or _contact_runs(b, a, clearance) != 1:
         return None
+    # One crossing and four visible free ends: at shallow angles curled fibres can otherwise
+    # cross twice within one contact, or tuck an end under the other fibre.
+    if _crossings(a, b, clearance) != 1 or _crossings(b, a, clearance) != 1:
+        return None
+    if not (_ends_clear(a, b, END_GAP_UM) and _ends_clear(b, a, END_GAP_UM)):
+        return None
     if not _apart([a, b], cfg):
         return None
     return a, b, phi
+
+
+def _junction_angle(rng: np.random.Generator, cfg: SynthConfig) -> float:
+    """Heading of a T-junction's or a third fibre against A, rad (acute part >= the least)."""
+    least = cfg.min_crossing_deg + 10 if cfg.junction_min_deg is None else cfg.junction_min_deg
+    return float(np.deg2rad(rng.uniform(least, 180.0 - least)))
 
 
 def _build_legal(rng: np.random.Generator, cfg: SynthConfig) -> _Layout | None:
@@ -425,7 +472,7 @@ def _build_legal(rng: np.random.Generator, cfg: SynthConfig) -> _Layout | None:
 def _build_t_junction(rng: np.random.Generator, cfg: SynthConfig) -> _Layout | None:
     """B ends lying on A: three free ends."""
     a, b = _curly(rng, cfg, "A"), _curly(rng, cfg, "B")
-    phi = np.deg2rad(rng.uniform(cfg.min_crossing_deg + 10, 180.0 - cfg.min_crossing_deg - 10))
+    phi = _junction_angle(rng, cfg)
     ia = _arm_index(rng, a, cfg.min_arm_um + b.width_um / (2 * np.sin(phi)))
     if ia is None:
         return None
@@ -468,7 +515,7 @@ def _build_triple(rng: np.random.Generator, cfg: SynthConfig) -> _Layout | None:
     ja = crossing + away
     if not (0 < ja < len(a.xy) - 1):
         return None
-    phi = np.deg2rad(rng.uniform(cfg.min_crossing_deg + 10, 180.0 - cfg.min_crossing_deg - 10))
+    phi = _junction_angle(rng, cfg)
     ic = _arm_index(rng, c, cfg.min_arm_um + a.width_um / (2 * np.sin(phi)))
     if ic is None:
         return None
