@@ -15,7 +15,9 @@ def _optics(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     yy, xx = np.mgrid[0:h, 0:w]
     r2 = ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
     gain = (1.0 - 0.4 * r2) * (0.95 + 0.1 * xx / w)
-    dark = 6.0 + 3.0 * yy / h
+    # A warm sensor's offset, large enough that a gain taken from the flat without removing
+    # it first is off by a fifth.
+    dark = 20.0 + 15.0 * yy / h
     return gain, dark
 
 
@@ -44,12 +46,24 @@ def test_dark_and_flat_frames_restore_the_clean_image_within_the_noise(tmp_path)
     want = clean * float(np.mean(180.0 * gain)) / 180.0
     keep = np.ones(clean.shape, bool)
     keep.flat[hot] = False
-    resid = corrected[keep] - want[keep]
-    expected_rms = np.sqrt(np.mean((noise_dn * np.mean(gain) / gain[keep]) ** 2) + 1 / 12)
-    assert abs(np.mean(resid)) < 0.2
-    assert np.sqrt(np.mean(resid**2)) < 1.3 * expected_rms
+    resid = corrected - want
+
+    def expected_rms(where: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((noise_dn * np.mean(gain) / gain[where]) ** 2) + 1 / 12))
+
+    assert abs(np.mean(resid[keep])) < 0.2
+    # Within the noise everywhere, and so on the fibres and in the darkest corners alone: the
+    # background's majority would hide a gain wrong in proportion to the signal.
+    fibres = keep & (clean > 60)
+    corners = keep & (gain < 0.7)
+    assert fibres.sum() > 1000 and corners.sum() > 1000
+    for where in (keep, fibres, corners):
+        assert np.sqrt(np.mean(resid[where] ** 2)) < 1.3 * expected_rms(where)
+    # No error growing with the level: the fitted slope of residual against scene is ~0.
+    slope = np.polyfit(want[keep], resid[keep], 1)[0]
+    assert abs(slope) < 0.005
     # Uncorrected, the image is off by the vignetting and the offset: far outside the noise.
-    assert np.sqrt(np.mean((image[keep] - want[keep]) ** 2)) > 5 * expected_rms
+    assert np.sqrt(np.mean((image[keep] - want[keep]) ** 2)) > 5 * expected_rms(keep)
 
 
 def test_bad_frames_are_refused_with_the_file_named(tmp_path):

@@ -143,18 +143,27 @@ def test_calibration_images_are_flat_field_corrected_before_the_grid_is_found(tm
     pattern = DotPattern(layout, rig.to_frame("N", np.zeros((1, 3)))[0], np.eye(3)[:2])
     clean = render_image(rig.image_size, P, [pattern], np.random.default_rng(3))
     h, w = clean.shape
-    xx = np.mgrid[0:h, 0:w][1]
-    # Light falling to an eighth across the field over an offset rising from 10 to 70 DN.
+    size = rig.image_size
+    clean_path = write_png(tmp_path / "clean.png", clean)
+    want = _detect_file((clean_path, layout, size, DetectorConfig(), None))
+    assert want.reason is None
+    yy, xx = np.mgrid[0:h, 0:w]
+    # Light falling to an eighth across the field over an offset rising from 10 to 70 DN, and
+    # dust on the sensor: a soft shadow (60 % deep, 3 px sigma) beside every dot's centre,
+    # which pulls the dots' centres unless the flat, which holds the same shadows, removes it.
     gain = 0.12 + 0.88 * (1 - xx / w)
+    for u, v in want.dots_px:
+        gain *= 1 - 0.6 * np.exp(-((xx - u - 4.0) ** 2 + (yy - v) ** 2) / (2 * 3.0**2))
     dark = 10.0 + 60.0 * xx / w
     seen = np.clip(np.rint(clean * gain + dark), 0, 255).astype(np.uint8)
     flat = np.clip(np.rint(200.0 * gain + dark), 0, 254).astype(np.uint8)
-    images = {"seen": seen, "clean": clean, "dark": np.rint(dark).astype(np.uint8), "flat": flat}
+    images = {"seen": seen, "dark": np.rint(dark).astype(np.uint8), "flat": flat}
     paths = {name: write_png(tmp_path / f"{name}.png", im) for name, im in images.items()}
     frames = FlatFieldFrames(dark=paths["dark"], flat=paths["flat"])
-    size = rig.image_size
-    want = _detect_file((paths["clean"], layout, size, DetectorConfig(), None))
     got = _detect_file((paths["seen"], layout, size, DetectorConfig(), frames))
-    assert want.reason is None and got.reason is None
+    assert got.reason is None
     np.testing.assert_array_equal(got.index, want.index)
-    assert np.abs(got.dots_px - want.dots_px).max() < 0.1
+    assert np.abs(got.dots_px - want.dots_px).max() < 0.05
+    # The same image read without its frames: the shadows move the dots by far more.
+    raw = _detect_file((paths["seen"], layout, size, DetectorConfig(), None))
+    assert raw.reason is not None or np.abs(raw.dots_px - want.dots_px).max() > 0.3
