@@ -38,12 +38,12 @@ cross at the acute angle theta (directions d1, d2):
 The widths are the mask's own (twice the distance transform along each fibre's arms, clear of
 the crossing and of the tips, `fibre_widths_px`): the skeleton is the mask's, so a dim fibre
 thresholded narrow has its branch points correspondingly closer. theta is the angle between
-F and F' from the branch directions, no less than `MIN_WIDTH_RULE_DEG` (the bound grows as
-1 / sin). The limit is never less than W, so every crossing the paper accepts stays legal; an
-H-shaped skeleton (two junctions) whose branch points lie further apart than the bound is still
-refused. ``gap_rule="paper"`` is the literal limit W (it rejected 12-15 % of legal synthetic
-bonds, all shallow crossings) and ``"angle"`` an earlier compromise, W / sin(theta) but at most
-2 W.
+F and F' from the chords through the crossing between opposite arms (`_crossing_angle`), no
+less than `MIN_WIDTH_RULE_DEG` (the bound grows as 1 / sin). The limit is never less than W, so
+every crossing the paper accepts stays legal; an H-shaped skeleton (two junctions) whose branch
+points lie further apart than the bound is still refused. ``gap_rule="paper"`` is the literal
+limit W (it rejected 12-15 % of legal synthetic bonds, all shallow crossings) and ``"angle"`` an
+earlier compromise, W / sin(theta) but at most 2 W.
 
 "Clockwise" is as seen in the displayed image, rows growing downward: a branch's angle is
 ``atan2(dv, du)`` of its direction point about the crossing, in ``[0, 2*pi)``, starting from
@@ -250,16 +250,17 @@ def _angle(path: np.ndarray, centre: np.ndarray, direction_px: float) -> float:
 
 
 def _crossing_angle(arms: list[tuple[int, np.ndarray]], direction_px: float) -> float:
-    """Angle between F (B1, B3) and F' (B2, B4) from each branch's own direction.
+    """Angle between F (B1, B3) and F' (B2, B4) from the chords through the crossing.
 
-    A branch's direction is taken between the points ``direction_px`` and ``3 direction_px``
-    along it, clear of the bend the thinning leaves next to a branch point.
+    A fibre's direction is the chord from the point ``direction_px`` along one of its arms to
+    the point ``direction_px`` along the other (clear of the bend the thinning leaves next to a
+    branch point). For a fibre curved as a circular arc the chord is parallel to its tangent
+    halfway, at the crossing, and a curl that varies is averaged over the span, where each
+    arm's own direction further out has turned with the curl (shallow curled crossings: the
+    chords within 2 degrees of the true angle where the arms' directions were 9-20 off).
     """
-    unit = []
-    for _, path in arms:
-        d = _direction_point(path, 3 * direction_px) - _direction_point(path, direction_px)
-        unit.append(d / max(float(np.linalg.norm(d)), 1e-9))
-    f, g = unit[0] - unit[2], unit[1] - unit[3]
+    points = [_direction_point(path, direction_px) for _, path in arms]
+    f, g = points[0] - points[2], points[1] - points[3]
     return float(np.arctan2(abs(f[0] * g[1] - f[1] * g[0]), f @ g))
 
 

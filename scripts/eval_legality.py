@@ -1,12 +1,14 @@
 """Legal agreement of the branch-point rules (gap_rule) on a dataset with ground truth.
 
 Only the per-view analysis runs (`recon.analyse.analyse_image`: threshold, skeleton, legality;
-no correspondence or 3D), once per rule and view; a bond is legal when both views are. Reported
+no correspondence or 3D), once per view; the other rules re-sort the same skeleton graph
+(`recon.branches.sort_branches`, which is all the rule changes); a bond is legal when both views
+are. Reported
 per rule: agreement with the truth's ``legal``, truly legal bonds accepted by crossing angle
 (the angle between the true centrelines at the bond point, in xy), and illegal bonds rejected
 by case.
 
-    .venv/bin/python scripts/eval_legality.py DATASET --rules paper angle width
+    PYTHONPATH=. .venv/bin/python scripts/eval_legality.py DATASET --rules width paper angle
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.analyse import PreprocessConfig, analyse_image
+from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.branches import sort_branches
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
@@ -46,7 +49,7 @@ def crossing_angle_deg(truth: Truth) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("dataset", help="dataset folder or its dataset.json")
-    parser.add_argument("--rules", nargs="+", default=["paper", "angle", "width"])
+    parser.add_argument("--rules", nargs="+", default=["width", "paper", "angle"])
     parser.add_argument("--json", default=None, help="write the rows as JSON here")
     parser.add_argument("--bonds", default=None, help="a slice START:STOP of the bonds only")
     parser.add_argument(
@@ -79,13 +82,30 @@ def _analyse_rows(bonds, calib, rules) -> list[dict]:
         row = {"id": entry.id, "case": truth.case, "legal": truth.legal}
         if truth.legal:
             row["angle_deg"] = crossing_angle_deg(truth)
+        first = replace(PreprocessConfig(), gap_rule=rules[0])
+        views = [analyse_image(i, first, pixel_size_um=pixel_um) for i in images]
         for rule in rules:
-            config = replace(PreprocessConfig(), gap_rule=rule)
-            reasons = [analyse_image(i, config, pixel_size_um=pixel_um).reason for i in images]
+            config = replace(first, gap_rule=rule)
+            reasons = [_reason(view, config, pixel_um) for view in views]
             row[rule] = next((r for r in reasons if r is not None), None)
         rows.append(row)
         print(f"{n + 1}/{len(bonds)} {entry.id}", file=sys.stderr, flush=True)
     return rows
+
+
+def _reason(view: ImageAnalysis, config: PreprocessConfig, pixel_um: float) -> str | None:
+    """The view's illegal reason under ``config``'s gap rule (None: legal), as analyse_image."""
+    if view.graph is None:
+        return view.reason
+    reason, _ = sort_branches(
+        view.graph,
+        max_width_px=config.W_um / pixel_um,
+        direction_px=config.direction_um / pixel_um,
+        gap_rule=config.gap_rule,
+        binary=view.binary,
+        corner_fill_px=config.corner_fill_um / pixel_um,
+    )
+    return reason
 
 
 def _report(rows: list[dict], rules: list[str], name: str) -> None:
