@@ -125,6 +125,17 @@ def refine_centreline(
     return Centreline(refined + origin, out_sigma, measured, median_width)
 
 
+def refine_fibers(
+    image: np.ndarray, fibers_px: tuple[np.ndarray, ...], *, w_um: float, pixel_size_um: float
+) -> tuple[Centreline, ...]:
+    """`refine_centreline` of each fibre of one view, the profile reaching 0.75 W each side.
+
+    The profile reaches past half the widest fibre (Table I's W) by its own half again: the blur.
+    """
+    reach_px = 0.75 * w_um / pixel_size_um
+    return tuple(refine_centreline(image, f, half_window_px=reach_px) for f in fibers_px)
+
+
 def _normals(line: np.ndarray) -> np.ndarray:
     """(K, 2) unit normals of a polyline (its tangent turned by +90 degrees)."""
     tangent = np.gradient(line, axis=0)

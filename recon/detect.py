@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
-from recon.centreline import refine_centreline
+from recon.centreline import refine_fibers
 from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
 from recon.errors import FormatError, InputError
 from recon.io.calib import FRAMES, Calibration
@@ -193,10 +193,8 @@ def detect_bond(
     fibers1, fibers2 = bond1.fibers_px, pairing.fibers_c2_px
     sigma1 = sigma2 = None
     if config.correspond.centreline == "profile":
-        # The profile reaches past half the widest fibre (W) by its own half again: the blur.
-        reach_px = 0.75 * preprocess.W_um / pixel_um
-        lines1 = [refine_centreline(image_c1, f, half_window_px=reach_px) for f in fibers1]
-        lines2 = [refine_centreline(image_c2, f, half_window_px=reach_px) for f in fibers2]
+        lines1 = refine_fibers(image_c1, fibers1, w_um=preprocess.W_um, pixel_size_um=pixel_um)
+        lines2 = refine_fibers(image_c2, fibers2, w_um=preprocess.W_um, pixel_size_um=pixel_um)
         fibers1 = tuple(c.points_px for c in lines1)
         fibers2 = tuple(c.points_px for c in lines2)
         sigma1 = tuple(c.sigma_px for c in lines1)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from recon.analyse import PreprocessConfig, analyse_image
+from recon.centreline import refine_fibers
 from recon.errors import InputError
 from recon.io.calib import read_calib
 from recon.io.config import config_to_dict
@@ -82,11 +83,12 @@ def multiview_stage(
         image = read_image(sweep.images[view.camera][k], size=calib.image_size)
         analysis = analyse_image(image, preprocess, pixel_size_um=pixel_um)
         bond = analysis.bond
-        skeletons.append(
-            ViewSkeleton(view, None)
-            if bond is None
-            else ViewSkeleton(view, bond.fibers_px, half_widths_px(analysis.binary, bond.fibers_px))
-        )
+        if bond is None:
+            skeletons.append(ViewSkeleton(view, None))
+            continue
+        f, g = refine_fibers(image, bond.fibers_px, w_um=preprocess.W_um, pixel_size_um=pixel_um)
+        widths = half_widths_px(analysis.binary, bond.fibers_px)
+        skeletons.append(ViewSkeleton(view, (f.points_px, g.points_px), widths))
     skeletons.sort(key=lambda s: (s.view.angle_rad != 0.0, s.view.camera != "C1"))
     if calib.stage is None:
         raise InputError(calib.source, "a sweep needs the rotary stage's axis", key="stage")

@@ -33,9 +33,12 @@ class MultiviewConfig:
     """A point must be seen in at least this share of the views that show the bond: near the
     fibre ends, where skeletons of different views end at different places, fewer views
     cross the fibre and the few that do are the least reliable."""
-    junction_margin_px: float = 2.0
+    junction_margin_px: float = -1.0
     """Observations of a fibre closer to the other fibre's centreline than the sum of the two
-    half-widths plus this are dropped (`recon.multiview.occlusion`); negative: none (px)."""
+    half-widths plus this are dropped (`recon.multiview.occlusion`); negative: none (px).
+    None by default: the views' sub-pixel centrelines (`recon.centreline`) already bridge the
+    overlap from each fibre's visible edges, and dropping the junction on top of that raised
+    the bond-height error (chosen on seed 7321, confirmed on seed 7331: docs/benchmarks.md)."""
     smooth_um: float = 15.0
     """Gaussian sigma of the smoothing of the triangulated points along the fibre (µm)."""
     spacing_um: float = 5.0

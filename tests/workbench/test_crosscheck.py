@@ -44,10 +44,9 @@ def test_the_multiview_result_is_close_to_the_truth_and_reads_as_a_detection(che
     out, doc = checked
     result = read_result(out / "multiview.json")
     assert result.legal and result.graspable is None and result.grasp is None
-    assert doc["multiview_vs_truth_median_um"] < 2.0  # measured 0.98 µm
-    # With sub-pixel centrelines (recon.centreline) the stereo pair alone measured 0.96 µm on
-    # this bond (3.0 µm from skeleton pixels): the sweep must at least match it.
-    assert doc["multiview_vs_truth_median_um"] < doc["stereo_vs_truth_median_um"] + 0.5
+    assert doc["multiview_vs_truth_median_um"] < 2.0
+    # Both from sub-pixel centrelines (recon.centreline): the sweep's views must beat the pair's.
+    assert doc["multiview_vs_truth_median_um"] < doc["stereo_vs_truth_median_um"], doc
     assert doc["stereo_vs_multiview_mean_um"] < 8.0  # measured 4.3 µm
     assert doc["suspect"] is False
 
