@@ -41,7 +41,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from recon.polyline import arc_length_um, local_linear, local_linear_support, smooth_resample
+from recon.polyline import (
+    arc_length_um,
+    local_linear,
+    local_linear_support,
+    smooth_resample,
+    window_indices,
+)
 
 STEP_PX = 0.5
 """Sampling step along the normal (px)."""
@@ -220,12 +226,7 @@ def _local_quadratic(
     curling fibre: a local line there errs by about curvature x sigma^2 / 2 (a pixel at a
     radius of 400 µm); where the window's points cannot fix a parabola, the local line.
     """
-    lo = np.searchsorted(s_in, s_out - 4 * sigma)
-    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
-    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
-    idx = lo[:, None] + np.arange(width)[None, :]
-    valid = idx < hi[:, None]
-    idx = np.minimum(idx, s_in.size - 1)
+    idx, valid = window_indices(s_in, s_out, 4 * sigma)
     ds = (s_in[idx] - s_out[:, None]) / sigma
     w = np.exp(-0.5 * ds**2) * valid * weights[idx]
     v = values[idx]  # (n_out, width, D)

@@ -82,6 +82,22 @@ def local_linear(
     return fit
 
 
+def window_indices(
+    s_in: np.ndarray, s_out: np.ndarray, half_width: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into sorted ``s_in`` of each output's window ``s_out ± half_width``.
+
+    Returns ``idx`` (n_out, width), padded with the last index, and ``valid`` (n_out, width),
+    False on the padding.
+    """
+    lo = np.searchsorted(s_in, s_out - half_width)
+    hi = np.searchsorted(s_in, s_out + half_width, side="right")
+    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
+    idx = lo[:, None] + np.arange(width)[None, :]
+    valid = idx < hi[:, None]
+    return np.minimum(idx, s_in.size - 1), valid
+
+
 def local_linear_support(
     s_in: np.ndarray,
     values: np.ndarray,
@@ -91,12 +107,7 @@ def local_linear_support(
     weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The fit of `local_linear` (n_out, D) and the summed weight behind each output, (n_out,)."""
-    lo = np.searchsorted(s_in, s_out - 4 * sigma)
-    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
-    width = max(int(np.max(hi - lo)), 1) if s_out.size else 1
-    idx = lo[:, None] + np.arange(width)[None, :]
-    valid = idx < hi[:, None]
-    idx = np.minimum(idx, s_in.size - 1)
+    idx, valid = window_indices(s_in, s_out, 4 * sigma)
     ds = s_in[idx] - s_out[:, None]
     w = np.exp(-0.5 * (ds / sigma) ** 2) * valid
     if weights is not None:
