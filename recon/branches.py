@@ -34,6 +34,23 @@ cross at the acute angle theta (directions d1, d2):
   r / sin(theta/2), each foot by r cot(theta/2), so the bound grows by 2 r cot(theta/2).
 - Pixels: each branch point is one pixel of its cluster and each foot is located to about a
   pixel: `GAP_TOLERANCE_PX` more.
+- Each corner's foot is half of that, (w_max + w_min cos(theta)) / (2 sin(theta)) +
+  r cot(theta/2) (`corner_foot_px`), so a crossing whose two acute wedges differ is bounded
+  by the sum of its two corners' own terms. They differ where a fibre bends inside the
+  overlap: a kink just past the crossing, or a curl that turns it along the other, leaves it
+  running beside the other fibre at a few degrees, and that wedge closes (blur and smoothing
+  fill it where it is narrower than 2 r) far out along them (seen on synthetic bond 9907
+  b0048: crossing at 40 degrees, one arm then 4-8 degrees from the other over 200 µm, its
+  branch points 102-110 px apart, the wedges measured 6-9 and 45-50 degrees). Where the
+  crossing has two branch points each holding one arm of F and one of F' whose rays meet at
+  an acute angle (`_wedge_angles`, the arms' tangents from ``direction_px`` to twice that out),
+  each corner takes the smaller of its wedge's angle and the chord angle (floored at
+  `MIN_WIDTH_RULE_DEG` as before), and a wedge is taken no shallower than the arms' tangents
+  resolve (`wedge_floor_rad`, about 5.6 degrees at 50 µm). So the bound is never below the
+  chord rule's; an H (its two arms at a branch point continue one fibre, an obtuse ray angle)
+  and two junctions whose wedges are each as steep as the chords keep the chord bound.
+  What the mask cannot tell apart: two fibres each ending on a third at a few degrees, or two
+  fibres lying along each other without crossing, look like such a crossing.
 
 The widths are the mask's own (twice the distance transform along each fibre's arms, clear of
 the crossing and of the tips, `fibre_widths_px`): the skeleton is the mask's, so a dim fibre
@@ -137,7 +154,24 @@ def sort_branches(
             raise ValueError('gap_rule "width" needs the binary mask')
         widths = fibre_widths_px(binary, [path for _, path in arms], direction_px)
         theta = _crossing_angle(arms, direction_px)
-        bound = crossing_gap_px(*widths, theta, corner_fill_px=corner_fill_px)
+        wedges = _wedge_angles(arms, direction_px)
+        if wedges is None:
+            bound = crossing_gap_px(*widths, theta, corner_fill_px=corner_fill_px)
+        else:
+            # Each acute corner's foot from its own wedge where that is shallower than the
+            # chords say (a fibre bending inside the overlap: a kink, or a curl turning it
+            # along the other), never from less than the chords' bound above 15 degrees.
+            floor = wedge_floor_rad(direction_px)
+            chords = max(theta_acute(theta), float(np.deg2rad(MIN_WIDTH_RULE_DEG)))
+            bound = sum(
+                corner_foot_px(
+                    *widths,
+                    min(chords, w),
+                    corner_fill_px=corner_fill_px,
+                    floor_rad=floor,
+                )
+                for w in wedges
+            )
         limit = max(max_width_px, bound + GAP_TOLERANCE_PX)
     if len(_groups(graph.nodes_px[junctions], limit)) != 1:
         return "branch-points", None
@@ -186,11 +220,39 @@ def crossing_gap_px(
     angle_rad : the angle between the fibres.
     corner_fill_px : half-width (px) below which an acute dark wedge is closed.
     """
-    floor = np.deg2rad(MIN_WIDTH_RULE_DEG)
-    theta = max(float(np.arccos(min(abs(np.cos(angle_rad)), 1.0))), floor)
+    return 2.0 * corner_foot_px(width_f_px, width_g_px, angle_rad, corner_fill_px=corner_fill_px)
+
+
+def corner_foot_px(
+    width_f_px: float,
+    width_g_px: float,
+    angle_rad: float,
+    *,
+    corner_fill_px: float = 0.0,
+    floor_rad: float = float(np.deg2rad(MIN_WIDTH_RULE_DEG)),
+) -> float:
+    """Distance from the crossing of the centrelines to the foot of one acute corner, px.
+
+    ``(w_max + w_min cos(theta)) / (2 sin(theta)) + r cot(theta / 2)``: half of
+    `crossing_gap_px` for a wedge of angle theta (its acute part, no less than ``floor_rad``).
+    """
+    theta = max(theta_acute(angle_rad), floor_rad)
     wide, narrow = max(width_f_px, width_g_px), min(width_f_px, width_g_px)
-    feet = (wide + narrow * np.cos(theta)) / np.sin(theta)
-    return float(feet + 2.0 * corner_fill_px / np.tan(theta / 2))
+    foot = (wide + narrow * np.cos(theta)) / (2.0 * np.sin(theta))
+    return float(foot + corner_fill_px / np.tan(theta / 2))
+
+
+def theta_acute(angle_rad: float) -> float:
+    """The acute part of the angle between two lines, rad in [0, pi/2]."""
+    return float(np.arccos(min(abs(np.cos(angle_rad)), 1.0)))
+
+
+def wedge_floor_rad(direction_px: float) -> float:
+    """Smallest wedge angle the arms' tangents resolve: 2 atan(1 px / ``direction_px``).
+
+    Each tangent is a chord over ``direction_px`` of skeleton whose ends lie to about a pixel.
+    """
+    return float(2.0 * np.arctan(1.0 / direction_px))
 
 
 def fibre_widths_px(
@@ -262,6 +324,40 @@ def _crossing_angle(arms: list[tuple[int, np.ndarray]], direction_px: float) -> 
     points = [_direction_point(path, direction_px) for _, path in arms]
     f, g = points[0] - points[2], points[1] - points[3]
     return float(np.arctan2(abs(f[0] * g[1] - f[1] * g[0]), f @ g))
+
+
+def _wedge_angles(
+    arms: list[tuple[int, np.ndarray]], direction_px: float
+) -> tuple[float, float] | None:
+    """Angles of the two acute wedges of a crossing with two branch points, rad; else None.
+
+    Only for two branch points holding two arms each, one of F and one of F' (neighbours in
+    the clockwise order): there each branch point ends the dark wedge between its two arms. A
+    wedge's angle is that between its arms' own tangents, the chords from ``direction_px`` to
+    ``2 direction_px`` along each (clear of the bend the thinning leaves at the branch point),
+    taken as rays out of the crossing. None also when a wedge is not acute (an H: the two arms
+    at a branch point continue one fibre) -- then no corner of a crossing ends there.
+    """
+    nodes = [node for node, _ in arms]
+    if len(set(nodes)) != 2:
+        return None
+    angles = []
+    for node in sorted(set(nodes)):
+        mine = [i for i, n in enumerate(nodes) if n == node]
+        if len(mine) != 2 or (mine[1] - mine[0]) % 2 == 0:
+            return None
+        rays = []
+        for i in mine:
+            path = arms[i][1]
+            rays.append(
+                _direction_point(path, 2 * direction_px) - _direction_point(path, direction_px)
+            )
+        a, b = rays
+        angle = float(np.arctan2(abs(a[0] * b[1] - a[1] * b[0]), a @ b))
+        if not angle < np.pi / 2:
+            return None
+        angles.append(angle)
+    return angles[0], angles[1]
 
 
 class _Links:

@@ -278,6 +278,47 @@ def test_two_shallow_junctions_far_apart_stay_illegal_under_the_width_rule():
     assert 150.0 > 1.5 * (bound + GAP_TOLERANCE_PX)
 
 
+def _kinked_crossing(run_deg: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A crosses B at 40 degrees; just past the crossing B kinks to run along A at ``run_deg``.
+
+    Returns the image and the two fibres' drawn centrelines.
+    """
+    centre = np.array([400.0, 250.0])
+    a = _line(centre, 0.0, 350.0, 250.0)
+    inward = np.array([np.cos(np.deg2rad(-40.0)), np.sin(np.deg2rad(-40.0))])
+    kink = centre - 8.0 * inward  # 8 px past the crossing, below A
+    run = np.array([-np.cos(np.deg2rad(run_deg)), np.sin(np.deg2rad(run_deg))])
+    b = np.vstack(
+        [np.linspace(centre + 260.0 * inward, kink, 150), np.linspace(kink, kink + 300 * run, 200)]
+    )
+    image = render([a, b], [WIDE_PX, NARROW_PX], np.random.default_rng(seed),
+                   shape=(500, 700), n_specks=0)  # fmt: skip
+    return image, a, b
+
+
+@pytest.mark.parametrize("run_deg", [4.0, 6.0])
+def test_a_fibre_kinking_along_the_other_is_bounded_by_its_own_shallow_wedge(run_deg):
+    # One crossing (four ends): its 40-degree wedge ends near the crossing, the wedge between
+    # A and B's run ends where the run parts from A, far out; each corner is bounded by its own
+    # wedge, not by one angle for both.
+    fill_px = PreprocessConfig().corner_fill_um / PIXEL_UM
+    for seed in range(2):
+        image, a, b = _kinked_crossing(run_deg, seed)
+        analysis = analyse_image(image, PreprocessConfig(), pixel_size_um=PIXEL_UM)
+        assert analysis.reason is None and analysis.bond is not None
+        gap = float(np.linalg.norm(np.diff(analysis.bond.branch_points_px, axis=0)))
+        widths = fibre_widths_px(analysis.binary, list(analysis.bond.branches_px[:4]), 20.0)
+        at_floor = crossing_gap_px(*widths, np.deg2rad(15.0), corner_fill_px=fill_px)
+        if run_deg == 4.0:  # beyond one angle's bound at the rule's 15-degree floor
+            assert gap > at_floor + GAP_TOLERANCE_PX
+        # F and F' are A and B: each fibre's two ends at one drawn fibre's ends.
+        for fibre in analysis.bond.fibers_px:
+            tips = fibre[[0, -1]]
+            drawn = min((a, b), key=lambda line: np.linalg.norm(line[0] - tips).min())
+            for tip in drawn[[0, -1]]:
+                assert np.linalg.norm(tips - tip, axis=1).min() < 15.0
+
+
 def test_widths_come_from_the_mask():
     mask = np.zeros((100, 200), bool)
     mask[40:51, :] = True  # 11 px wide along u
