@@ -71,7 +71,8 @@ def smooth_fiber(
 CORRELATION_PX = 3.0
 """Samples (px of arc) over which skeleton noise stays correlated: the 2D smoothing's ~2 sigma."""
 DISPARITY_PX = 0.4
-"""RMS disparity error of a skeleton pixel pair: 1/sqrt(12) px of quantisation in each view."""
+"""RMS disparity error of a skeleton pixel pair: 1/sqrt(12) px of quantisation in each view;
+the pairs of sub-pixel centrelines carry their own (`FiberCorrespondence.disparity_sigma_px`)."""
 
 
 def point_uncertainty_um(
@@ -91,9 +92,12 @@ def point_uncertainty_um(
     as the standard error of that fit (its effective sample count divided by
     `CORRELATION_PX`); the reprojection residual of the matched pixel pairs (Eq. 4 solved in
     least squares: pairs off each other's epipolar line leave one), in µm on the sample plane;
-    and `DISPARITY_PX` times the point's move for one pixel of disparity (the depth a pixel
-    pair cannot resolve, about 10 µm per pixel with cameras 8-15 degrees apart), which the
-    smoothing does not average away where the skeleton is biased over a fibre width.
+    and the pair's disparity 1-sigma times the point's move for one pixel of disparity (about
+    10 µm per pixel with cameras 8-15 degrees apart), which the smoothing does not average away
+    where the centrelines are biased over a fibre width. That 1-sigma is the two sub-pixel
+    centrelines' own in quadrature (`FiberCorrespondence.disparity_sigma_px`: 0.07 px where
+    both views measured the fibre's edges, 0.35 px or more where a view bridged it, next to and
+    inside the overlap), or `DISPARITY_PX` for skeleton pixels.
     """
     step = float(np.median(np.diff(corr.s1_px))) if len(corr.s1_px) > 1 else 1.0
     sigma = max(config.smooth_z_um / pixel_size_um / max(step, 1e-9), 1.0)
@@ -111,7 +115,8 @@ def point_uncertainty_um(
         ],
         axis=0,
     )
-    disparity2 = gaussian_filter1d((DISPARITY_PX * per_px) ** 2, sigma, mode="nearest")
+    disparity_px = DISPARITY_PX if corr.disparity_sigma_px is None else corr.disparity_sigma_px
+    disparity2 = gaussian_filter1d((disparity_px * per_px) ** 2, sigma, mode="nearest")
     return np.sqrt(spread2 / max(independent, 1.0) + reprojection2 + disparity2)
 
 

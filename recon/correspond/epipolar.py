@@ -138,6 +138,8 @@ class _Crossings:
     sin_angle: np.ndarray  # (E,) sine of the crossing angle of each
     points_um: np.ndarray  # (E, 3) the crossings triangulated
     precision: np.ndarray  # (E,) 0-1, weight of each crossing for its centrelines' uncertainty
+    sigma1: np.ndarray | None  # (n1,) 1-sigma (px) of each c1 sample, None if unknown
+    sigma2: np.ndarray | None  # (n2,) the same of c2
 
 
 def match_fibers(
@@ -223,11 +225,13 @@ def _prepare(
     epi = np.c_[good, j[good]]
     points = triangulate(P1, P2, c1[good], point_at(c2, j[good])) if len(good) else np.zeros((0, 3))
     precision = np.ones(len(good))
+    sigma1 = sigma2 = None
     if sigmas is not None:
-        s1 = _along(sigmas[0], len(c1))[good]
-        s2 = np.interp(j[good], np.arange(len(c2)), _along(sigmas[1], len(c2)))
+        sigma1, sigma2 = _along(sigmas[0], len(c1)), _along(sigmas[1], len(c2))
+        s1 = sigma1[good]
+        s2 = np.interp(j[good], np.arange(len(c2)), sigma2)
         precision = np.minimum(1.0, 2 * PRECISE_PX**2 / np.maximum(s1**2 + s2**2, 1e-12))
-    return _Crossings(c1, c2, epi, sin_angle[good], points, precision)
+    return _Crossings(c1, c2, epi, sin_angle[good], points, precision, sigma1, sigma2)
 
 
 def _along(values: np.ndarray, n: int) -> np.ndarray:
@@ -257,7 +261,15 @@ def _pairs(
             min_support=config.depth_min_support,
             max_dev_um=config.depth_max_dev_um,
         )
-        return FiberCorrespondence(p.c1, m2, arc_length_um(p.c1), p.epi, len(p.epi) / len(p.c1))
+        disparity = None
+        if p.sigma1 is not None and p.sigma2 is not None:
+            # Each C2 partner lies on (or within a fraction of a pixel of) the C2 centreline:
+            # its sigma is that of the nearest C2 sample.
+            _, near = KDTree(p.c2).query(m2)
+            disparity = np.hypot(p.sigma1, p.sigma2[near])
+        return FiberCorrespondence(
+            p.c1, m2, arc_length_um(p.c1), p.epi, len(p.epi) / len(p.c1), disparity
+        )
     # The curvature anchors fill the stretches the epipolar lines cannot resolve (also for
     # the "depth" fallback when no fibre of the bond has a reliable crossing to fit a plane).
     curv = curvature_anchors(p.c1, p.c2, config, pixel_size_um=pixel_size_um)

@@ -7,6 +7,7 @@ import pytest
 from recon.correspond import CorrespondConfig, match_fibers
 from recon.polyline import resample
 from recon.reconstruct import (
+    DISPARITY_PX,
     ReconstructConfig,
     end_points,
     reconstruct_fibers,
@@ -85,3 +86,48 @@ def test_lineset_and_ply_round_trip(tmp_path):
     np.testing.assert_allclose(np.asarray(back.points), np.concatenate([a, b]))
     np.testing.assert_array_equal(np.asarray(back.lines)[4], [5, 6])
     assert [p.name for p in tmp_path.iterdir()] == ["fibres.ply"]  # no temporary left behind
+
+
+def test_point_uncertainty_carries_the_centrelines_own_disparity_sigma():
+    # Exact sub-pixel projections: no spread, no reprojection residual, so the uncertainty is
+    # the disparity term alone: the pair's 1-sigma times the move for a pixel of disparity.
+    scene = make_scene(2, noise_px=0.0, rounded=False)
+    P1, P2 = scene.calib.camera_pair("N")
+    pixel_um = scene.calib.pixel_size_um()
+    f1, f2 = scene.bond1.fibers_px, scene.bond2.fibers_px
+
+    def fibres(sigma1=None, sigma2=None):
+        corr = match_fibers(
+            f1, f2, P1, P2, CorrespondConfig(), pixel_size_um=pixel_um,
+            t_c_px=scene.calib.t_c_px, sigma1_px=sigma1, sigma2_px=sigma2,
+        )  # fmt: skip
+        assert corr[0] is not None and corr[1] is not None
+        return reconstruct_fibers(corr[0], corr[1], P1, P2, ReconstructConfig(), frame="N",
+                                  pixel_size_um=pixel_um)  # fmt: skip
+
+    skeleton = fibres()
+    assert skeleton.sigma_a_um is not None and np.median(skeleton.sigma_a_um) > 2.0
+    measured = fibres(*[tuple(np.full(len(f), 0.05) for f in fs) for fs in (f1, f2)])
+    # 0.05 px in each view: hypot(0.05, 0.05) / 0.4 of the skeleton pixels' uncertainty.
+    # The other terms (the fit's spread, some tenths of a µm where heights are held towards an
+    # end) add in quadrature: the ratio is the disparity sigmas' where they vanish, above it
+    # elsewhere.
+    expected = np.hypot(0.05, 0.05) / DISPARITY_PX
+    for got, old in ((measured.sigma_a_um, skeleton.sigma_a_um),
+                     (measured.sigma_b_um, skeleton.sigma_b_um)):  # fmt: skip
+        assert got is not None and old is not None
+        assert np.median(got / old) == pytest.approx(expected, rel=0.02)
+        assert np.all(got / old >= expected * (1 - 1e-6))
+    # C1 bridges A over its middle third (0.25 px): there A's uncertainty grows accordingly.
+    bridged_a = np.full(len(f1[0]), 0.05)
+    third = len(bridged_a) // 3
+    bridged_a[third : 2 * third] = 0.25
+    sigma1 = (bridged_a, np.full(len(f1[1]), 0.05))
+    sigma2 = tuple(np.full(len(f), 0.05) for f in f2)
+    bridged = fibres(sigma1, sigma2)
+    assert bridged.sigma_a_um is not None and measured.sigma_a_um is not None
+    n = len(bridged.sigma_a_um)
+    middle = slice(n // 2 - n // 20, n // 2 + n // 20)
+    ratio = bridged.sigma_a_um[middle] / measured.sigma_a_um[middle]
+    np.testing.assert_allclose(ratio, np.hypot(0.25, 0.05) / np.hypot(0.05, 0.05), rtol=0.05)
+    assert np.median(bridged.sigma_b_um / measured.sigma_b_um) == pytest.approx(1.0, rel=0.02)
