@@ -41,13 +41,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from recon.polyline import (
-    arc_length_um,
-    local_linear,
-    local_linear_support,
-    smooth_resample,
-    window_indices,
-)
+from recon.polyline import arc_length_um, local_linear, local_quadratic_support, smooth_resample
 
 STEP_PX = 0.5
 """Sampling step along the normal (px)."""
@@ -217,52 +211,6 @@ def _parabola_peak(
     return offsets[i] + shift * STEP_PX, peak
 
 
-def _local_quadratic(
-    s_in: np.ndarray, values: np.ndarray, s_out: np.ndarray, sigma: float, weights: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Gaussian-weighted local quadratic fit of ``values`` (N, D) at ``s_out``, and its support.
-
-    Quadratic rather than linear because a bridge across the overlap spans tens of pixels of a
-    curling fibre: a local line there errs by about curvature x sigma^2 / 2 (a pixel at a
-    radius of 400 µm); where the window's points cannot fix a parabola, the local line.
-    """
-    idx, valid = window_indices(s_in, s_out, 4 * sigma)
-    ds = (s_in[idx] - s_out[:, None]) / sigma
-    w = np.exp(-0.5 * ds**2) * valid * weights[idx]
-    v = values[idx]  # (n_out, width, D)
-    wd = w * ds
-    wdd = wd * ds
-    m = np.stack([w.sum(1), wd.sum(1), wdd.sum(1), (wdd * ds).sum(1), (wdd * ds * ds).sum(1)], 1)
-    gram = m[:, [[0, 1, 2], [1, 2, 3], [2, 3, 4]]]  # (n_out, 3, 3) moments of the window
-    rhs = np.stack([np.einsum("ow,owd->od", x, v) for x in (w, wd, wdd)], axis=1)
-    support = m[:, 0]
-    # The window's points fix a parabola when its moment matrix is well conditioned; the
-    # determinant relative to the support cubed is scale-free (offsets are in sigmas).
-    ok = np.linalg.det(gram) > 1e-6 * np.maximum(support, 1e-300) ** 3
-    fit = np.zeros((len(s_out), values.shape[1]))
-    if np.any(ok):
-        fit[ok] = np.einsum("oi,oid->od", _first_row_of_inverse(gram[ok]), rhs[ok])
-    if not np.all(ok):
-        linear, _ = local_linear_support(s_in, values, s_out[~ok], sigma, weights=weights)
-        fit[~ok] = linear
-    return fit, support
-
-
-def _first_row_of_inverse(m: np.ndarray) -> np.ndarray:
-    """First row of the inverse of each symmetric 3x3 matrix (n, 3, 3), by cofactors, (n, 3).
-
-    The fit's value at the window's centre is that row times the right-hand side; cofactors
-    are one vectorised expression where a batched solve calls LAPACK once per matrix.
-    """
-    a, b, c = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-    d, e, f = m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]
-    c00 = d * f - e * e
-    c01 = c * e - b * f
-    c02 = b * e - c * d
-    det = a * c00 + b * c01 + c * c02
-    return np.stack([c00, c01, c02], axis=1) / det[:, None]
-
-
 def _long_runs(mask: np.ndarray, min_run: int) -> np.ndarray:
     """``mask`` without its runs of True shorter than ``min_run``."""
     edges = np.diff(np.r_[0, mask.astype(np.int8), 0])
@@ -312,7 +260,7 @@ def _smooth_centres(
         idx = np.flatnonzero(todo)
         if not idx.size:
             break
-        fit, support = _local_quadratic(s, centre, s[idx], along_sigma_px * scale, weight)
+        fit, support = local_quadratic_support(s, centre, s[idx], along_sigma_px * scale, weight)
         ok = support >= MIN_SUPPORT
         out[idx[ok]] = fit[ok]
         floor = SIGMA_FLOOR_PX if scale == SCALES[0] else BRIDGE_PX

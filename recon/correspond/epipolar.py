@@ -24,7 +24,13 @@ from recon.camera import project, rays_at_height, triangulate
 from recon.correspond.chain import monotone_index
 from recon.correspond.config import CorrespondConfig, FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
-from recon.polyline import arc_length_um, local_linear_support, point_at, smooth_resample
+from recon.polyline import (
+    arc_length_um,
+    local_linear_support,
+    local_quadratic_support,
+    point_at,
+    smooth_resample,
+)
 
 PRECISE_PX = 0.05
 """1-sigma (px) of a centreline sample that weighs fully (`recon.centreline.SIGMA_FLOOR_PX`)."""
@@ -323,9 +329,16 @@ def _depth_fill(
 
     Each crossing triangulates to a height z whose error grows as 1 / sin(angle between fibre
     and epipolar line). The height above the sample ``plane`` along the fibre is a local
-    linear fit weighted by sin^2, at the narrowest of the scales sigma, 4 sigma and 16 sigma
-    with a support of ``min_support`` crossings at right angles (where the fibre runs along
-    the epipolar lines the scale widens); it is interpolated where no scale has the support
+    quadratic fit weighted by sin^2 (`recon.polyline.local_quadratic_support`; a local line
+    for skeleton pixels, whose centrelines carry no sigma), at the
+    narrowest of the scales sigma, 4 sigma and 16 sigma with a support of ``min_support``
+    crossings at right angles (where the fibre runs along the epipolar lines, or its
+    centrelines are bridged across the overlap, the scale widens). Quadratic because the top
+    fibre's drape is curved over about those scales: a local line flattens its crest by about
+    curvature x sigma^2 / 2, most where the crest is bridged from the flanks at a wide scale
+    (on 30 tuning bonds, seed 9911, the bond height's mean error -2.8 µm with a line, -2.1
+    with the parabola; the centreline's median error 0.43 and 0.50 µm). It is interpolated
+    where no scale has the support
     (held beyond the outermost), and zero where none has. Crossings further than
     ``max_dev_um`` from the plane are ignored. Each C1 ray is cut at its height and projected
     into C2, so every pair lies on its epipolar line.
@@ -335,6 +348,10 @@ def _depth_fill(
     X = p.points_um
     above = X[:, 2] - (plane[0] + X[:, :2] @ plane[1:])
     w = p.sin_angle**2 * p.precision * (np.abs(above) <= max_dev_um)
+    # Sub-pixel centrelines: the parabola (a line's bias on the drape dominates their noise);
+    # skeleton pixels: the line (their quantisation noise, 4-5 µm of height per crossing, is
+    # what a parabola would amplify).
+    fit_height = local_quadratic_support if p.sigma1 is not None else _local_line
     s_all = np.arange(len(c1), dtype=np.float64)
     s_rel = i_rel.astype(np.float64)
     h = np.full(len(c1), np.nan)
@@ -343,9 +360,7 @@ def _depth_fill(
         todo = np.isnan(h)
         if not np.any(todo) or not len(s_rel):
             break
-        fit, support = local_linear_support(
-            s_rel, above[:, None], s_all[todo], sigma_px * scale, weights=w
-        )
+        fit, support = fit_height(s_rel, above[:, None], s_all[todo], sigma_px * scale, w)
         h[np.nonzero(todo)[0][support >= min_support]] = fit[support >= min_support, 0]
     ok = ~np.isnan(h)
     if np.any(ok) and not np.all(ok):
@@ -359,3 +374,10 @@ def _depth_fill(
         xy = rays_at_height(P1, c1, z)[:, :2]
         z = plane[0] + xy @ plane[1:] + h
     return project(P2, rays_at_height(P1, c1, z))
+
+
+def _local_line(
+    s_in: np.ndarray, values: np.ndarray, s_out: np.ndarray, sigma: float, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`recon.polyline.local_linear_support` with the weights positional, as the quadratic."""
+    return local_linear_support(s_in, values, s_out, sigma, weights=weights)

@@ -1,5 +1,7 @@
 """Triangulated fibres: smoothing, resampling, bond point and export, against exact truth."""
 
+from dataclasses import replace
+
 import numpy as np
 import open3d as o3d
 import pytest
@@ -96,20 +98,28 @@ def test_point_uncertainty_carries_the_centrelines_own_disparity_sigma():
     pixel_um = scene.calib.pixel_size_um()
     f1, f2 = scene.bond1.fibers_px, scene.bond2.fibers_px
 
-    def fibres(sigma1=None, sigma2=None):
+    def pairs(sigma1, sigma2):
         corr = match_fibers(
             f1, f2, P1, P2, CorrespondConfig(), pixel_size_um=pixel_um,
             t_c_px=scene.calib.t_c_px, sigma1_px=sigma1, sigma2_px=sigma2,
         )  # fmt: skip
         assert corr[0] is not None and corr[1] is not None
-        return reconstruct_fibers(corr[0], corr[1], P1, P2, ReconstructConfig(), frame="N",
+        return corr[0], corr[1]
+
+    def fibres(a, b):
+        return reconstruct_fibers(a, b, P1, P2, ReconstructConfig(), frame="N",
                                   pixel_size_um=pixel_um)  # fmt: skip
 
-    skeleton = fibres()
+    uniform = [tuple(np.full(len(f), 0.05) for f in fs) for fs in (f1, f2)]
+    corr = pairs(*uniform)
+    assert corr[0].disparity_sigma_px is not None
+    np.testing.assert_allclose(corr[0].disparity_sigma_px, np.hypot(0.05, 0.05))
+    measured = fibres(*corr)
+    # The same pairs as skeleton pixels (no sigma of their own): the 0.4 px term.
+    skeleton = fibres(*(replace(c, disparity_sigma_px=None) for c in corr))
     assert skeleton.sigma_a_um is not None and np.median(skeleton.sigma_a_um) > 2.0
-    measured = fibres(*[tuple(np.full(len(f), 0.05) for f in fs) for fs in (f1, f2)])
-    # 0.05 px in each view: hypot(0.05, 0.05) / 0.4 of the skeleton pixels' uncertainty.
-    # The other terms (the fit's spread, some tenths of a µm where heights are held towards an
+    # 0.05 px in each view: hypot(0.05, 0.05) / 0.4 of the skeleton pixels' uncertainty. The
+    # other terms (the fit's spread, some tenths of a µm where heights are held towards an
     # end) add in quadrature: the ratio is the disparity sigmas' where they vanish, above it
     # elsewhere.
     expected = np.hypot(0.05, 0.05) / DISPARITY_PX
@@ -122,12 +132,11 @@ def test_point_uncertainty_carries_the_centrelines_own_disparity_sigma():
     bridged_a = np.full(len(f1[0]), 0.05)
     third = len(bridged_a) // 3
     bridged_a[third : 2 * third] = 0.25
-    sigma1 = (bridged_a, np.full(len(f1[1]), 0.05))
-    sigma2 = tuple(np.full(len(f), 0.05) for f in f2)
-    bridged = fibres(sigma1, sigma2)
+    bridged = fibres(*pairs((bridged_a, uniform[0][1]), uniform[1]))
     assert bridged.sigma_a_um is not None and measured.sigma_a_um is not None
     n = len(bridged.sigma_a_um)
     middle = slice(n // 2 - n // 20, n // 2 + n // 20)
     ratio = bridged.sigma_a_um[middle] / measured.sigma_a_um[middle]
     np.testing.assert_allclose(ratio, np.hypot(0.25, 0.05) / np.hypot(0.05, 0.05), rtol=0.05)
+    assert bridged.sigma_b_um is not None and measured.sigma_b_um is not None
     assert np.median(bridged.sigma_b_um / measured.sigma_b_um) == pytest.approx(1.0, rel=0.02)
