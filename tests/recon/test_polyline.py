@@ -7,6 +7,8 @@ from grasp._testdata import crossing_fibers
 from recon.polyline import (
     arc_length_um,
     closest_approach,
+    local_linear_support,
+    local_quadratic_support,
     match_to_truth,
     polyline_distance_um,
     project_arc_length_um,
@@ -104,3 +106,23 @@ def test_naming_with_its_lower_bound_equals_the_exact_rule(seed):
     assert match.names == _exact_naming(reconstructed, true)
     for r, name in match.names.items():
         assert match.distance_um[r] == symmetric_mean_distance_um(reconstructed[r], true[name])
+
+
+def test_local_quadratic_bridges_a_crest_the_local_line_flattens():
+    # A drape 8 µm high (Gaussian, sigma 60 µm) with no samples over its middle 60 µm: a local
+    # line through the flanks sits about curvature x sigma^2 / 2 low, a parabola follows them.
+    s = np.arange(-400.0, 401.0, 2.5)
+    height = 8.0 * np.exp(-0.5 * (s / 60.0) ** 2)
+    weights = (np.abs(s) > 30.0).astype(float)
+    at = np.array([0.0])
+    for sigma, line_low, quad_within in ((20.0, 1.0, 0.4), (80.0, 4.0, 3.0)):
+        line, support = local_linear_support(s, height[:, None], at, sigma, weights=weights)
+        quad, quad_support = local_quadratic_support(s, height[:, None], at, sigma, weights)
+        assert quad_support == pytest.approx(support)
+        assert 8.0 - line[0, 0] > line_low
+        assert abs(quad[0, 0] - 8.0) < quad_within
+        assert quad[0, 0] > line[0, 0] + 1.0
+    # Exact on a parabola, where the line is off by the curvature term.
+    parabola = 5.0 - 0.001 * s**2
+    quad, _ = local_quadratic_support(s, parabola[:, None], at, 40.0, weights)
+    assert quad[0, 0] == pytest.approx(5.0, abs=1e-9)
