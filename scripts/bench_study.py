@@ -65,10 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         serial_s = _study(args.dataset, root / "serial", "--workers", "1")
         serial_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         # Imported here so the serial run's numbers owe nothing to a cluster in this process.
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
 
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=dict(ONE_THREAD_ENV))  # fmt: skip
+        from workbench.executor import local_cluster
+
+        cluster = local_cluster(args.workers)
         try:
             with Client(cluster) as client:
                 dask_s = _study(

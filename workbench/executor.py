@@ -28,18 +28,22 @@ from __future__ import annotations
 import itertools
 import logging
 import math
+import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from recon.errors import FormatError, InputError
 from recon.io.dataset import BondEntry
 from recon.io.jsonfile import load_json, write_json
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.provenance import KEY, is_current, provenance, stage_of
+
+if TYPE_CHECKING:
+    from dask.distributed import LocalCluster
 
 logger = logging.getLogger("fiberbond.executor")
 
@@ -236,21 +240,18 @@ def _run_dask(
     work: BondWork, tasks: list[_Task], scheduler: str, n_workers: int, progress: _Progress
 ) -> list[BondOutcome]:
     # Imported here: Dask is only needed when a scheduler is named.
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
     from dask.distributed import as_completed as dask_completed
 
     cluster = None
     if scheduler == LOCAL_SCHEDULER:
-        # The dashboard on a free port: with None, distributed still serves HTTP on 8787 and
-        # warns when another cluster on a shared machine holds it. Workers get one numerical
-        # thread each, as the local pool's do.
-        options: dict[str, Any] = {"dashboard_address": ":0", "env": dict(ONE_THREAD_ENV)}
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, **options)
+        cluster = local_cluster(n_workers)
         client = Client(cluster)
     else:
         client = Client(scheduler)
     outcomes: list[BondOutcome] = []
     try:
+        _warn_trimmed_workers(client)
         threads: dict[str, int] = client.nthreads()  # type: ignore[assignment]
         chunks = _chunks(tasks, max(1, sum(threads.values())))
         futures = client.map(_run_chunk, [work] * len(chunks), chunks, pure=False)
@@ -266,6 +267,53 @@ def _run_dask(
         if cluster is not None:
             cluster.close()
     return outcomes
+
+
+DASK_MALLOC_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+"""Dask's default for its workers' ``MALLOC_TRIM_THRESHOLD_`` (64 KiB), unset by `local_cluster`."""
+
+
+def local_cluster(n_workers: int) -> LocalCluster:
+    """A Dask `LocalCluster` of ``n_workers`` processes of one thread, set up as the local pool.
+
+    Each worker computes on one numerical thread (`ONE_THREAD_ENV`), and starts with glibc's
+    default memory allocation: Dask sets ``MALLOC_TRIM_THRESHOLD_=65536`` in its workers,
+    which turns off glibc's adaptive mmap threshold, so every temporary array of a
+    full-resolution image (5-20 MB) is mapped and zeroed afresh by the kernel; on the study's
+    bonds that cost 40 % more CPU per bond, most of it system time (docs/benchmarks.md,
+    issue 10). The dashboard is served on a free port (``":0"``): on a shared machine another
+    cluster may hold 8787.
+    """
+    import dask.config
+    from dask.distributed import LocalCluster
+
+    with dask.config.set({DASK_MALLOC_SETTING: None}):
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            env=dict(ONE_THREAD_ENV),
+        )
+
+
+def _malloc_trim_threshold() -> str | None:
+    """This process's ``MALLOC_TRIM_THRESHOLD_`` (run on each Dask worker)."""
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def _warn_trimmed_workers(client: Any) -> None:
+    settings = client.run(_malloc_trim_threshold)
+    trimmed = sorted(addr for addr, value in settings.items() if value is not None)
+    if trimmed:
+        logger.warning(
+            "%d of %d Dask workers run with MALLOC_TRIM_THRESHOLD_ set (Dask's default), which "
+            "costs about 40 %% more CPU per bond: start them with the Dask setting %s: null "
+            "(docs/studies.md)",
+            len(trimmed),
+            len(settings),
+            DASK_MALLOC_SETTING,
+        )
 
 
 def _lost(tasks: list[_Task], why: str) -> list[BondOutcome]:

@@ -75,6 +75,28 @@ def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path
     assert_same_results(serial, out)
 
 
+def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial, tmp_path, caplog):
+    from dask.distributed import Client, LocalCluster
+
+    from workbench.executor import _malloc_trim_threshold, local_cluster
+
+    with local_cluster(1) as ours, Client(ours) as client:
+        env = next(iter(client.run(lambda: dict(os.environ)).values()))
+        assert "MALLOC_TRIM_THRESHOLD_" not in env
+        assert {k: env.get(k) for k in ONE_THREAD_ENV} == ONE_THREAD_ENV
+    # A cluster started with Dask's defaults (as `dask worker` does) trims memory at 64 KiB:
+    # the run still gives the serial results, and says how to start the workers instead.
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as theirs:
+        with Client(theirs) as client:
+            assert set(client.run(_malloc_trim_threshold).values()) == {"65536"}
+        out = tmp_path / "tcp"
+        assert _detect(dataset, out, "--scheduler", theirs.scheduler_address) == 0
+    assert_same_results(serial, out)
+    warned = [r.getMessage() for r in caplog.records if "MALLOC_TRIM_THRESHOLD_" in r.getMessage()]
+    assert len(warned) == 1 and "1 of 1 Dask workers" in warned[0]
+    assert "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null" in warned[0]
+
+
 def _stamps(out):
     return {p.name: p.stat().st_mtime_ns for p in out.glob("b*.json")}
 
