@@ -6,14 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasp.geometry import chord_angle_rad, line_angle_between_rad, nearest_distance_um
+from grasp.geometry import chord_angle_rad, clear_of_polyline, line_angle_between_rad
 from grasp.params import GraspParams
 from recon.polyline import (
     arc_length_um,
     point_at_arc_length,
     polyline_distance_um,
     project_arc_length_um,
-    resample,
 )
 
 
@@ -95,10 +94,9 @@ def fiber_candidates(
     The fibre is resampled at ``spacing_um``; its vertices are the candidates. Condition 2
     compares d(M, M_b) with d_p (primary) and d_s (secondary); Condition 4 compares the
     distance to the nearer end of the same fibre with d_e; Condition 3 compares the distance to
-    every point of the other fibre with d_a. Condition 3 is answered by a KD-tree over the
-    other fibre resampled as densely; a vertex distance exceeds the distance to the polyline by
-    at most half the spacing, so candidates that close to d_a are settled by exact
-    point-to-segment distances. Grasp sections are measured on the given polyline.
+    every point of the other fibre with d_a, answered by `clear_of_polyline` (KD-tree
+    queries over the other fibre resampled as densely, settled on its segments where close).
+    Grasp sections are measured on the given polyline.
 
     Parameters
     ----------
@@ -131,10 +129,8 @@ def fiber_candidates(
     tight_adjacent = margin.k * np.hypot(own_sigma, margin.other_sigma_um) + margin.fixed_um
     tight_end = margin.k * np.hypot(own_sigma, end_sigma) + margin.fixed_um
     d_a = params.d_a_um + tight_adjacent
-    adjacent = nearest_distance_um(points, resample(other_um, spacing_um))
-    near = np.flatnonzero((adjacent >= d_a) & (adjacent < d_a + spacing_um / 2))
-    adjacent[near] = polyline_distance_um(points[near], other_um)
-    common = (end_distance >= params.d_e_um + tight_end) & (adjacent >= d_a)
+    adjacent = clear_of_polyline(points, other_um, d_a, spacing_um=spacing_um)
+    common = (end_distance >= params.d_e_um + tight_end) & adjacent
     s_bond = project_arc_length_um(bond_point_um, fiber_um)[0]
     return FiberCandidates(
         points_um=points,

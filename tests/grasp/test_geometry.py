@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from grasp.geometry import chord_angle_rad, line_angle_between_rad, nearest_distance_um
+from grasp.geometry import (
+    chord_angle_rad,
+    clear_of_polyline,
+    line_angle_between_rad,
+    nearest_distance_um,
+)
 from recon.polyline import arc_length_um
 
 
@@ -62,3 +67,28 @@ def test_kd_tree_distance_matches_open3d_nearest_neighbour_search():
     _, d2 = nns.knn_search(o3d.core.Tensor.from_numpy(query), 1)
     np.testing.assert_allclose(nearest_distance_um(query, vertices), np.sqrt(d2.numpy()[:, 0]),
                                rtol=1e-9)  # fmt: skip
+
+
+def _segment_distances(points, polyline):
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.clip(np.einsum("psd,sd->ps", points[:, None] - a[None], ab) / (ab * ab).sum(1), 0, 1)
+    nearest = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(points[:, None] - nearest, axis=2).min(axis=1)
+
+
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_clear_of_polyline_answers_as_the_exact_segment_distance(seed):
+    rng = np.random.default_rng(seed)
+    # A wiggly fibre resampled at 1 µm, and a coarse crooked polyline passing near it.
+    s = np.linspace(0, 2400, 2401)
+    fibre = np.c_[s, 300 * np.sin(s / 400), 20 * np.cos(s / 150)]
+    other = np.c_[rng.uniform(-200, 2600, 9), rng.uniform(-500, 500, 9), rng.uniform(0, 40, 9)]
+    other = other[np.argsort(other[:, 0])]
+    exact = _segment_distances(fibre, other)
+    # Thresholds per point, many of them within a fraction of a µm of the exact distance.
+    need = np.where(rng.random(len(s)) < 0.5, exact + rng.uniform(-0.6, 0.6, len(s)),
+                    rng.uniform(0, 600, len(s)))  # fmt: skip
+    got = clear_of_polyline(fibre, other, need, spacing_um=1.0)
+    np.testing.assert_array_equal(got, exact >= need)
+    assert 0.2 < got.mean() < 0.8
