@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import KDTree
 
+from recon._local_fit import local_linear_fit
+
 
 def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
     """Return the cumulative arc length at each vertex of an (N, D) polyline, (N,), from 0."""
@@ -106,7 +108,28 @@ def local_linear_support(
     *,
     weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The fit of `local_linear` (n_out, D) and the summed weight behind each output, (n_out,)."""
+    """The fit of `local_linear` (n_out, D) and the summed weight behind each output, (n_out,).
+
+    Compiled (`recon._local_fit`); `local_linear_support_reference` is the same sums in numpy.
+    """
+    s_in = np.ascontiguousarray(s_in, dtype=np.float64)
+    s_out = np.ascontiguousarray(s_out, dtype=np.float64)
+    lo = np.searchsorted(s_in, s_out - 4 * sigma)
+    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
+    w = np.ones(s_in.size) if weights is None else np.ascontiguousarray(weights, np.float64)
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    return local_linear_fit(s_in, v, w, s_out, lo, hi, float(sigma))
+
+
+def local_linear_support_reference(
+    s_in: np.ndarray,
+    values: np.ndarray,
+    s_out: np.ndarray,
+    sigma: float,
+    *,
+    weights: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`local_linear_support` vectorised in numpy (the reference the compiled one is tested on)."""
     idx, valid = window_indices(s_in, s_out, 4 * sigma)
     ds = s_in[idx] - s_out[:, None]
     w = np.exp(-0.5 * (ds / sigma) ** 2) * valid

@@ -7,6 +7,9 @@ from grasp._testdata import crossing_fibers
 from recon.polyline import (
     arc_length_um,
     closest_approach,
+    local_linear,
+    local_linear_support,
+    local_linear_support_reference,
     match_to_truth,
     polyline_distance_um,
     project_arc_length_um,
@@ -104,3 +107,21 @@ def test_naming_with_its_lower_bound_equals_the_exact_rule(seed):
     assert match.names == _exact_naming(reconstructed, true)
     for r, name in match.names.items():
         assert match.distance_um[r] == symmetric_mean_distance_um(reconstructed[r], true[name])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_local_linear_fit_equals_the_numpy_sums(seed):
+    rng = np.random.default_rng(seed)
+    s_in = np.sort(rng.uniform(0, 300, 700))
+    s_in[100:140] = s_in[100]  # repeated positions
+    values = np.c_[np.sin(s_in / 20), s_in**1.5 / 100, rng.normal(0, 1, s_in.size)]
+    weights = rng.uniform(0, 4, s_in.size) * (rng.random(s_in.size) > 0.1)
+    # Outputs inside, beyond both ends (one-sided windows: the mean) and in an empty stretch.
+    s_out = np.r_[np.linspace(-40, 340, 500), 1e4]
+    for w in (None, weights):
+        for sigma in (0.7, 6.0, 35.0):
+            got = local_linear_support(s_in, values, s_out, sigma, weights=w)
+            want = local_linear_support_reference(s_in, values, s_out, sigma, weights=w)
+            np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-300)
+            np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=1e-9)
+    assert local_linear(s_in, values, s_in, 6.0).shape == values.shape
