@@ -35,9 +35,11 @@ class GraspParams:
     margin: Literal["auto", "fixed"] = "auto"
     """How Conditions 2-5 are tightened against reconstruction error: "auto", by ``margin_k``
     times the local uncertainty of the reconstruction; "fixed", by ``margin_um`` everywhere."""
-    margin_k: float = 0.5
-    """Multiple of the local 1-sigma uncertainty that "auto" tightens each condition by (0.5:
-    every plan valid on the true fibres of a tuning set, for the fewest turned away)."""
+    margin_k: float = 3.0
+    """Multiple of the local 1-sigma uncertainty that "auto" tightens each condition by (3: the
+    reconstruction's per-point errors lie within 3 sigma for 99 % of points on a tuning set,
+    seed 9911, where k = 2 was the smallest with every one of 54 plans valid on the true
+    fibres; docs/benchmarks.md, issue 9)."""
     margin_um: float = 0.0
     """Tightening (µm) of Conditions 2-4 with "fixed"; 0 gives the paper's literal plan."""
 

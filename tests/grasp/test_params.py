@@ -17,7 +17,7 @@ def test_defaults_are_table_one():
         "d_e_um": 100.0,
         "d_a_um": 500.0,
         "margin": "auto",
-        "margin_k": 0.5,
+        "margin_k": 3.0,
         "margin_um": 0.0,
     }
 
