@@ -60,6 +60,10 @@ SIGMA_FLOOR_PX = 0.05
 shading, the skeleton's curvature), measured as 0.03 px median error on rendered bonds."""
 BRIDGE_PX = 0.25
 """Least 1-sigma of a bridged centre (no edge pair of its own): p90 of the bridges' error."""
+SKELETON_PX = 1.0 / np.sqrt(12.0)
+"""1-sigma (px) across the fibre of a skeleton pixel (its quantisation): the most a centreline
+sample's position is uncertain, whatever weight a fit gives it (the 1 px of a fibre left on its
+skeleton is a weight, not a measurement)."""
 OUTLIER_PX = 0.25
 """A kept centre further than this (px) from the smoothed centreline of the others is dropped."""
 

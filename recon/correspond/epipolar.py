@@ -21,6 +21,7 @@ import numpy as np
 from scipy.spatial import KDTree
 
 from recon.camera import project, rays_at_height, triangulate
+from recon.centreline import SKELETON_PX
 from recon.correspond.chain import monotone_index
 from recon.correspond.config import CorrespondConfig, FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
@@ -271,8 +272,11 @@ def _pairs(
         if p.sigma1 is not None and p.sigma2 is not None:
             # Each C2 partner lies on (or within a fraction of a pixel of) the C2 centreline:
             # its sigma is that of the nearest C2 sample.
+            # No sample is less certain than the skeleton pixel it refines.
             _, near = KDTree(p.c2).query(m2)
-            disparity = np.hypot(p.sigma1, p.sigma2[near])
+            disparity = np.hypot(
+                np.minimum(p.sigma1, SKELETON_PX), np.minimum(p.sigma2[near], SKELETON_PX)
+            )
         return FiberCorrespondence(
             p.c1, m2, arc_length_um(p.c1), p.epi, len(p.epi) / len(p.c1), disparity
         )

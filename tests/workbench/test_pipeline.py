@@ -12,9 +12,13 @@ from workbench.synth.dataset import synth_dataset
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory):
-    """Two third-scale datasets of different rigs: A (a legal and a triple bond) and B (one)."""
+    """Two small datasets of different rigs: A (a legal and a triple bond) and B (one).
+
+    A is at half scale: at third scale a pixel of disparity is about 35 µm of depth, and the
+    planning margin (3 sigma of the reconstruction's uncertainty) turns A's graspable bond away.
+    """
     root = tmp_path_factory.mktemp("pipeline")
-    a = synth_dataset(root / "A", n=2, seed=4, scale=0.3, cases=("legal", "triple")).parent
+    a = synth_dataset(root / "A", n=2, seed=4, scale=0.5, cases=("legal", "triple")).parent
     b = synth_dataset(root / "B", n=1, seed=5, scale=0.3, cases=("legal",)).parent
     return a, b
 
