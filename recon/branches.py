@@ -59,9 +59,9 @@ import heapq
 import logging
 from typing import Literal
 
-import cv2
 import numpy as np
 
+from recon.edt import distance_to_background_px
 from recon.reasons import Reason
 from recon.skeleton import SkeletonGraph, path_length_px
 from recon.types import BondSkeleton2D
@@ -207,7 +207,7 @@ def fibre_widths_px(
     lo = np.array([cols[0], rows[0]])
     crop = binary[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
     padded = np.pad(crop, 1).astype(np.uint8)
-    distance = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    distance = distance_to_background_px(padded)[1:-1, 1:-1]
     widths = []
     for path in arms_px:
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])

@@ -46,6 +46,7 @@ import cv2
 import numpy as np
 
 from recon._flood import flood_counts, low_object
+from recon.edt import distance_to_background_px
 from recon.errors import ImageError, InputError
 from recon.reasons import Reason
 
@@ -277,8 +278,7 @@ def background_distance(binary: np.ndarray) -> BackgroundDistance:
         return BackgroundDistance(np.zeros((0, 0), np.float32), (0, 0))
     r0, c0 = max(int(rows[0]) - 1, 0), max(int(cols[0]) - 1, 0)
     crop = np.ascontiguousarray(binary[r0 : rows[-1] + 2, c0 : cols[-1] + 2], dtype=np.uint8)
-    distance = cv2.distanceTransform(crop, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return BackgroundDistance(distance, (c0, r0))
+    return BackgroundDistance(distance_to_background_px(crop), (c0, r0))
 
 
 def _check(image_u8: np.ndarray, variant: str, level_fraction: float = 1.0) -> np.ndarray:

@@ -16,9 +16,10 @@ error (docs/benchmarks.md, issue 11).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from scipy.spatial import KDTree
+
+from recon.edt import distance_to_background_px
 
 
 def half_widths_px(binary: np.ndarray, fibers_px: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -36,7 +37,7 @@ def half_widths_px(binary: np.ndarray, fibers_px: tuple[np.ndarray, np.ndarray])
     x1, y1 = min(x1, w), min(y1, h)
     crop = np.zeros((y1 - y0 + 2, x1 - x0 + 2), dtype=np.uint8)  # a background frame around
     crop[1:-1, 1:-1] = binary[y0:y1, x0:x1]
-    distance = cv2.distanceTransform(crop, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    distance = distance_to_background_px(crop)
     out = []
     for fiber in fibers_px:
         cols = np.clip(np.rint(fiber[:, 0]).astype(int), 0, w - 1) - x0 + 1
