@@ -61,7 +61,7 @@ from typing import Literal
 
 import numpy as np
 
-from recon.edt import distance_to_background_px
+from recon.edt import background_distance_of
 from recon.reasons import Reason
 from recon.skeleton import SkeletonGraph, path_length_px
 from recon.types import BondSkeleton2D
@@ -206,16 +206,15 @@ def fibre_widths_px(
     cols = np.flatnonzero(binary.any(axis=0))
     lo = np.array([cols[0], rows[0]])
     crop = binary[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
-    padded = np.pad(crop, 1).astype(np.uint8)
-    distance = distance_to_background_px(padded)[1:-1, 1:-1]
+    distance = background_distance_of(np.pad(crop, 1), (int(lo[0]) - 1, int(lo[1]) - 1))
     widths = []
     for path in arms_px:
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         keep = (arc >= direction_px) & (arc <= arc[-1] - direction_px)
         inner = path[keep] if np.count_nonzero(keep) >= 3 else path
-        u = np.clip(np.round(inner[:, 0]).astype(int) - lo[0], 0, crop.shape[1] - 1)
-        v = np.clip(np.round(inner[:, 1]).astype(int) - lo[1], 0, crop.shape[0] - 1)
-        widths.append(2.0 * float(np.median(distance[v, u])) - 1.0)
+        u = np.clip(np.round(inner[:, 0]) - lo[0], 0, crop.shape[1] - 1) + lo[0]
+        v = np.clip(np.round(inner[:, 1]) - lo[1], 0, crop.shape[0] - 1) + lo[1]
+        widths.append(2.0 * float(np.median(distance.at(np.c_[u, v]))) - 1.0)
     return 0.5 * (widths[0] + widths[2]), 0.5 * (widths[1] + widths[3])
 
 

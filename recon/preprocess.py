@@ -46,7 +46,7 @@ import cv2
 import numpy as np
 
 from recon._flood import flood_counts, low_object
-from recon.edt import distance_to_background_px
+from recon.edt import BackgroundDistance, background_distance_of
 from recon.errors import ImageError, InputError
 from recon.reasons import Reason
 
@@ -243,42 +243,19 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_sigma_px: float)
     return out
 
 
-@dataclass(frozen=True)
-class BackgroundDistance:
-    """Each mask pixel's distance to the nearest background pixel centre, over its bounding box.
-
-    The exact Euclidean distance transform of the box with its ring of background pixels equals
-    that of the whole image (no pixel beyond the ring can be nearer than the ring), at a
-    fraction of the cost on a mostly dark image.
-    """
-
-    distance_px: np.ndarray  # (h, w) float32 over the box; 0 on background
-    origin_px: tuple[int, int]  # (u, v) of the box's first column and row in the image
-
-    def at(self, points_px: np.ndarray) -> np.ndarray:
-        """Distance at the pixels nearest to (K, 2) points ``[u, v]``, 0 outside the box, (K,)."""
-        u = np.rint(np.asarray(points_px)[:, 0]).astype(np.int64) - self.origin_px[0]
-        v = np.rint(np.asarray(points_px)[:, 1]).astype(np.int64) - self.origin_px[1]
-        h, w = self.distance_px.shape
-        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        out = np.zeros(len(u), dtype=np.float64)
-        out[inside] = self.distance_px[v[inside], u[inside]]
-        return out
-
-
 def background_distance(binary: np.ndarray) -> BackgroundDistance:
-    """The distance transform of a bool mask over its bounding box (`BackgroundDistance`).
+    """Distances to the background of a bool mask's pixels, over its bounding box.
 
-    The box grows by one pixel on every side that is not the image's edge; OpenCV's transform
-    of the whole image counts nothing beyond the edge as background, and neither does this.
+    The box grows by one pixel on every side that is not the image's edge (no pixel beyond
+    that ring can be nearer than the ring); nothing beyond the image's edge is background, as
+    in a distance transform of the whole image (`recon.edt`).
     """
     rows = np.flatnonzero(binary.any(axis=1))
     cols = np.flatnonzero(binary.any(axis=0))
     if rows.size == 0:
-        return BackgroundDistance(np.zeros((0, 0), np.float32), (0, 0))
+        return background_distance_of(np.zeros((0, 0), bool))
     r0, c0 = max(int(rows[0]) - 1, 0), max(int(cols[0]) - 1, 0)
-    crop = np.ascontiguousarray(binary[r0 : rows[-1] + 2, c0 : cols[-1] + 2], dtype=np.uint8)
-    return BackgroundDistance(distance_to_background_px(crop), (c0, r0))
+    return background_distance_of(binary[r0 : rows[-1] + 2, c0 : cols[-1] + 2], (c0, r0))
 
 
 def _check(image_u8: np.ndarray, variant: str, level_fraction: float = 1.0) -> np.ndarray:

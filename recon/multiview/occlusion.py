@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import KDTree
 
-from recon.edt import distance_to_background_px
+from recon.edt import background_distance_of
 
 
 def half_widths_px(binary: np.ndarray, fibers_px: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -35,14 +35,14 @@ def half_widths_px(binary: np.ndarray, fibers_px: tuple[np.ndarray, np.ndarray])
     x0, y0 = (max(int(v) - margin, 0) for v in both.min(axis=0))
     x1, y1 = (int(v) + margin + 1 for v in both.max(axis=0))
     x1, y1 = min(x1, w), min(y1, h)
-    crop = np.zeros((y1 - y0 + 2, x1 - x0 + 2), dtype=np.uint8)  # a background frame around
+    crop = np.zeros((y1 - y0 + 2, x1 - x0 + 2), dtype=bool)  # a background frame around
     crop[1:-1, 1:-1] = binary[y0:y1, x0:x1]
-    distance = distance_to_background_px(crop)
+    distance = background_distance_of(crop, (x0 - 1, y0 - 1))
     out = []
     for fiber in fibers_px:
-        cols = np.clip(np.rint(fiber[:, 0]).astype(int), 0, w - 1) - x0 + 1
-        rows = np.clip(np.rint(fiber[:, 1]).astype(int), 0, h - 1) - y0 + 1
-        out.append(max(float(np.median(distance[rows, cols])) - 0.5, 0.5))
+        cols = np.clip(np.rint(fiber[:, 0]), 0, w - 1)
+        rows = np.clip(np.rint(fiber[:, 1]), 0, h - 1)
+        out.append(max(float(np.median(distance.at(np.c_[cols, rows]))) - 0.5, 0.5))
     return np.array(out)
 
 

@@ -1,47 +1,38 @@
-"""The exact distance transform: the same whatever OpenCV's thread count, and exact."""
+"""Distances of mask pixels to the background: exact, and with the transform's edge rules."""
 
 import cv2
 import numpy as np
 
-from recon.edt import distance_to_background_px
+from recon.edt import background_distance_of
 
 
-def _mask(seed, shape=(700, 900)):
+def _mask(seed, shape):
     rng = np.random.default_rng(seed)
     mask = np.zeros(shape, np.uint8)
-    for _ in range(25):
-        a = tuple(int(v) for v in rng.integers(0, shape[1], 2) % (shape[1], shape[0]))
-        b = tuple(int(v) for v in rng.integers(0, shape[1], 2) % (shape[1], shape[0]))
-        cv2.line(mask, a, b, 1, int(rng.integers(5, 40)))
-    return mask
+    for _ in range(6):  # thick strokes, some running off the edges
+        a = (int(rng.integers(-20, shape[1] + 20)), int(rng.integers(-20, shape[0] + 20)))
+        b = (int(rng.integers(-20, shape[1] + 20)), int(rng.integers(-20, shape[0] + 20)))
+        cv2.line(mask, a, b, 1, int(rng.integers(3, 15)))
+    return mask > 0
 
 
-def test_the_distances_do_not_depend_on_opencv_s_threads_and_the_setting_is_kept():
-    mask = _mask(1)
-    before = cv2.getNumThreads()
-    results = {}
-    try:
-        for threads in (1, 2, 4):
-            cv2.setNumThreads(threads)
-            results[threads] = distance_to_background_px(mask)
-            assert cv2.getNumThreads() == threads
-    finally:
-        cv2.setNumThreads(before)
-    assert np.array_equal(results[1], results[2]) and np.array_equal(results[1], results[4])
-    # OpenCV's own call on its threads rounds differently: what this module exists for.
-    cv2.setNumThreads(4)
-    try:
-        threaded = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    finally:
-        cv2.setNumThreads(before)
-    assert np.abs(threaded - results[1]).max() < 1e-4
+def test_every_pixel_s_distance_is_the_exact_one_to_the_nearest_background_pixel():
+    for seed in range(4):
+        mask = _mask(seed, (50, 70))
+        zeros, ones = np.argwhere(~mask), np.argwhere(mask)
+        exact = np.sqrt(((ones[:, None, :] - zeros[None]) ** 2).sum(2).min(1))
+        distance = background_distance_of(mask, (100, 200))  # pixel [0, 0] at u=100, v=200
+        got = distance.at(np.c_[ones[:, 1] + 100, ones[:, 0] + 200].astype(float))
+        np.testing.assert_allclose(got, exact, rtol=1e-12)
+        background = distance.at(np.c_[zeros[:, 1] + 100, zeros[:, 0] + 200].astype(float))
+        assert (background == 0).all()
 
 
-def test_the_distance_is_the_exact_euclidean_one_to_the_nearest_zero_pixel():
-    mask = _mask(2, (60, 80))
-    zeros = np.argwhere(mask == 0)
-    ones = np.argwhere(mask == 1)
-    exact = np.sqrt(((ones[:, None, :] - zeros[None]) ** 2).sum(2).min(1))
-    got = distance_to_background_px(mask)[ones[:, 0], ones[:, 1]]
-    np.testing.assert_allclose(got, exact, rtol=1e-6)
-    assert (distance_to_background_px(mask)[mask == 0] == 0).all()
+def test_points_round_to_pixels_and_outside_or_background_is_zero():
+    mask = np.zeros((9, 9), bool)
+    mask[2:7, 1:8] = True  # a 5-row band: the middle row is 3 px from the background
+    distance = background_distance_of(mask)
+    got = distance.at(np.array([[4.4, 4.4], [4.0, 2.0], [-3.0, 4.0], [4.0, 40.0], [0.0, 0.0]]))
+    np.testing.assert_array_equal(got, [3.0, 1.0, 0.0, 0.0, 0.0])
+    full = background_distance_of(np.ones((4, 4), bool))  # nothing beyond the edge counts
+    assert np.isinf(full.at(np.array([[1.0, 1.0]]))).all()

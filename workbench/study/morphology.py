@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import KDTree
 
+from recon.edt import BackgroundDistance
 from recon.polyline import arc_length_um, point_at_arc_length, project_arc_length_um
-from recon.preprocess import BackgroundDistance
 
 TANGENT_HALF_ARC_UM = 50.0
 
@@ -109,7 +109,7 @@ def width_samples_um(
 
     Parameters
     ----------
-    distance : the distance transform of the view's bond mask (`background_distance`).
+    distance : distances to the background of the view's bond mask (`background_distance`).
     fiber_px, other_px : (K, 2) and (L, 2) centrelines ``[u, v]`` of the fibre and the other.
     pixel_size_um : µm per pixel of this view on the sample plane.
     clear_um : how far from the crossing and the ends a sample must be (µm).
