@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from grasp.geometry import line_angle_between_rad
 from recon.camera import project
 from recon.errors import InputError
 
@@ -46,6 +47,47 @@ def alignment_angle_rad(primary_xy_um: np.ndarray, secondary_xy_um: np.ndarray) 
     if x_s < x_p:
         return a0
     return a0 + np.pi if a0 < 0 else a0 - np.pi
+
+
+def jaw_misalign_rad(section_rad: np.ndarray, turn_rad: float) -> np.ndarray:
+    """Return the angle between each grasp section and its gripper's jaws after a turn, (3,).
+
+    The north and south jaws hold a fibre running along frame N's y, the west jaws one along x
+    (docs/runs.md); sections are undirected lines, so the angles lie in [0, π/2].
+
+    Parameters
+    ----------
+    section_rad : (3,) xy directions in frame N of the north's, south's and west's sections.
+    turn_rad : the stage turn, counter-clockwise seen from above.
+    """
+    turned = np.asarray(section_rad, dtype=np.float64) + turn_rad
+    return line_angle_between_rad(turned, np.array([np.pi / 2, np.pi / 2, 0.0]))
+
+
+def aligned_turn_rad(alpha_rad: float, section_rad: np.ndarray) -> float:
+    """Return Eq. (9)'s turn corrected to minimise the largest of `jaw_misalign_rad`.
+
+    Each section's direction is mapped to the direction its jaws want after the turn (a
+    primary's as it is, the secondary's turned by a right angle, since the west jaws are at
+    right angles to the others); the three then lie on a circle of period π, and the turn that
+    brings the middle of the shortest arc holding all three onto y leaves each within half
+    that arc of its jaws, the least worst angle any turn gives. Of the turns doing so (half a
+    turn apart) the one nearest ``alpha_rad`` is returned, which keeps Eq. (9)'s choice of the
+    secondary's side; with Condition 5 holding the correction is at most γ.
+
+    Parameters
+    ----------
+    alpha_rad : Eq. (9)'s turn (`alignment_angle_rad`).
+    section_rad : (3,) xy directions in frame N of the sections of the two primaries and the
+        secondary.
+    """
+    offset = np.array([0.0, 0.0, np.pi / 2])
+    wanted = np.sort(np.mod(np.asarray(section_rad, dtype=np.float64) + offset, np.pi))
+    gaps = np.diff(np.r_[wanted, wanted[0] + np.pi])
+    k = int(np.argmax(gaps))
+    middle = wanted[(k + 1) % 3] + (np.pi - gaps[k]) / 2
+    correction = np.mod(np.pi / 2 - middle - alpha_rad + np.pi / 2, np.pi) - np.pi / 2
+    return float(alpha_rad + correction)
 
 
 def turn_points(

@@ -40,18 +40,29 @@ class GraspParams:
     every plan valid on the true fibres of a tuning set, for the fewest turned away)."""
     margin_um: float = 0.0
     """Tightening (µm) of Conditions 2-4 with "fixed"; 0 gives the paper's literal plan."""
+    turn: Literal["eq9", "aligned"] = "eq9"
+    """The turn ``jaw_tolerance_deg`` is checked after: "eq9", Eq. (9)'s (the primaries' line on
+    the north and south jaws, so the angles are the β's); "aligned", the turn aligning the
+    sections with their jaws best (`grasp.align.aligned_turn_rad`), which a rig run then makes
+    (docs/runs.md). result.json's ``alpha_rad`` and ``stage_move`` stay Eq. (9)'s either way."""
+    jaw_tolerance_deg: float = 90.0
+    """Largest angle between a grasp section and its gripper's jaws after the plan's turn,
+    degrees (90: no bound beyond Condition 5). The gripper's tolerance in a rig run."""
 
     def __post_init__(self) -> None:
         if self.margin not in ("auto", "fixed"):
             raise InputError(None, f"expected 'auto' or 'fixed', got {self.margin!r}", key="margin")
+        if self.turn not in ("eq9", "aligned"):
+            raise InputError(None, f"expected 'eq9' or 'aligned', got {self.turn!r}", key="turn")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "margin":
+            if f.name in ("margin", "turn"):
                 continue
             if not value >= 0.0:
                 raise InputError(None, f"expected a number >= 0, got {value!r}", key=f.name)
-        if self.gamma_deg > 90.0:
-            raise InputError(None, f"expected at most 90, got {self.gamma_deg!r}", key="gamma_deg")
+        for key in ("gamma_deg", "jaw_tolerance_deg"):
+            if getattr(self, key) > 90.0:
+                raise InputError(None, f"expected at most 90, got {getattr(self, key)!r}", key=key)
 
 
 def load_grasp_params(path: str | Path | None) -> GraspParams:

@@ -22,6 +22,7 @@ from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_fo
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.errors import InputError
 from recon.io.calib import Calibration
+from recon.polyline import arc_length_um, point_at_arc_length, project_arc_length_um
 from recon.reasons import Reason
 from recon.types import Fibers3D
 
@@ -247,6 +248,41 @@ def stage_move_to_json(result: GraspResult) -> dict[str, Any] | None:
         "xy_shift_um": result.centring_shift_um[:2].tolist(),
         "alpha_rad": result.alpha_rad,
     }
+
+
+def grasp_sections_rad(
+    fibers_um: dict[str, np.ndarray],
+    primary_fiber: str,
+    primary_um: np.ndarray,
+    secondary_um: np.ndarray,
+    l_grasp_um: float,
+    calib: Calibration | None,
+    frame: str,
+) -> np.ndarray:
+    """Return the xy directions in frame N of a plan's three grasp sections, (3,) radians.
+
+    Each section (Condition 5) is the chord of length ``l_grasp_um`` centred on the point's
+    nearest point of its own fibre, as the search measures it; in another frame than N its two
+    ends are carried to N (the jaws' frame). Order: ``primary_um``'s two, then the secondary.
+
+    Parameters
+    ----------
+    fibers_um : the bond's fibres by name ("A", "B"), (K, 3) each, in ``frame``.
+    primary_fiber : the name of the primary fibre; the other is the secondary.
+    primary_um : (2, 3), secondary_um : (3,) the grasp points in ``frame``.
+    """
+    other = next(name for name in fibers_um if name != primary_fiber)
+    points = np.vstack([primary_um, secondary_um])
+    lines = (fibers_um[primary_fiber], fibers_um[primary_fiber], fibers_um[other])
+    ends = np.empty((2, 3, 3))
+    for i, (p, line) in enumerate(zip(points, lines, strict=True)):
+        s = arc_length_um(line)
+        at = project_arc_length_um(p[None], line)[0]
+        ends[:, i] = point_at_arc_length(line, s, np.array([at - l_grasp_um / 2,
+                                                            at + l_grasp_um / 2]))  # fmt: skip
+    ends = _to_frame(calib, ends.reshape(6, 3), frame, "N").reshape(2, 3, 3)
+    d = ends[1, :, :2] - ends[0, :, :2]
+    return np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
 
 
 def _to_frame(calib: Calibration | None, points_um: np.ndarray, src: str, dst: str) -> np.ndarray:

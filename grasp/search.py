@@ -118,10 +118,17 @@ def _search(
     if not ways:
         return SearchOutcome(None, "no-secondary-point")
     gamma_rad = np.deg2rad(max(params.gamma_deg - margin_a.angle_deg, 0.0))
+    jaw_rad = np.deg2rad(max(params.jaw_tolerance_deg - margin_a.angle_deg, 0.0))
+    if params.turn == "eq9":
+        # Eq. (9) turns the primaries' line onto the jaws: then β is the angle to the jaws.
+        gamma_rad, spread_rad = min(gamma_rad, jaw_rad), np.inf
+    else:
+        # The aligned turn leaves every section within half the spread of the signed β's.
+        spread_rad = 2 * jaw_rad
     best_total = np.inf
     choice = None
     for name, prim, sec in ways:
-        found = best_in(prim, sec, gamma_rad, best_total)
+        found = best_in(prim, sec, gamma_rad, spread_rad, best_total)
         if found is not None:
             best_total, i, j, k = found
             choice = GraspChoice(
@@ -150,8 +157,21 @@ def _sides(prim: FiberCandidates, sec: FiberCandidates):
     return out
 
 
-def _best_pruned(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, bound: float):
-    """Best (total, i, j, k) of one way round beating ``bound``, or None; exact, pruned."""
+def _signed_rad(angle_rad: np.ndarray) -> np.ndarray:
+    """An angle between undirected lines with its sign, in [-π/2, π/2)."""
+    return np.mod(angle_rad + np.pi / 2, np.pi) - np.pi / 2
+
+
+def _best_pruned(
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, spread_rad: float, bound: float
+):
+    """Best (total, i, j, k) of one way round beating ``bound``, or None; exact, pruned.
+
+    Condition 5 with ``gamma_rad``; with a finite ``spread_rad`` the three signed β's (each
+    section against the primaries' line, the secondary's against its perpendicular) must also
+    lie within ``spread_rad`` of each other (`GraspParams.jaw_tolerance_deg` with the aligned
+    turn), which leaves each secondary an interval of directions still.
+    """
     idx1, idx2, idxs = _sides(prim, sec)
     if len(idxs) == 0:
         return None
@@ -179,13 +199,15 @@ def _best_pruned(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, 
         ii, jj = np.nonzero(pair_sum + ds_min < best)
         ii += rows.start
         theta = np.mod(np.arctan2(xy2[jj, 1] - xy1[ii, 1], xy2[jj, 0] - xy1[ii, 0]), np.pi)
-        ok = (line_angle_between_rad(c1[ii], theta) <= gamma_rad) & (
-            line_angle_between_rad(c2[jj], theta) <= gamma_rad
-        )
-        ii, jj, theta = ii[ok], jj[ok], theta[ok]
+        b1 = _signed_rad(c1[ii] - theta)
+        b2 = _signed_rad(c2[jj] - theta)
+        ok = (np.abs(b1) <= gamma_rad) & (np.abs(b2) <= gamma_rad) & (np.abs(b1 - b2) <= spread_rad)
+        ii, jj, theta, b1, b2 = ii[ok], jj[ok], theta[ok], b1[ok], b2[ok]
         if len(ii) == 0:
             return
-        ds, ks = nearest(theta)
+        lo = np.maximum(-gamma_rad, np.maximum(b1, b2) - spread_rad)
+        hi = np.minimum(gamma_rad, np.minimum(b1, b2) + spread_rad)
+        ds, ks = nearest(theta, lo, hi)
         total = d1[ii] + d2[jj] + ds
         m = int(np.argmin(total))
         if total[m] < best:
@@ -245,10 +267,16 @@ class _SecondaryQuery:
         right = np.searchsorted(self._angle, lo + 2 * half, side="right")
         return right > left
 
-    def __call__(self, line_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (distance, index into the secondaries) for each line; inf where none fits."""
-        lo = np.mod(line_rad + np.pi / 2 - self._gamma, np.pi)
-        hi = lo + 2 * self._gamma
+    def __call__(
+        self, line_rad: np.ndarray, lo_rad: np.ndarray, hi_rad: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return (distance, index into the secondaries) for each line; inf where none fits.
+
+        A secondary fits a line when its section's signed angle to the line's perpendicular
+        lies in [``lo_rad``, ``hi_rad``] (within [-γ, γ]).
+        """
+        lo = np.mod(line_rad + np.pi / 2 + lo_rad, np.pi)
+        hi = lo + (hi_rad - lo_rad)
         left = np.searchsorted(self._angle, lo, side="left")
         right = np.minimum(np.searchsorted(self._angle, hi, side="right"), left + self._n)
         length = right - left
@@ -265,7 +293,9 @@ class _SecondaryQuery:
         return value, arg
 
 
-def _best_brute_force(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, bound: float):
+def _best_brute_force(
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, spread_rad: float, bound: float
+):
     """Best (total, i, j, k) of one way round beating ``bound``, or None; every triple tried."""
     idx1, idx2, idxs = _sides(prim, sec)
     best = bound
@@ -278,6 +308,15 @@ def _best_brute_force(prim: FiberCandidates, sec: FiberCandidates, gamma_rad: fl
         beta_2 = line_angle_between_rad(prim.chord_rad[idx2], theta)
         beta_s = np.pi / 2 - line_angle_between_rad(sec.chord_rad[idxs][None, :], theta[:, None])
         ok = (beta_1 <= gamma_rad)[:, None] & (beta_2 <= gamma_rad)[:, None] & (beta_s <= gamma_rad)
+        if np.isfinite(spread_rad):
+            signed = np.stack(
+                np.broadcast_arrays(
+                    _signed_rad(prim.chord_rad[i] - theta)[:, None],
+                    _signed_rad(prim.chord_rad[idx2] - theta)[:, None],
+                    _signed_rad(sec.chord_rad[idxs][None, :] - theta[:, None] - np.pi / 2),
+                )
+            )
+            ok &= signed.max(axis=0) - signed.min(axis=0) <= spread_rad
         total = (
             prim.bond_distance_um[i]
             + prim.bond_distance_um[idx2][:, None]

@@ -15,15 +15,15 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from grasp.align import apply_stage_move
+from grasp.align import aligned_turn_rad, apply_stage_move, jaw_misalign_rad
 from grasp.params import GraspParams
-from grasp.plan import plan_grasp
+from grasp.plan import grasp_sections_rad, plan_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, detect_bond, detect_params
@@ -44,6 +44,26 @@ Motion = Literal["safe", "axis-by-axis"]
 OUTCOMES = ("broken", "slipped", "missed", "ungraspable", "error", "planned")
 """``planned``: a dry run whose every move passed its checks."""
 PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
+
+
+def rig_grasp_params(jaw_tolerance_deg: float, base: GraspParams | None = None) -> GraspParams:
+    """The rig run's planning: ``base`` (Table I) with the aligned turn and the gripper's tolerance.
+
+    The paper's conditions still choose the admissible grasps; of those the run takes the
+    smallest summed distance whose sections the aligned turn brings within
+    ``jaw_tolerance_deg`` of their jaws (`GraspParams.turn`, `GraspParams.jaw_tolerance_deg`).
+    """
+    return replace(base or GraspParams(), turn="aligned", jaw_tolerance_deg=jaw_tolerance_deg)
+
+
+@dataclass(frozen=True)
+class _StageMove:
+    """The stage move a run makes: result.json's ``stage_move``, its turn perhaps aligned."""
+
+    xy_shift_um: np.ndarray  # (2,) frame N's x, y
+    turn_rad: float  # the turn made
+    eq9_rad: float  # the plan's Eq. (9) turn (``stage_move.alpha_rad``)
+    sections_rad: np.ndarray | None  # (3,) N's, S's, W's grasp sections in frame N, before it
 
 
 class ApproachError(RuntimeError):
@@ -181,15 +201,16 @@ class Run:
             if not result.graspable:
                 return self._finish("ungraspable", None, None, detail=str(result.reason))
             plan = read_result(self.out / "detect_1.json")
+            move = self._stage_move(plan)
             if dry_run:
-                return self._dry_run(plan)
+                return self._dry_run(plan, move)
             step = "align"
             with self._phase("align"):
-                self._align(plan)
+                self._align(move)
             step = "redetect"
             with self._phase("redetect"):
                 again = self._capture_and_detect("detect_2")
-                targets = self._decide_targets(plan, again)
+                targets = self._decide_targets(plan, move, again)
             step = "approach"
             with self._phase("approach"):
                 # The whole approach is checked before the first gripper moves: a plan whose
@@ -257,25 +278,60 @@ class Run:
         )  # fmt: skip
         return result
 
-    def _align(self, plan: DetectResult) -> None:
+    def _stage_move(self, plan: DetectResult) -> _StageMove:
+        """The stage move the run makes for a plan: ``stage_move``, or with its aligned turn."""
         move = plan.stage_move or {"xy_shift_um": [0.0, 0.0], "alpha_rad": plan.alpha_rad or 0.0}
-        dx, dy = move["xy_shift_um"]
-        self._decision("stage_move", xy_shift_um=[dx, dy], alpha_rad=move["alpha_rad"])
+        shift = np.asarray(move["xy_shift_um"], float)
+        alpha = float(move["alpha_rad"])
+        if plan.grasp is None or plan.fibers_um is None:
+            return _StageMove(shift, alpha, alpha, None)
+        sections = grasp_sections_rad(
+            plan.fibers_um, plan.grasp["primary_fiber"], np.asarray(plan.grasp["primary"]),
+            np.asarray(plan.grasp["secondary"]), self.grasp_params.l_grasp_um, self.calib,
+            plan.frame,
+        )  # fmt: skip
+        turn = alpha
+        if self.grasp_params.turn == "aligned":
+            turn = aligned_turn_rad(alpha, sections)
+        return _StageMove(shift, turn, alpha, sections)
+
+    def _align(self, move: _StageMove) -> None:
+        dx, dy = (float(v) for v in move.xy_shift_um)
+        misalign = None if move.sections_rad is None else np.rad2deg(
+            jaw_misalign_rad(move.sections_rad, move.turn_rad)
+        )  # fmt: skip
+        self._decision("stage_move", xy_shift_um=[dx, dy], alpha_rad=move.turn_rad,
+                       eq9_alpha_rad=move.eq9_rad, turn=self.grasp_params.turn,
+                       jaw_misalign_deg=misalign)  # fmt: skip
         if dx or dy:
             x, y = self._stage_xy()
             self.rig.move_xy(x + dx, y + dy)
-        self.rig.turn_stage_by(float(move["alpha_rad"]))
+        self.rig.turn_stage_by(move.turn_rad)
         self._traffic.flush(self.log, self._t())
 
-    def _decide_targets(self, plan: DetectResult, again: DetectResult) -> dict[str, np.ndarray]:
-        predicted = {k: np.asarray(v) for k, v in (plan.grasp or {})["targets"].items()}
-        if not again.graspable or again.grasp is None or again.alpha_rad is None:
+    def _predicted_targets(self, plan: DetectResult, move: _StageMove) -> dict[str, np.ndarray]:
+        """The first plan's targets after the stage move the run makes (result.json's for
+        Eq. (9)'s turn, else its points carried through the move)."""
+        grasp = plan.grasp or {}
+        if move.turn_rad == move.eq9_rad:
+            return {k: np.asarray(v) for k, v in grasp["targets"].items()}
+        point, direction = stage_axis_um(self.calib, "N")
+        points = _to_n(self.calib, plan.frame, np.vstack([grasp["primary"], grasp["secondary"]]))
+        after = apply_stage_move(points, move.xy_shift_um, move.turn_rad, point, direction)
+        return gripper_targets(self.calib, "N", after[:2], after[2])
+
+    def _decide_targets(
+        self, plan: DetectResult, move: _StageMove, again: DetectResult
+    ) -> dict[str, np.ndarray]:
+        predicted = self._predicted_targets(plan, move)
+        if not again.graspable or again.grasp is None:
             self._decision("targets", source="detect_1", why="re-detection found no grasp")
             return predicted
-        if abs(np.degrees(again.alpha_rad)) > self.settings.align_tol_deg:
-            self._decision("targets", source="detect_1",
-                           why=f"re-detection asks for a further turn of "
-                               f"{np.degrees(again.alpha_rad):.1f} deg")  # fmt: skip
+        # The turn the run would still make on the re-detection's plan (Eq. (9)'s or aligned).
+        further = float(np.degrees(self._stage_move(again).turn_rad))
+        if abs(further) > self.settings.align_tol_deg:
+            why = f"re-detection asks for a further turn of {further:.1f} deg"
+            self._decision("targets", source="detect_1", why=why)
             return predicted
         grasp = again.grasp
         # Aligned: the re-detected points are where the jaws go, without a further turn.
@@ -284,10 +340,9 @@ class Run:
         depth: dict[str, Any] = {"fused": False}
         if self.settings.fuse_depth and plan.fibers_um is not None and plan.stage_move:
             point, direction = stage_axis_um(self.calib, "N")
-            move = plan.stage_move
             carried = [
-                apply_stage_move(_to_n(self.calib, plan.frame, f), move["xy_shift_um"],
-                                 move["alpha_rad"], point, direction)
+                apply_stage_move(_to_n(self.calib, plan.frame, f), move.xy_shift_um,
+                                 move.turn_rad, point, direction)
                 for f in plan.fibers_um.values()
             ]  # fmt: skip
             z_first = fused_heights(points, carried, max_xy_um=self.settings.fuse_max_xy_um)
@@ -348,11 +403,11 @@ class Run:
         self.log.write("pull_analysis", self._t(), **analysis)
         return analysis
 
-    def _dry_run(self, plan: DetectResult) -> RunOutcome:
+    def _dry_run(self, plan: DetectResult, move: _StageMove) -> RunOutcome:
         """Check every planned move against the soft limits and keep-out boxes; move nothing."""
-        targets = {k: np.asarray(v) for k, v in (plan.grasp or {})["targets"].items()}
-        moves, problems = self._check_moves(targets)
-        self._decision("dry_run", stage_move=plan.stage_move, moves=moves, problems=problems)
+        moves, problems = self._check_moves(self._predicted_targets(plan, move))
+        stage_move = {"xy_shift_um": move.xy_shift_um, "alpha_rad": move.turn_rad}
+        self._decision("dry_run", stage_move=stage_move, moves=moves, problems=problems)
         self._traffic.flush(self.log, self._t())
         outcome = "error" if problems else "planned"
         return self._finish(outcome, None, None, detail="; ".join(problems))

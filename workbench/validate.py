@@ -20,13 +20,14 @@ from typing import Any
 
 import numpy as np
 
+from grasp.params import GraspParams
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import write_json
 from recon.io.runlog import read_run_log
 from recon.io.truth import read_truth
 from workbench.logcheck import jaw_errors
-from workbench.run import PHASES, Motion
+from workbench.run import PHASES, Motion, rig_grasp_params
 from workbench.simrig.session import SimSettings, run_simulated
 
 logger = logging.getLogger("fiberbond.validate")
@@ -49,6 +50,7 @@ class BondRow:
     strength_mN: float | None  # measured (peak of the pull curve)
     true_strength_mN: float | None  # the simulator's breaking force
     detail: str
+    truth_graspable: bool | None = None  # truth.json's answer: the paper's conditions, true fibres
     grips: dict[str, dict[str, Any]] | None = None  # the simulator's account of each closing
     calibration_error: dict[str, Any] | None = None  # the run's calibration against the truth
 
@@ -79,9 +81,14 @@ def validate(
     motion: Motion = "safe",
     fuse_depth: bool = True,
     sim: SimSettings | None = None,
+    grasp: GraspParams | None = None,
 ) -> tuple[list[BondRow], dict[str, Any]]:
-    """Run every bond with a truth on the simulated platform; write the summary; return both."""
+    """Run every bond with a truth on the simulated platform; write the summary; return both.
+
+    ``grasp``: the runs' planning (None: the rig profile, `run_simulated`).
+    """
     sim = SimSettings() if sim is None else sim
+    grasp = rig_grasp_params(sim.contact.jaw_tolerance_deg()) if grasp is None else grasp
     ds_path = dataset / "dataset.json" if dataset.is_dir() else dataset
     ds = read_dataset(ds_path)
     calib = read_calib(ds.calib)
@@ -95,10 +102,11 @@ def validate(
             for old in sorted(run_dir.iterdir()):
                 old.unlink()
         outcome, account = run_simulated(
-            ds_path, entry.id, run_dir, motion=motion, fuse_depth=fuse_depth, sim=sim
+            ds_path, entry.id, run_dir, motion=motion, fuse_depth=fuse_depth, sim=sim, grasp=grasp
         )
         log = read_run_log(run_dir / "log.jsonl")
-        errors = jaw_errors(log, calib, read_truth(entry.truth))
+        truth = read_truth(entry.truth)
+        errors = jaw_errors(log, calib, truth)
         peak = None if outcome.pull is None else float(outcome.pull["peak_mN"])
         rows.append(
             BondRow(
@@ -110,12 +118,16 @@ def validate(
                 strength_mN=peak if outcome.outcome == "broken" else None,
                 true_strength_mN=account["f_break_mN"],
                 detail=outcome.detail,
+                truth_graspable=truth.graspable,
                 grips=account["grips"],
                 calibration_error=log.start["config"].get("calibration_error"),
             )
         )
         logger.info("%s: %s", entry.id, outcome.outcome)
-    summary = summarise(rows, motion) | {"fuse_depth": fuse_depth}
+    summary = summarise(rows, motion) | {
+        "fuse_depth": fuse_depth,
+        "planning": {"turn": grasp.turn, "jaw_tolerance_deg": grasp.jaw_tolerance_deg},
+    }
     write_json(out / "summary.json", summary)
     return rows, summary
 
@@ -154,6 +166,10 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         float(np.prod([1.0 - g["slip_probability"] if g["held"] else 0.0 for g in grips]))
         for grips in (list(r.grips.values()) for r in judged if r.grips)
     ]
+    # The yield: bonds graspable on their true fibres by the paper's conditions (truth.json),
+    # and how many of them the run turned away (judged ungraspable).
+    truly = [r for r in rows if r.truth_graspable]
+    turned_away = [r for r in truly if r.outcome == "ungraspable"]
     errors = [r.calibration_error for r in rows if r.calibration_error]
     matrices = [v for e in errors for f in e["matrix_rms_px"].values() for v in f.values()]
     calibration = None
@@ -169,6 +185,8 @@ def summarise(rows: list[BondRow], motion: str) -> dict[str, Any]:
         "motion": motion,
         "n_bonds": len(rows),
         "n_graspable": len(judged),
+        "n_truly_graspable": len(truly),
+        "n_truly_graspable_turned_away": len(turned_away),
         "n_broken": len(broken),
         "success_rate_graspable": len(broken) / len(judged) if judged else None,
         "median_time_per_test_s": statistics.median(times) if times else None,

@@ -19,6 +19,8 @@ def test_defaults_are_table_one():
         "margin": "auto",
         "margin_k": 0.5,
         "margin_um": 0.0,
+        "turn": "eq9",
+        "jaw_tolerance_deg": 90.0,
     }
 
 

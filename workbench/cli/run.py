@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workbench.cli import HelpFormatter
+
+if TYPE_CHECKING:
+    from grasp.params import GraspParams
+    from workbench.simrig.session import SimSettings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--dry-run", action="store_true", help="plan and check every move; move nothing"
     )
+    add_planning_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
     parser.add_argument("--timeout", type=float, default=None, help="real seconds allowed")
     faults = parser.add_argument_group("faults to inject (simulated platform)")
@@ -62,6 +68,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_run)
 
 
+def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--planning`` and ``--jaw-tolerance-deg`` (the run's grasp planning)."""
+    parser.add_argument(
+        "--planning",
+        choices=("rig", "paper"),
+        default="rig",
+        help="rig: the paper's conditions, the turn aligning the sections with the jaws best, "
+        "and only grasps the gripper's tolerance allows; paper: Eq. (9)'s turn and Table I "
+        "alone (docs/runs.md)",
+    )
+    parser.add_argument(
+        "--jaw-tolerance-deg",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="largest angle of a grasp section to its jaws after the turn (rig planning; default: "
+        "the simulated gripper's, from its contact model: 9.0)",
+    )
+
+
+def planning_params(args: argparse.Namespace, sim: SimSettings) -> GraspParams:
+    """The grasp planning ``--planning`` and ``--jaw-tolerance-deg`` ask for."""
+    from grasp.params import GraspParams
+    from workbench.run import rig_grasp_params
+
+    if args.planning == "paper":
+        return GraspParams()
+    tolerance = args.jaw_tolerance_deg
+    return rig_grasp_params(sim.contact.jaw_tolerance_deg() if tolerance is None else tolerance)
+
+
+def planning_usage_error(args: argparse.Namespace) -> str | None:
+    """What is wrong with the planning flags, or None."""
+    if args.jaw_tolerance_deg is None:
+        return None
+    if args.planning == "paper":
+        return "--jaw-tolerance-deg applies to --planning rig only"
+    if not 0.0 <= args.jaw_tolerance_deg <= 90.0:
+        return f"--jaw-tolerance-deg: expected 0 to 90, got {args.jaw_tolerance_deg}"
+    return None
+
+
 def _end_stop(text: str) -> tuple[int, float]:
     channel, _, offset = text.partition(":")
     try:
@@ -79,23 +127,28 @@ def _run(args: argparse.Namespace) -> int:
             "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
         )
         return 2
+    if (problem := planning_usage_error(args)) is not None:
+        print(f"fiberbond run: error: {problem}")
+        return 2
     if (args.out / "log.jsonl").exists():
         print(
             f"fiberbond run: error: {args.out / 'log.jsonl'} exists: a run log is never rewritten"
         )
         return 2
+    sim = SimSettings(
+        seed=args.seed,
+        end_stop=args.end_stop,
+        jammed=tuple(args.jammed),
+        silent_after=args.silent_after,
+    )
     outcome, _ = run_simulated(
         args.dataset,
         args.bond,
         args.out,
         motion=args.motion,
         dry_run=args.dry_run,
-        sim=SimSettings(
-            seed=args.seed,
-            end_stop=args.end_stop,
-            jammed=tuple(args.jammed),
-            silent_after=args.silent_after,
-        ),
+        sim=sim,
+        grasp=planning_params(args, sim),
         timeout_s=args.timeout,
     )
     if args.dry_run:

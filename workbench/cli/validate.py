@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.cli import HelpFormatter
+from workbench.cli.run import add_planning_arguments, planning_params, planning_usage_error
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="target heights from the re-detection alone (default: the mean of both detections' "
         "heights of each grasp point, docs/runs.md)",
     )
+    add_planning_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation")
     parser.set_defaults(run=_run)
 
@@ -48,12 +50,17 @@ def _run(args: argparse.Namespace) -> int:
             "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
         )
         return 2
+    if (problem := planning_usage_error(args)) is not None:
+        print(f"fiberbond validate: error: {problem}")
+        return 2
+    sim = SimSettings(seed=args.seed)
     rows, summary = validate(
         args.dataset,
         args.out,
         motion=args.motion,
         fuse_depth=args.fuse_depth,
-        sim=SimSettings(seed=args.seed),
+        sim=sim,
+        grasp=planning_params(args, sim),
     )
     print("| bond | outcome | test s | jaw error N, S, W µm | strength mN (simulated) | why |")
     print("| --- | --- | --- | --- | --- | --- |")
@@ -70,7 +77,11 @@ def _run(args: argparse.Namespace) -> int:
     rate = s["success_rate_graspable"]
     time_s = s["median_time_per_test_s"]
     print()
+    plan = s["planning"]
+    print(f"planning: turn {plan['turn']}, jaw tolerance {plan['jaw_tolerance_deg']:.1f} deg")
     print(f"bonds {s['n_bonds']}, judged graspable {s['n_graspable']}, broken {s['n_broken']}")
+    print(f"graspable on their true fibres (paper's conditions): {s['n_truly_graspable']}, "
+          f"judged ungraspable by the run: {s['n_truly_graspable_turned_away']}")  # fmt: skip
     if rate is not None:
         print(f"success on graspable bonds: {100 * rate:.0f} % "
               f"(paper {100 * PAPER['success_rate_graspable']:.0f} %)")  # fmt: skip

@@ -48,6 +48,17 @@ class ContactParams:
     slip_offcentre: float = 0.25
     """Slip probability added at the largest off-centre distance."""
 
+    def jaw_tolerance_deg(self) -> float:
+        """The misalignment adding as much slip probability as a perfect grip has, degrees.
+
+        ``slip_misalign (θ/θmax)² = slip_p0``: beyond it misalignment is the larger cause of
+        slipping (at it a grip slips twice as often as a perfect one). The rig run's planning
+        takes it as the simulated gripper's tolerance (docs/runs.md).
+        """
+        if self.slip_misalign <= 0.0:
+            return 90.0
+        return float(min(self.max_misalign_deg * np.sqrt(self.slip_p0 / self.slip_misalign), 90.0))
+
 
 @dataclass(frozen=True)
 class Grip:

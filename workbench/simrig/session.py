@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from grasp.params import GraspParams
 from grasp.transfer import transfer_points
 from recon.calibration.compare import compare_calibrations
 from recon.calibration.dlt import fit_camera_matrix
@@ -29,7 +30,7 @@ from recon.io.config import config_to_dict
 from recon.io.dataset import read_dataset
 from recon.io.truth import read_truth
 from rig.emulate.serve import FaultInjector
-from workbench.run import Motion, Run, RunOutcome, RunSettings
+from workbench.run import Motion, Run, RunOutcome, RunSettings, rig_grasp_params
 from workbench.simrig.cameras import CameraTiming, SimulatedCamera, bond_look
 from workbench.simrig.contact import ContactParams
 from workbench.simrig.force import MechanicsParams, SimulatedForceSensor, analyse_pull
@@ -168,14 +169,18 @@ def run_simulated(
     fuse_depth: bool = True,
     dry_run: bool = False,
     sim: SimSettings | None = None,
+    grasp: GraspParams | None = None,
     timeout_s: float | None = None,
 ) -> tuple[RunOutcome, dict[str, Any]]:
     """Run the sequence on one bond of ``dataset`` on the simulated platform.
 
-    Returns the run's outcome and the simulator's own account (truth outcome, grips, the drawn
-    breaking force) for validation; the run itself sees none of it.
+    ``grasp`` is the run's planning; None gives the rig profile (`rig_grasp_params`) with the
+    simulated gripper's tolerance (`ContactParams.jaw_tolerance_deg`). Returns the run's
+    outcome and the simulator's own account (truth outcome, grips, the drawn breaking force)
+    for validation; the run itself sees none of it.
     """
     sim = SimSettings() if sim is None else sim
+    grasp = rig_grasp_params(sim.contact.jaw_tolerance_deg()) if grasp is None else grasp
     ds = read_dataset(dataset / "dataset.json" if dataset.is_dir() else dataset)
     entries = {b.id: b for b in ds.bonds}
     if bond_id not in entries:
@@ -226,6 +231,7 @@ def run_simulated(
             "dry_run": dry_run,
             "rig": "simulated",
             "sim": config_to_dict(sim) | {"faults": None},
+            "grasp": config_to_dict(grasp),
             "calibration_error": calibration_error_figures(run_calib, calib),
             "rig_config": dataclasses.asdict(platform.config),
         }
@@ -233,7 +239,7 @@ def run_simulated(
             platform.rig, (cameras[0], cameras[1]), run_calib, out,
             clock=platform.clock, force=force,
             analyse=lambda t, x, f: dataclasses.asdict(analyse_pull(x, f, t)),
-            settings=settings, config=config, versions=versions(),
+            settings=settings, grasp=grasp, config=config, versions=versions(),
         )  # fmt: skip
         outcome = run.execute(dry_run=dry_run)
         account = {
