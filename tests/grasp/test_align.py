@@ -1,4 +1,5 @@
-"""Alignment: α0 and α of Eqs. (8)-(9), the modelled stage turn, centring and the view test."""
+"""Alignment: α0 and α of Eqs. (8)-(9), the aligned turn, the modelled stage turn, centring and
+the view test."""
 
 import numpy as np
 import pytest
@@ -6,10 +7,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from grasp.align import (
+    aligned_turn_rad,
     alignment_angle_rad,
     alpha0_rad,
     centring_shift_um,
     in_view,
+    jaw_misalign_rad,
     rotation_z,
     turn_points,
 )
@@ -86,3 +89,47 @@ def test_in_view_honours_the_margin():
     points = np.array([[5.0, 5.0, 0.0], [94.0, 45.0, 0.0]])
     assert in_view((P, P), (100, 50), points, margin_px=4.0)
     assert not in_view((P, P), (100, 50), points, margin_px=5.0)
+
+
+def _deg(*angles):
+    return np.deg2rad(np.array(angles, dtype=np.float64))
+
+
+def test_the_aligned_turn_halves_a_secondary_crossing_20_degrees_off_perpendicular():
+    # Primaries along y already (Eq. 9 turns by 0), the secondary 20 degrees off x: turning by
+    # -10 degrees leaves every section 10 degrees off its jaws instead of one 20 off.
+    sections = _deg(90.0, 90.0, 20.0)
+    np.testing.assert_allclose(np.rad2deg(jaw_misalign_rad(sections, 0.0)), [0.0, 0.0, 20.0])
+    turn = aligned_turn_rad(0.0, sections)
+    assert np.rad2deg(turn) == pytest.approx(-10.0)
+    np.testing.assert_allclose(np.rad2deg(jaw_misalign_rad(sections, turn)), [10.0, 10.0, 10.0])
+
+
+def test_primary_sections_tilted_apart_leave_nothing_to_gain():
+    # A C-shaped primary: its sections 10 degrees either side of y; no turn beats Eq. (9)'s.
+    sections = _deg(80.0, 100.0, 0.0)
+    assert aligned_turn_rad(0.0, sections) == pytest.approx(0.0, abs=1e-12)
+    # The same bond turned by -0.2 rad, Eq. (9) in its half-turn branch: kept, not flipped.
+    turned = _deg(80.0, 100.0, 0.0) + 0.2
+    assert aligned_turn_rad(np.pi - 0.2, turned) == pytest.approx(np.pi - 0.2)
+    # Eq. (9) 5 degrees off the best turn (it is the primaries' line, not their sections).
+    assert aligned_turn_rad(np.pi - 0.2 + np.deg2rad(5), turned) == pytest.approx(np.pi - 0.2)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    alpha=st.floats(-np.pi, np.pi),
+    sections=st.lists(st.floats(0.0, np.pi), min_size=3, max_size=3),
+)
+def test_no_turn_aligns_the_sections_better_and_the_correction_is_the_least(alpha, sections):
+    sections = np.asarray(sections)
+    turn = aligned_turn_rad(alpha, sections)
+    worst = jaw_misalign_rad(sections, turn).max()
+    grid = np.linspace(-np.pi / 2, np.pi / 2, 3601)
+    every = np.array([jaw_misalign_rad(sections, alpha + t).max() for t in grid])
+    assert worst <= every.min() + 1e-9
+    assert abs(turn - alpha) <= np.pi / 2 + 1e-12
+    # The best worst angle is half the shortest arc holding the three wanted directions.
+    wanted = np.sort(np.mod(sections + np.array([0.0, 0.0, np.pi / 2]), np.pi))
+    arc = np.pi - np.diff(np.r_[wanted, wanted[0] + np.pi]).max()
+    assert worst == pytest.approx(arc / 2, abs=1e-9)

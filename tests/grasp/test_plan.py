@@ -6,9 +6,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from grasp._testdata import crossing_fibers, moved, random_fibers
-from grasp.align import in_view, rotation_z, turn_points
+from grasp.align import aligned_turn_rad, in_view, jaw_misalign_rad, rotation_z, turn_points
 from grasp.params import GraspParams
-from grasp.plan import grasp_to_json, plan_grasp, reference_graspable, stage_move_to_json
+from grasp.plan import (
+    grasp_sections_rad,
+    grasp_to_json,
+    plan_grasp,
+    reference_graspable,
+    stage_move_to_json,
+)
 from recon.errors import InputError
 from recon.types import Fibers3D
 from workbench.synth.rig import random_rig
@@ -253,3 +259,31 @@ def test_a_plan_on_a_conditions_edge_is_refused_with_a_margin_and_accepted_witho
     edge = _on_the_edge()
     strict = GraspParams(margin="fixed", margin_um=50.0)
     assert reference_graspable(edge.fiber_a_um, edge.fiber_b_um, edge.bond_point_um, strict)
+
+
+def test_rig_planning_keeps_eq_9_in_the_result_and_its_sections_give_the_aligned_turn():
+    # A along x, B at 66 degrees to it (β_s = 24), both straight: the same grasp either way,
+    # and result.json's turn stays Eq. (9)'s; the sections, measured in frame N from the
+    # plan's points in frame S, give the turn leaving every section 12 degrees off its jaws.
+    calib = RIG.calibration()
+    cross = crossing_fibers(angle_b_rad=np.deg2rad(66.0), extent_a_um=(1500.0, 1500.0),
+                            extent_b_um=(1500.0, 1500.0))  # fmt: skip
+    in_n = _in_n(cross)
+    in_s = moved(in_n, np.linalg.inv(RIG.stage_from_frame["S"]) @ RIG.stage_from_frame["N"], "S")
+    paper = plan_grasp(in_s, GraspParams(), calib)
+    rig = plan_grasp(in_s, GraspParams(turn="aligned", jaw_tolerance_deg=13.0), calib)
+    assert paper.graspable and rig.graspable
+    assert rig.alpha_rad == pytest.approx(paper.alpha_rad)
+    assert stage_move_to_json(rig) == stage_move_to_json(paper)
+    assert plan_grasp(in_s, GraspParams(turn="aligned", jaw_tolerance_deg=11.0), calib).reason == (
+        "no-straight-combination"
+    )
+    assert rig.primary_fiber is not None and rig.primary is not None and rig.secondary is not None
+    fibers = {"A": in_s.fiber_a_um, "B": in_s.fiber_b_um}
+    sections = grasp_sections_rad(fibers, rig.primary_fiber, rig.primary, rig.secondary,
+                                  200.0, calib, "S")  # fmt: skip
+    alpha = float(rig.alpha_rad)
+    np.testing.assert_allclose(np.rad2deg(jaw_misalign_rad(sections, alpha)), [0, 0, 24], atol=0.2)
+    turn = aligned_turn_rad(alpha, sections)
+    assert abs(np.rad2deg(turn - alpha)) == pytest.approx(12.0, abs=0.2)
+    np.testing.assert_allclose(np.rad2deg(jaw_misalign_rad(sections, turn)), [12] * 3, atol=0.2)

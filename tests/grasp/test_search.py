@@ -142,3 +142,95 @@ def test_the_other_fibre_is_primary_when_one_side_of_the_first_is_too_short():
     assert out.choice.primary_fiber == "B"
     assert out.choice.secondary_um[0] == pytest.approx(500.0, abs=1.0)
     np.testing.assert_allclose(np.sort(out.choice.primary_um[:, 1]), [-500.0, 500.0], atol=1.0)
+
+
+def _jaw_worst_deg(choice) -> tuple[float, float]:
+    """The largest section-to-jaw angle after Eq. (9)'s turn (the largest β) and after the
+    aligned turn (half the spread of the signed β's), degrees."""
+    d = choice.primary_um[1, :2] - choice.primary_um[0, :2]
+    line = np.arctan2(d[1], d[0])
+    signed = np.mod(choice.chord_rad - line - [0.0, 0.0, np.pi / 2] + np.pi / 2, np.pi) - np.pi / 2
+    return float(np.rad2deg(np.abs(signed).max())), float(np.rad2deg(np.ptp(signed)) / 2)
+
+
+@pytest.mark.parametrize(
+    ("turn", "edge_deg"),
+    [("eq9", 24.0), ("aligned", 12.0)],  # β = (0, 0, 24): after the aligned turn 12 each
+)
+def test_the_jaw_tolerance_refuses_a_66_degree_cross_1_degree_past_its_edge(turn, edge_deg):
+    a, b, bond = _cross(1000.0, angle_deg=66.0)
+    paper = search_grasp(a, b, bond, GraspParams())
+    assert paper.choice is not None
+    assert _jaw_worst_deg(paper.choice) == pytest.approx((24.0, 12.0))
+    ok = search_grasp(a, b, bond, GraspParams(turn=turn, jaw_tolerance_deg=edge_deg + 1.0))
+    assert ok.choice is not None
+    np.testing.assert_allclose(ok.choice.secondary_um, paper.choice.secondary_um)
+    bad = search_grasp(a, b, bond, GraspParams(turn=turn, jaw_tolerance_deg=edge_deg - 1.0))
+    assert bad.choice is None and bad.reason == "no-straight-combination"
+
+
+def _kinked_secondary():
+    """A straight along x (2 mm); B through the bond at 66 degrees to A for 700 µm on +y,
+    then bending onto y (perpendicular to A) for 1 mm more; 300 µm of B on -y, too short to
+    be a primary fibre (d_a + d_e = 600 µm)."""
+    t = np.linspace(-1000.0, 1000.0, 2001)
+    a = np.c_[t, np.zeros_like(t), np.zeros_like(t)]
+    u = np.array([np.cos(np.deg2rad(66.0)), np.sin(np.deg2rad(66.0)), 0.0])
+    kink = 700.0 * u
+    b = np.vstack(
+        [np.linspace(-300.0, 700.0, 1001)[:, None] * u,
+         kink + np.linspace(1.0, 1000.0, 1000)[:, None] * [0.0, 1.0, 0.0]]
+    )  # fmt: skip
+    return a, b, np.zeros(3), kink
+
+
+def test_the_jaw_tolerance_takes_the_secondary_past_the_kink_where_it_lies_across_the_jaws():
+    a, b, bond, kink = _kinked_secondary()
+    # The paper's plan: primaries where A is d_a from B's straight part, at 500 / sin 66 on
+    # each side, and the secondary where B is d_a from A, 500 / sin 66 along B: β_s = 24.
+    p = 500.0 / np.sin(np.deg2rad(66.0))
+    paper = search_grasp(a, b, bond, GraspParams())
+    assert paper.choice is not None and paper.choice.primary_fiber == "A"
+    assert np.sort(paper.choice.primary_um[:, 0]) == pytest.approx([-p, p], abs=1.0)
+    assert np.linalg.norm(paper.choice.secondary_um) == pytest.approx(p, abs=1.0)
+    assert _jaw_worst_deg(paper.choice) == pytest.approx((24.0, 12.0), abs=0.1)
+    # A tolerance of 0.1 degree after the aligned turn: the secondary's section may lie at
+    # most 0.2 degree off A's perpendicular. The section centred k µm before the end of the
+    # kink's 100 µm (so 100 - k µm past the kink) has k µm of B's 66-degree part in it:
+    # atan(k cos 66 / (200 - k + k sin 66)) off y, 0.117 degree at k = 1, 0.233 at k = 2.
+    rig = search_grasp(a, b, bond, GraspParams(turn="aligned", jaw_tolerance_deg=0.1))
+    assert rig.choice is not None
+    np.testing.assert_allclose(rig.choice.primary_um, paper.choice.primary_um)
+    chosen = kink + np.array([0.0, 99.0, 0.0])
+    np.testing.assert_allclose(rig.choice.secondary_um, chosen, atol=1e-6)
+    k = 1.0
+    off = np.rad2deg(np.arctan2(k * np.cos(np.deg2rad(66.0)), 200 - k + k * np.sin(np.deg2rad(66))))
+    assert _jaw_worst_deg(rig.choice) == pytest.approx((off, off / 2), abs=1e-6)
+    # It costs the distance from the paper's secondary to this one, to the bond point.
+    extra = np.linalg.norm(chosen) - np.linalg.norm(paper.choice.secondary_um)
+    assert rig.choice.summed_distance_um - paper.choice.summed_distance_um == pytest.approx(extra)
+
+
+def test_pruned_search_with_a_jaw_tolerance_finds_the_brute_force_optimum():
+    rng = np.random.default_rng(12)
+    outcomes = set()
+    for _ in range(30):
+        fibers = random_fibers(rng)
+        params = GraspParams(
+            gamma_deg=rng.uniform(15.0, 45.0),
+            d_a_um=rng.uniform(100.0, 600.0),
+            turn=str(rng.choice(["eq9", "aligned"])),  # type: ignore[arg-type]
+            jaw_tolerance_deg=rng.uniform(2.0, 20.0),
+        )
+        args = (fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params)
+        fast = search_grasp(*args, spacing_um=25.0)
+        slow = search_grasp_brute_force(*args, spacing_um=25.0)
+        assert fast.reason == slow.reason
+        outcomes.add(fast.reason)
+        if fast.choice is not None and slow.choice is not None:
+            assert fast.choice.summed_distance_um == pytest.approx(slow.choice.summed_distance_um)
+            np.testing.assert_allclose(fast.choice.secondary_um, slow.choice.secondary_um)
+            eq9, aligned = _jaw_worst_deg(fast.choice)
+            worst = aligned if params.turn == "aligned" else eq9
+            assert worst <= params.jaw_tolerance_deg + 1e-9
+    assert {None, "no-straight-combination"} <= outcomes

@@ -42,6 +42,18 @@ def test_misaligned_high_or_open_jaws_hold_nothing_and_a_second_fibre_is_pinched
     assert close_jaws("W", np.zeros(3), {"B": along_x}, PARAMS).held == "B"
 
 
+def test_at_the_jaw_tolerance_misalignment_doubles_the_slip_chance_of_a_perfect_grip():
+    tolerance = PARAMS.jaw_tolerance_deg()
+    assert tolerance == pytest.approx(35.0 * np.sqrt(0.01 / 0.15))  # 9.04 degrees
+    a = np.deg2rad(tolerance)
+    end = 500.0 * np.array([np.sin(a), np.cos(a), 0.0])
+    tilted = _line(-end, end, n=201)  # a vertex at the jaw centre: not off-centre at all
+    grip = close_jaws("S", np.zeros(3), {"A": tilted}, PARAMS)
+    assert grip.held == "A" and grip.misalign_deg == pytest.approx(tolerance, abs=1e-6)
+    assert grip.slip_probability == pytest.approx(2 * PARAMS.slip_p0, rel=1e-9)
+    assert ContactParams(slip_misalign=0.0).jaw_tolerance_deg() == 90.0
+
+
 def _pull(mechanics: BondMechanics, seed: int = 3):
     x = np.linspace(0.0, 1000.0, 20001)  # 0.05 µm steps at 1 mm/s: 20 kHz
     t = 10.0 + x / 1000.0
