@@ -16,11 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from grasp.params import GraspParams
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset, write_dataset
 from recon.io.runlog import read_run_log
 from recon.io.truth import read_truth
 from workbench.logcheck import jaw_errors
+from workbench.run import rig_grasp_params
+from workbench.simrig.contact import ContactParams
 from workbench.simrig.platform import PlatformLayout
 from workbench.simrig.session import SensorNoise, SimSettings, run_simulated
 from workbench.synth.dataset import synth_dataset
@@ -52,12 +55,18 @@ def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset
     grips = log.events("grip")
     assert [g["gripper"] for g in grips] == ["N", "S", "W"]
     assert all(len(g["sensor_um"]) == 3 and len(g["sample_shift_um"]) == 2 for g in grips)
-    # The stage turned by the plan's alpha: the logged pose says so.
+    # The rig planning turns the stage by the aligned turn, not by result.json's Eq. (9) one:
+    # the logged pose says so, and the turn left every section within the simulated gripper's
+    # tolerance of its jaws (less the planning margin's angle, which the search takes off).
     detection = log.events("detection")[0]
+    move = next(d for d in log.events("decision") if d["what"] == "stage_move")
+    assert move["turn"] == "aligned" and move["eq9_alpha_rad"] == detection["alpha_rad"]
+    assert move["alpha_rad"] != detection["alpha_rad"]
+    assert max(move["jaw_misalign_deg"]) <= ContactParams().jaw_tolerance_deg()
     # Aligned: the re-detection's points, each at the mean height of both detections.
     targets = next(d for d in log.events("decision") if d["what"] == "targets")
     assert targets["source"] == "detect_2" and targets["depth"]["fused"] == [True] * 3
-    assert grips[0]["sample_turn_rad"] == pytest.approx(detection["alpha_rad"], abs=1e-4)
+    assert grips[0]["sample_turn_rad"] == pytest.approx(move["alpha_rad"], abs=1e-4)
     errors = jaw_errors(
         log, read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
     )
@@ -84,11 +93,15 @@ def test_sensor_errors_move_the_jaws_and_not_the_readings(dataset, tmp_path):
 
 
 def test_a_dry_run_sends_no_move(dataset, tmp_path):
-    outcome, account = run_simulated(dataset, BOND, tmp_path / "dry", dry_run=True)
+    # The paper's planning: the stage move checked is result.json's, Eq. (9)'s turn.
+    outcome, account = run_simulated(
+        dataset, BOND, tmp_path / "dry", dry_run=True, grasp=GraspParams()
+    )
     assert outcome.outcome == "planned", outcome.detail
     assert account["moves_sent"] == 0
     log = read_run_log(tmp_path / "dry" / "log.jsonl")
     plan = next(d for d in log.events("decision") if d["what"] == "dry_run")
+    assert plan["stage_move"]["alpha_rad"] == log.events("detection")[0]["alpha_rad"]
     assert [m["gripper"] for m in plan["moves"]] == ["N", "N", "S", "S", "W", "W"]
     assert plan["problems"] == []
     traffic = [line for r in log.events("traffic") for line in r["lines"]]
@@ -201,6 +214,22 @@ def test_validate_tables_each_bond_and_sums_up_against_the_paper(dataset, tmp_pa
     assert summary["jaws_within_15um_rate"] == 1.0
     assert summary["worst_jaw_error_um"]["max"] == pytest.approx(max(rows[0].jaw_error_um.values()))
     assert summary["strength_rel_error_max"] < 0.05
+    # The rig planning with the simulated gripper's tolerance, and its yield: the one bond
+    # graspable on its true fibres was kept.
+    assert summary["planning"] == {
+        "turn": "aligned",
+        "jaw_tolerance_deg": ContactParams().jaw_tolerance_deg(),
+    }
+    assert (summary["n_truly_graspable"], summary["n_truly_graspable_turned_away"]) == (1, 0)
     assert 0.005 < summary["calibration_error"]["matrix_rms_px_median"] < 0.1
     for bond in (BOND, other.id):
         assert read_run_log(tmp_path / "v" / "runs" / bond / "log.jsonl").complete
+
+
+def test_a_gripper_tolerating_no_angle_turns_every_truly_graspable_bond_away(dataset, tmp_path):
+    ds = read_dataset(dataset / "dataset.json")
+    one = write_dataset(tmp_path / "one.json", dataclasses.replace(ds, bonds=(ds.bond(BOND),)))
+    rows, summary = validate(one, tmp_path / "v", grasp=rig_grasp_params(0.0))
+    assert rows[0].outcome == "ungraspable" and rows[0].detail == "no-straight-combination"
+    assert (summary["n_truly_graspable"], summary["n_truly_graspable_turned_away"]) == (1, 1)
+    assert summary["n_graspable"] == 0 and summary["success_rate_graspable"] is None
