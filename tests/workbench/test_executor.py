@@ -75,6 +75,28 @@ def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path
     assert_same_results(serial, out)
 
 
+def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial, tmp_path, caplog):
+    from dask.distributed import Client, LocalCluster
+
+    from workbench.executor import _malloc_trim_threshold, local_cluster
+
+    with local_cluster(1) as ours, Client(ours) as client:
+        env = next(iter(client.run(lambda: dict(os.environ)).values()))
+        assert "MALLOC_TRIM_THRESHOLD_" not in env
+        assert {k: env.get(k) for k in ONE_THREAD_ENV} == ONE_THREAD_ENV
+    # A cluster started with Dask's defaults (as `dask worker` does) trims memory at 64 KiB:
+    # the run still gives the serial results, and says how to start the workers instead.
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as theirs:
+        with Client(theirs) as client:
+            assert set(client.run(_malloc_trim_threshold).values()) == {"65536"}
+        out = tmp_path / "tcp"
+        assert _detect(dataset, out, "--scheduler", theirs.scheduler_address) == 0
+    assert_same_results(serial, out)
+    warned = [r.getMessage() for r in caplog.records if "MALLOC_TRIM_THRESHOLD_" in r.getMessage()]
+    assert len(warned) == 1 and "1 of 1 Dask workers" in warned[0]
+    assert "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null" in warned[0]
+
+
 def _stamps(out):
     return {p.name: p.stat().st_mtime_ns for p in out.glob("b*.json")}
 
@@ -122,11 +144,16 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 
 def _threads_after_a_matrix_product():
+    import cv2
     import numpy as np
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
+    image = (a * 255).astype(np.uint8)
+    for _ in range(3):  # OpenCV's parallel loops start its thread pool on first use
+        image = cv2.GaussianBlur(cv2.resize(image, (2400, 2400)), (9, 9), 2.0)[:600, :600]
+    assert cv2.getNumThreads() == 1
     return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
@@ -139,16 +166,17 @@ def test_pool_workers_compute_on_one_thread():
     with process_pool(2) as pool:
         threads, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert threads == 1  # BLAS started no threads of its own
+    assert threads == 1  # BLAS and OpenCV started no threads of their own
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
     code = (
-        "import os, numpy as np; a = np.ones((600, 600)); a @ a; "
-        "print(len(os.listdir('/proc/self/task')))"
+        "import os, cv2, numpy as np; a = np.ones((600, 600)); a @ a; "
+        "print(len(os.listdir('/proc/self/task')), cv2.getNumThreads())"
     )
     run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
-    assert int(run.stdout) > 1
+    threads, cv2_threads = map(int, run.stdout.split())
+    assert threads > 1 and cv2_threads > 1
 
 
 def _one_error_line(err):
