@@ -2,11 +2,12 @@
 
 The sequence is a plain list of steps over the driver layer (`rig.platform.Rig`) and two
 cameras (`rig.camera.Camera`); the plan is read from the ``result.json`` the first detection
-writes (``stage_move``, ``grasp.targets``), the stage turn is made, both cameras are read again
-and the bond re-detected and re-planned, as the paper does. Every step is written to an
-append-only, fsynced JSON-lines log (`recon.io.runlog`, docs/formats.md). On any error, Ctrl-C
-or timeout all axes are stopped (``Rig.guard``) and the grippers are then raised to the safe
-height when the controller still answers.
+writes (``stage_move``, ``grasp.targets``), the stage turn is made (Eq. (9)'s, or with the rig
+planning the turn aligning the file's grasp sections with the jaws best, docs/runs.md), both
+cameras are read again and the bond re-detected and re-planned, as the paper does. Every step
+is written to an append-only, fsynced JSON-lines log (`recon.io.runlog`, docs/formats.md). On
+any error, Ctrl-C or timeout all axes are stopped (``Rig.guard``) and the grippers are then
+raised to the safe height when the controller still answers.
 """
 
 from __future__ import annotations
