@@ -15,11 +15,18 @@ projected dot or origin diameter (the scale is measured from the image: dots of 
 neighbours sit pitch / diameter of their diameters away) and their shape is round, convex and
 fills its enclosing circle; the lattice is then fitted to those candidates alone, and every
 other blob is ignored and listed.
+
+Dust on the mark, or the mark on a jaw's edge, can spoil the one dot that fixes the orientation:
+the grid is then read from the left-out dot (1, 0) beside the empty origin node and the extent
+of the dots seen (`_interpret`). The homography is fitted robustly (`_robust_homography`): a dot
+straddling a jaw's edge ramp is pulled a fraction of a pixel towards the jaw, the same way in
+every image of its gripper, and is left out rather than allowed to shift the origin.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -79,6 +86,14 @@ class DetectorConfig:
     """Smallest ratio of a dot's minor to major axis (second moments)."""
     max_missing_dots: int = 2
     """Dots of the layout that may be hidden (by dust or a glint) inside the view."""
+    max_missing_share: float = 0.2
+    """Share of the layout's dots that may be hidden when the rest still span every row and
+    column of the layout (more than ``max_missing_dots``)."""
+    dot_noise_floor_px: float = 0.03
+    """Smallest standard deviation of a dot centre (per axis) assumed by the outlier test, px."""
+    outlier_sigma: float = 3.7
+    """A dot further off the homography of the others than this many standard deviations of
+    the image's dot centres is left out of the fit (3.7: 1 in 1000 for a 2D Gaussian)."""
 
 
 BlobReason = Literal["border", "size", "shape", "off-lattice"]
@@ -130,10 +145,11 @@ def detect_grid(
     """Find the dot grid of ``layout`` in a greyscale image (bright dots on a darker surround).
 
     Dot centres are intensity-weighted centroids of the contrast above the local surround; the
-    origin pixel is the image of grid point (0, 0) under the homography fitted to all dots,
-    which averages the centroid noise of every dot. The grid is rejected, with a reason, when
-    no grid-like dots are found, the layout reaches out of view, the origin mark is missing,
-    two grids fit, or the dots do not form this layout.
+    origin pixel is the image of grid point (0, 0) under the homography fitted to the dots
+    that agree with it (`_robust_homography`), which averages the centroid noise of every dot.
+    The grid is rejected, with a reason, when no grid-like dots are found, the layout reaches
+    out of view, neither the origin mark nor the left-out dot and the grid's extent fix the
+    orientation, two grids fit, or the dots do not form this layout.
 
     Parameters
     ----------
@@ -190,7 +206,12 @@ def detect_grid(
     fits, failures = [], []
     for cluster in _clusters(centres, pitch_px):
         if not is_origin[cluster].any():
-            failures.append(("no-origin", cluster, None))
+            # The mark hidden (dust on it) or spoilt (on a jaw's edge): the missing dot and
+            # the grid's extent may still place the layout.
+            outcome = _interpret(centres, cluster, None, layout, pitch_px, (w, h), config)
+            if outcome[0] not in (None, "out-of-view"):
+                outcome = ("no-origin", cluster, None)
+            (fits if outcome[0] is None else failures).append(outcome)
             continue
         for o in cluster[is_origin[cluster]]:
             outcome = _interpret(centres, cluster, o, layout, pitch_px, (w, h), config)
@@ -208,27 +229,28 @@ def detect_grid(
     ]
     index, ids, missing = fit.index, fit.nodes, fit.missing
     found = centres[ids]
-    # A dot merged with a speck of dust keeps its place on the lattice but not its centre:
-    # drop the worst dot while it lies off the homography of the others, as if hidden.
-    tol_px = max(0.5, 0.02 * pitch_px)
-    while True:
-        H, _ = cv2.findHomography(index * layout.pitch_um, found, 0)
-        if H is None:
-            return _rejected("layout", "no homography fits the dots", ignored)
-        off = np.linalg.norm(_apply_h(H, index * layout.pitch_um) - found, axis=1)
-        worst = int(np.argmax(off))
-        if off[worst] <= tol_px:
-            break
-        if len(missing) >= config.max_missing_dots or tuple(index[worst]) == (0, 0):
-            return _rejected(
-                "layout",
-                f"dot {tuple(index[worst])} lies {off[worst]:.1f} px off the grid",
-                ignored,
-            )
-        ignored.append(_ignored(blobs[nodes[ids[worst]]], "off-lattice"))
-        missing = np.r_[missing, index[worst : worst + 1]].astype(np.int64)
-        index, found = np.delete(index, worst, axis=0), np.delete(found, worst, axis=0)
-        ids = np.delete(ids, worst)
+    n_layout = len(layout.index)
+
+    def allowed(keep: np.ndarray) -> bool:
+        return n_layout - int(keep.sum()) <= _missing_allowed(layout, index[keep], config)
+
+    H, keep, gross = _robust_homography(
+        index * layout.pitch_um,
+        found,
+        gross_px=max(0.5, 0.02 * pitch_px),
+        floor_px=config.dot_noise_floor_px,
+        cut_sigma=config.outlier_sigma,
+        allowed=allowed,
+    )
+    if H is None:
+        return _rejected("layout", "no homography fits the dots", ignored)
+    if gross is not None:
+        return _rejected(
+            "layout", f"dot {tuple(index[gross[0]])} lies {gross[1]:.1f} px off the grid", ignored
+        )
+    ignored += [_ignored(blobs[nodes[k]], "off-lattice") for k in ids[~keep]]
+    missing = np.r_[missing, index[~keep]].astype(np.int64)
+    index, found = index[keep], found[keep]
     fitted = _apply_h(H, index * layout.pitch_um)
     rms = float(np.sqrt(np.mean(np.sum((fitted - found) ** 2, axis=1))))
     sort = np.lexsort((index[:, 0], index[:, 1]))
@@ -510,47 +532,152 @@ class _Fit:
 def _interpret(
     centres: np.ndarray,
     cluster: np.ndarray,
-    origin: int,
+    origin: int | None,
     layout: GridLayout,
     pitch_px: float,
     size: tuple[int, int],
     config: DetectorConfig,
 ) -> tuple[GridReason | None, np.ndarray, _Fit | None]:
-    """Read a cluster as the layout with ``origin`` as its mark: (reason, cluster, fit)."""
-    others = cluster[cluster != origin]
-    members = np.r_[origin, others]
+    """Read a cluster as the layout: (reason, cluster, fit).
+
+    With ``origin``, that candidate is the mark at (0, 0), and a reading is one of the eight
+    turns and mirrors of the lattice about it. Without one (the mark hidden or spoilt), the
+    seen dots must span every row and column of the layout, which places the lattice (its
+    extent), and no seen dot may sit at (0, 0) or at the left-out (1, 0): the left-out dot
+    beside the empty origin node then tells the turns apart. The mirror image of a 3-wide
+    layout keeps (1, 0) left out, but puts the dot (2, 0) on the origin node, so it is
+    refused too unless that dot is hidden as well (then the reading is a tie: rejected).
+    """
+    if origin is None:
+        # Start the lattice from the candidate with the most neighbours a pitch away: a
+        # speck linked to the grid by one step must not be its reference.
+        dist = np.linalg.norm(centres[cluster][None] - centres[cluster][:, None], axis=2)
+        steps = ((dist > 0.7 * pitch_px) & (dist < 1.35 * pitch_px)).sum(axis=1)
+        members = cluster[np.argsort(-steps, kind="stable")]
+    else:
+        members = np.r_[origin, cluster[cluster != origin]]
     lattice = _lattice_index(centres[members], pitch_px)
     if lattice is None:
         return "layout", cluster, None
     index, affine, keep = lattice
     members = members[keep]
     want = {tuple(c) for c in layout.index}
+    extent = (layout.n_x - 1, layout.n_y - 1)
     margin = 0.5 * pitch_px * layout.origin_diameter_um / layout.pitch_um
     lo, hi = margin, np.array(size) - 1 - margin
     fitting, reasons = [], set()
     for M in _SIGNED_PERMUTATIONS:
         mapped = index @ M.T
+        shift = np.zeros(2, dtype=np.int64)
+        if origin is None:
+            if tuple(np.ptp(mapped, axis=0)) != extent:
+                continue
+            shift = mapped.min(axis=0)
+            mapped = mapped - shift
+            if any(tuple(c) == (0, 0) for c in mapped):
+                continue
         hit = np.array([tuple(c) in want for c in mapped])
         if any(tuple(c) == MISSING_INDEX for c in mapped) or (~hit).sum() > 1:
             continue
         seen = {tuple(c) for c in mapped[hit]}
         absent = np.array([c for c in layout.index if tuple(c) not in seen]).reshape(-1, 2)
         # Express the absent dots in the detected lattice (M is orthogonal: inverse = M.T).
-        px = np.c_[absent @ M, np.ones(len(absent))] @ affine.T
+        px = np.c_[(absent + shift) @ M, np.ones(len(absent))] @ affine.T
         if np.any(px < lo) or np.any(px > hi):
             reasons.add("out-of-view")
-        elif len(absent) > config.max_missing_dots:
+        elif len(absent) > _missing_allowed(layout, mapped[hit], config):
             reasons.add("layout")
         else:
-            fitting.append((len(absent), M, hit, absent))
+            fitting.append((len(absent), M, hit, absent, mapped))
     if not fitting:
         return ("out-of-view" if "out-of-view" in reasons else "layout"), cluster, None
     # The reading with the fewest absent dots; a tie between two readings is no reading.
     fitting.sort(key=lambda f: f[0])
     if len(fitting) > 1 and fitting[1][0] == fitting[0][0]:
         return "ambiguous", cluster, None
-    _, M, hit, absent = fitting[0]
-    return None, cluster, _Fit(members[hit], (index @ M.T)[hit], absent.astype(np.int64))
+    _, M, hit, absent, mapped = fitting[0]
+    return None, cluster, _Fit(members[hit], mapped[hit], absent.astype(np.int64))
+
+
+def _missing_allowed(layout: GridLayout, seen: np.ndarray, config: DetectorConfig) -> int:
+    """How many of the layout's dots may be absent when ``seen`` (K, 2) indices are seen.
+
+    ``max_missing_dots`` always; up to ``max_missing_share`` of the layout when the seen dots
+    still hold every row and column of it: the lattice's extent and turn are then fixed by
+    dots seen, not by where dots are missing, and every row and column keeps a dot to hold
+    the homography's perspective terms.
+    """
+    spans = len(np.unique(seen[:, 0])) == layout.n_x and len(np.unique(seen[:, 1])) == layout.n_y
+    share = int(config.max_missing_share * len(layout.index))
+    return max(config.max_missing_dots, share) if spans else config.max_missing_dots
+
+
+def _robust_homography(
+    grid_um: np.ndarray,
+    found: np.ndarray,
+    *,
+    gross_px: float,
+    floor_px: float,
+    cut_sigma: float,
+    allowed: Callable[[np.ndarray], bool],
+) -> tuple[np.ndarray | None, np.ndarray, tuple[int, float] | None]:
+    """The grid's homography fitted to its dots, with the dots lying off it left out.
+
+    Each dot is tested against the homography of all the other kept dots (leave one out),
+    so a biased dot cannot hide by pulling the fit towards itself. The image's own dot-centre
+    scatter sigma (per axis) is measured robustly from those residuals (the median squared
+    residual of a 2D Gaussian is 2 ln 2 sigma^2), never below ``floor_px``; the worst dot is
+    left out while it lies more than ``cut_sigma`` sigma off, and ``allowed(keep)`` says the
+    layout may lose it. That catches the dots a speck of dust or a jaw's edge ramp under
+    the dot pulls by a fraction of a pixel, the same way in every image of a gripper (the jaw
+    is glued to the grid), which the camera matrix would otherwise take as a shift.
+
+    A dot more than ``gross_px`` off that the layout cannot lose is no dot of this grid: the
+    third value gives its row and distance, and the caller rejects the image. The origin mark
+    is tested like any dot: a mark merged with a speck still sits on its node (within 0.3
+    pitch, `_lattice_index`), so the reading it gave holds while its centre is left out.
+
+    Parameters
+    ----------
+    grid_um : (K, 2) grid-plane positions of the dots, µm.
+    found : (K, 2) their detected centres, px.
+
+    Returns
+    -------
+    The (3, 3) homography (None when none fits), the (K,) mask of the dots kept, and the
+    gross outlier (row, px) or None.
+    """
+    keep = np.ones(len(found), bool)
+    while True:
+        H = _homography(grid_um[keep], found[keep])
+        if H is None:
+            return None, keep, None
+        rows = np.flatnonzero(keep)
+        off = np.zeros(len(rows))
+        for n, k in enumerate(rows):
+            others = rows[rows != k]
+            Hk = _homography(grid_um[others], found[others])
+            if Hk is None:
+                return H, keep, None
+            off[n] = np.linalg.norm(_apply_h(Hk, grid_um[k : k + 1])[0] - found[k])
+        sigma = max(floor_px, float(np.sqrt(np.median(off**2) / (2 * np.log(2)))))
+        worst = int(np.argmax(off))
+        k = int(rows[worst])
+        if off[worst] <= min(cut_sigma * sigma, gross_px):
+            return H, keep, None
+        trial = keep.copy()
+        trial[k] = False
+        if not allowed(trial):
+            return H, keep, (k, float(off[worst])) if off[worst] > gross_px else None
+        keep = trial
+
+
+def _homography(grid_um: np.ndarray, found: np.ndarray) -> np.ndarray | None:
+    """Least-squares homography grid plane -> pixels (at least five dots), or None."""
+    if len(found) < 5:
+        return None
+    H, _ = cv2.findHomography(grid_um, found, 0)
+    return H
 
 
 def _why(
@@ -621,17 +748,19 @@ def _lattice_index(
     for _ in range(3):
         coords = np.linalg.solve(affine[:, :2], (centres - affine[:, 2]).T).T
         index = np.rint(coords).astype(np.int64)
-        keep = np.max(np.abs(coords - index), axis=1) <= 0.3
+        off = np.max(np.abs(coords - index), axis=1)
+        keep = off <= 0.3
+        # Two candidates on one node (a round speck beside a dot): the nearer is the dot.
+        order = np.lexsort((off, index[:, 1], index[:, 0]))
+        node = index[order]
+        later = np.r_[False, np.all(node[1:] == node[:-1], axis=1)]
+        keep[order[later]] = False
         if not keep[0] or keep.sum() < 3:
             return None
         if np.ptp(index[keep, 0]) == 0 or np.ptp(index[keep, 1]) == 0:
             break
         design = np.c_[index[keep], np.ones(int(keep.sum()))]
         affine = np.linalg.lstsq(design, centres[keep], rcond=None)[0].T  # (2, 3)
-    # Two dots on one node: the lattice does not hold them.
-    _, counts = np.unique(index[keep], axis=0, return_counts=True)
-    if np.any(counts > 1):
-        return None
     # Shift the indices so the first dot (the origin mark) is (0, 0), and the fit with them.
     affine[:, 2] += affine[:, :2] @ index[0]
     return index[keep] - index[0], affine, keep

@@ -48,6 +48,14 @@ class CalibrateConfig:
     """Smallest ratio of a dot's minor to major axis (second moments)."""
     max_missing_dots: int = 2
     """Dots of a layout that may be hidden (by dust or a glint) inside the view."""
+    max_missing_share: float = 0.2
+    """Share of a layout's dots that may be hidden when the rest still span every row and
+    column of it (more than ``max_missing_dots``)."""
+    dot_noise_floor_px: float = 0.03
+    """Smallest standard deviation of a dot centre (per axis) assumed by the outlier test, px."""
+    outlier_sigma: float = 3.7
+    """Dots further off the homography of the others than this many standard deviations of
+    the image's dot centres are left out of the grid's fit."""
     warn_rms_px: float = 0.2
     """Warn when a camera matrix's RMS reprojection error exceeds this, px (Section V)."""
     min_axis_radius_um: float = 200.0
@@ -66,6 +74,9 @@ class CalibrateConfig:
             min_convexity=self.min_convexity,
             min_axis_ratio=self.min_axis_ratio,
             max_missing_dots=self.max_missing_dots,
+            max_missing_share=self.max_missing_share,
+            dot_noise_floor_px=self.dot_noise_floor_px,
+            outlier_sigma=self.outlier_sigma,
         )
 
 

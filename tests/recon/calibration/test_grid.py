@@ -6,7 +6,13 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.calibration.grid import GRIPPER_LAYOUTS, TARGET_LAYOUT, GridLayout, detect_grid
+from recon.calibration.grid import (
+    GRIPPER_LAYOUTS,
+    TARGET_LAYOUT,
+    DetectorConfig,
+    GridLayout,
+    detect_grid,
+)
 from recon.camera import project
 from workbench.synth.calibration_scene import DotPattern, ImageStyle, render_image
 from workbench.synth.clutter import Body, SceneClutter, draw_jaw, draw_lighting
@@ -232,9 +238,12 @@ def test_blob_of_the_origin_size_that_is_not_round_is_not_the_origin(rig, shape)
     origin = project(P, pattern.origin_um[None])[0]
     image = _stamp(image, origin, masks[shape])
     got = detect_grid(image, layout)
-    assert got.reason == "no-origin", got.detail
+    # Not taken for the mark: set aside for its shape, and the origin node reported empty; the
+    # grid is still read from its left-out dot (1, 0) and extent, the origin from the lattice.
     near = [b for b in got.ignored if np.hypot(*(np.array(b.centre_px) - origin)) < 3]
     assert [b.reason for b in near] == ["shape"]
+    _check_against_truth(got, layout, P, pattern, hidden=1)
+    assert [tuple(ij) for ij in got.missing] == [(0, 0)]
     # The same shape beside a marked grid, on a lattice node: ignored, the grid found.
     marked = _pattern(rig, layout, 40.0)
     image = render_image(CROP, P, [marked], np.random.default_rng(9), style=STYLE)
@@ -260,5 +269,104 @@ def test_grid_among_clutter_and_uneven_light_is_found(rig, seed):
     image = render_image(
         rig.image_size, P, [pattern], rng, style=style, clutter=clutter, lighting=light
     )
-    # Dust may hide a dot or two: they are reported missing, never misplaced.
-    _check_against_truth(detect_grid(image, layout), layout, P, pattern, hidden=2, dot_px=0.5)
+    # Dust may hide a dot or a few, or pull one off the homography of the others: they are
+    # reported missing (a fifth of the layout at most), never misplaced.
+    _check_against_truth(detect_grid(image, layout), layout, P, pattern, hidden=3, dot_px=0.5)
+
+
+def _jaw_corner_under_origin(level_dn, edge_um):
+    """A jaw whose corner lies under the origin mark (x <= 0 and y <= 0 in the grid plane)."""
+    return Body(
+        normals=np.array([[1.0, 0.0], [0.0, 1.0]]),
+        offsets=np.zeros(2),
+        level_dn=level_dn,
+        edge=edge_um,
+        waves=np.zeros((0, 4)),
+    )
+
+
+@pytest.mark.parametrize(("frame", "yaw_deg", "edge_um"), [("N", 20.0, 15.0), ("S", 160.0, 40.0)])
+def test_origin_mark_on_a_jaw_corner_is_left_out_of_the_fit(rig, frame, yaw_deg, edge_um):
+    # The mark straddles the jaw's edge ramp: its centroid is pulled 0.3-0.8 px (measured),
+    # which a plain least-squares homography carries into the origin by 0.2-0.5 px.
+    layout = GRIPPER_LAYOUTS[frame]
+    pattern = replace(_pattern(rig, layout, yaw_deg), jaw=_jaw_corner_under_origin(75.0, edge_um))
+    P = _crop(rig, pattern)
+    style = replace(STYLE, blur_px=1.5, read_noise_dn=3.0)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(int(yaw_deg)), style=style)
+    true_origin = project(P, pattern.origin_um[None])[0]
+    got = detect_grid(image, layout)
+    _check_against_truth(got, layout, P, pattern, hidden=1)
+    assert [tuple(ij) for ij in got.missing] == [(0, 0)]
+    assert any(b.reason == "off-lattice" for b in got.ignored)
+    assert np.linalg.norm(got.origin_px - true_origin) < 0.06
+    # Without the outlier test the same image gives the biased origin.
+    plain = detect_grid(image, layout, config=DetectorConfig(outlier_sigma=np.inf))
+    assert np.linalg.norm(plain.origin_px - true_origin) > 0.15
+
+
+def _dark_speck(image, centre_px, radius_px):
+    """An opaque speck of dust on the holder in front of the grid: a blurred dark disc."""
+    vv, uu = np.mgrid[0 : image.shape[0], 0 : image.shape[1]].astype(float)
+    disc = (np.hypot(uu - centre_px[0], vv - centre_px[1]) <= radius_px).astype(np.float32)
+    gain = 1.0 - cv2.GaussianBlur(disc, (0, 0), 1.0)
+    return np.clip(np.rint(image * gain), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("frame", ["N", "S", "W"])
+def test_dust_on_the_origin_mark_still_gives_the_grid(rig, frame):
+    # A speck over half the mark leaves a crescent of no dot's size or shape; the left-out dot
+    # beside the empty origin node and the grid's extent still place the layout.
+    layout = GRIPPER_LAYOUTS[frame]
+    pattern = _pattern(rig, layout, 130.0)
+    P = _crop(rig, pattern)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(5), style=STYLE)
+    origin = project(P, pattern.origin_um[None])[0]
+    radius_px = _origin_sized(layout, 6000.0 / rig.image_size[0])
+    image = _dark_speck(image, origin + np.array([0.5, 0.3]) * radius_px, radius_px)
+    got = detect_grid(image, layout)
+    _check_against_truth(got, layout, P, pattern, hidden=1)
+    assert [tuple(ij) for ij in got.missing] == [(0, 0)]
+
+
+def test_origin_hidden_with_the_dot_that_tells_a_mirror_apart_is_rejected(rig):
+    # On the 3-wide N grid the mirror image keeps (1, 0) left out; only the dot (2, 0), which
+    # the mirror would put on the origin node, tells the two apart. Both hidden: no reading.
+    layout = GRIPPER_LAYOUTS["N"]
+    pattern = _pattern(rig, layout, 130.0)
+    P = _crop(rig, pattern)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(5), style=STYLE)
+    radius_px = _origin_sized(layout, 6000.0 / rig.image_size[0])
+    dots = project(P, pattern.dots_um)
+    for k in (0, [tuple(ij) for ij in layout.index].index((2, 0))):
+        image = _dark_speck(image, dots[k], 1.3 * radius_px)
+    got = detect_grid(image, layout)
+    assert got.reason == "no-origin", got.detail
+    # One more dot of the same grid hidden elsewhere instead keeps the reading unique.
+    image = render_image(CROP, P, [pattern], np.random.default_rng(5), style=STYLE)
+    for k in (0, [tuple(ij) for ij in layout.index].index((1, 3))):
+        image = _dark_speck(image, dots[k], 1.3 * radius_px)
+    _check_against_truth(detect_grid(image, layout), layout, P, pattern, hidden=2)
+
+
+def test_many_hidden_dots_are_accepted_only_while_every_row_and_column_keeps_one(rig):
+    layout = TARGET_LAYOUT
+    pattern = _pattern(rig, layout, 33.0, tilt_deg=0.0)
+    image = _render(rig, [pattern])
+    P = rig.P("C1", "N")
+    dots = project(P, pattern.dots_um)
+    radius_px = 1.3 * _origin_sized(GRIPPER_LAYOUTS["N"], 6000.0 / rig.image_size[0])
+    index = [tuple(ij) for ij in layout.index]
+    # Five scattered dots hidden (beyond max_missing_dots = 2, within a fifth of 48).
+    scattered = image
+    for ij in [(3, 1), (5, 2), (2, 4), (6, 5), (4, 6)]:
+        scattered = _dark_speck(scattered, dots[index.index(ij)], radius_px)
+    _check_against_truth(detect_grid(scattered, layout), layout, P, pattern, hidden=5)
+    # Six dots hidden that empty the last row but for one: every row still holds a dot, found.
+    row = image
+    for ij in [(0, 6), (1, 6), (2, 6), (3, 6), (4, 6), (5, 6)]:
+        row = _dark_speck(row, dots[index.index(ij)], radius_px)
+    _check_against_truth(detect_grid(row, layout), layout, P, pattern, hidden=6)
+    # The whole last row hidden: the seen dots no longer fix the grid's extent; rejected.
+    row = _dark_speck(row, dots[index.index((6, 6))], radius_px)
+    assert detect_grid(row, layout).reason == "layout"
