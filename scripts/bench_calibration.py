@@ -30,7 +30,8 @@ from recon.calibration import calibrate_sequence
 from recon.calibration.compare import compare_calibrations
 from recon.io.calib import CAMERAS, read_calib
 
-SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302)}
+#: 7301 and 7302 tuned the detector for harsh imaging (issue 16); 7303 and 7304 report it.
+SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302, 7303, 7304)}
 
 
 def render(kind: str, seed: int, out: Path, workers: int) -> Path:

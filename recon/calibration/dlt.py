@@ -74,12 +74,18 @@ def solve_dlt(points_um: np.ndarray, pixels_px: np.ndarray) -> np.ndarray:
 
 
 def refine_camera_matrix(
-    P0: np.ndarray, points_um: np.ndarray, pixels_px: np.ndarray
+    P0: np.ndarray,
+    points_um: np.ndarray,
+    pixels_px: np.ndarray,
+    *,
+    sigma_px: np.ndarray | None = None,
 ) -> np.ndarray:
     """Minimise the reprojection error of ``P0`` over the correspondences (Levenberg-Marquardt).
 
     The matrix is optimised in the normalised coordinates of the DLT with its largest entry
-    held fixed, so the scale ambiguity of P leaves no free direction.
+    held fixed, so the scale ambiguity of P leaves no free direction. With ``sigma_px`` (N,),
+    each pixel's standard error, every residual is divided by it (maximum likelihood for
+    Gaussian pixel errors); without it all weigh the same.
 
     Returns
     -------
@@ -98,22 +104,28 @@ def refine_camera_matrix(
         flat[free] = p
         return flat.reshape(3, 4)
 
+    weight = np.ones(len(X)) if sigma_px is None else 1.0 / _check_sigma(sigma_px, len(X))
+
     def residuals(p: np.ndarray) -> np.ndarray:
-        return (project(matrix(p), Xn) - xn).ravel()
+        return ((project(matrix(p), Xn) - xn) * weight[:, None]).ravel()
 
     result = least_squares(residuals, Pn.flat[free], method="lm", xtol=1e-12, ftol=1e-12)
     return _unit(np.linalg.inv(T2) @ matrix(result.x) @ T3)
 
 
-def fit_camera_matrix(points_um: np.ndarray, pixels_px: np.ndarray) -> CameraFit:
+def fit_camera_matrix(
+    points_um: np.ndarray, pixels_px: np.ndarray, *, sigma_px: np.ndarray | None = None
+) -> CameraFit:
     """Solve by normalised DLT, refine by LM, and report the reprojection errors.
 
-    Logs a warning below the 28 correspondences the seed paper recommends (Section II.C).
+    ``sigma_px`` (N,), the pixels' standard errors, weighs the refinement
+    (`refine_camera_matrix`); the reported errors are unweighted. Logs a warning below the 28
+    correspondences the seed paper recommends (Section II.C).
     """
     X, x = _check(points_um, pixels_px)
     if len(X) < RECOMMENDED_POINTS:
         log.warning("only %d correspondences; %d are recommended", len(X), RECOMMENDED_POINTS)
-    P = refine_camera_matrix(solve_dlt(X, x), X, x)
+    P = refine_camera_matrix(solve_dlt(X, x), X, x, sigma_px=sigma_px)
     err = np.linalg.norm(project(P, X) - x, axis=1)
     return CameraFit(
         P=P,
@@ -141,6 +153,13 @@ def _check(points_um: np.ndarray, pixels_px: np.ndarray) -> tuple[np.ndarray, np
             "axes",
         )
     return X, x
+
+
+def _check_sigma(sigma_px: np.ndarray, n: int) -> np.ndarray:
+    s = np.asarray(sigma_px, dtype=np.float64)
+    if s.shape != (n,) or not np.all(np.isfinite(s) & (s > 0)):
+        raise ValueError(f"expected ({n},) positive finite pixel standard errors, got {s}")
+    return s
 
 
 def _normaliser(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

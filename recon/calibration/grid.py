@@ -121,7 +121,10 @@ class GridDetection:
     fit_rms_px: float  # RMS distance of the dots from the fitted homography
     ignored: tuple[IgnoredBlob, ...] = field(default=())  # blobs that are not the grid's dots
     missing: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
-    """(M, 2) indices of layout dots not seen (hidden inside the view)."""
+    """(M, 2) indices of layout dots not used (hidden inside the view, or off the others)."""
+    origin_sigma_px: float = float("nan")
+    """Standard error (per axis) of `origin_px`, from the dots' scatter about the homography
+    propagated through its fit; NaN when rejected."""
 
     @property
     def found(self) -> bool:
@@ -253,6 +256,7 @@ def detect_grid(
     index, found = index[keep], found[keep]
     fitted = _apply_h(H, index * layout.pitch_um)
     rms = float(np.sqrt(np.mean(np.sum((fitted - found) ** 2, axis=1))))
+    sigma = _origin_sigma(H, index, found, layout.pitch_um, config.dot_noise_floor_px)
     sort = np.lexsort((index[:, 0], index[:, 1]))
     return GridDetection(
         reason=None,
@@ -264,6 +268,7 @@ def detect_grid(
         fit_rms_px=rms,
         ignored=tuple(ignored),
         missing=missing,
+        origin_sigma_px=sigma,
     )
 
 
@@ -670,6 +675,40 @@ def _robust_homography(
         if not allowed(trial):
             return H, keep, (k, float(off[worst])) if off[worst] > gross_px else None
         keep = trial
+
+
+def _origin_sigma(
+    H: np.ndarray, index: np.ndarray, found: np.ndarray, pitch_um: float, floor_px: float
+) -> float:
+    """Standard error (per axis) of the image of grid point (0, 0) under the fitted homography.
+
+    The dots' scatter about the homography, sigma^2 = sum r^2 / (2K - 8) (never below
+    ``floor_px``), propagated through the least-squares fit: cov = sigma^2 J0 (J^T J)^-1 J0^T,
+    with J the (2K, 8) derivatives of the dots' images with respect to the homography's
+    entries and J0 that of the origin. It grows with the scatter and with the origin's distance
+    from the dots used (the mark hidden: the origin is extrapolated to the lattice's corner).
+    """
+    c = found.mean(axis=0)
+    shift = np.array([[1.0, 0.0, -c[0]], [0.0, 1.0, -c[1]], [0.0, 0.0, 1.0]])
+    Hn = shift @ H @ np.diag([pitch_um, pitch_um, 1.0])  # grid indices -> centred pixels
+    Hn = Hn / Hn[2, 2]
+
+    def jacobian(q: np.ndarray) -> np.ndarray:
+        x, y = q[:, 0], q[:, 1]
+        w = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
+        u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / w
+        v = (Hn[1, 0] * x + Hn[1, 1] * y + Hn[1, 2]) / w
+        zero, one = np.zeros_like(x), np.ones_like(x)
+        du = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y], axis=1) / w[:, None]
+        dv = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y], axis=1) / w[:, None]
+        return np.stack([du, dv], axis=1).reshape(-1, 8)
+
+    q = index.astype(np.float64)
+    J, J0 = jacobian(q), jacobian(np.zeros((1, 2)))
+    r = _apply_h(H, index * pitch_um) - found
+    s2 = max(float(np.sum(r**2)) / max(2 * len(found) - 8, 1), floor_px**2)
+    cov = s2 * J0 @ np.linalg.pinv(J.T @ J) @ J0.T
+    return float(np.sqrt(np.trace(cov) / 2))
 
 
 def _homography(grid_um: np.ndarray, found: np.ndarray) -> np.ndarray | None:

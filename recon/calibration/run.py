@@ -156,7 +156,10 @@ def solve_calibration(
     """Solve camera matrices, stage axis and t_c from the grids detected in a sequence.
 
     Each camera matrix comes from the grid origins in that camera's images and the sensor
-    readings (Eq. 1), by normalised DLT refined by LM. The stage axis comes from the target's
+    readings (Eq. 1), by normalised DLT refined by LM, each origin weighed by its standard
+    error from its grid's fit (a grid with noisier dots, or with its mark hidden so that the
+    origin is extrapolated, counts less). The sensor readings' own noise is not known to the
+    sequence and is left out of the weights. The stage axis comes from the target's
     dots triangulated (Eq. 4) at each stage turn, t_c from the target pair (or, when its grid
     was rejected, the first turn found in both views). Rejected images are left out; the run
     fails only when a matrix has too few correspondences left, naming the rejected images.
@@ -182,11 +185,12 @@ def solve_calibration(
     for frame, m in sequence.manipulators.items():
         for cam in CAMERAS:
             used = [(p.reading_um, detections[p.images[cam]]) for p in m.positions]
-            used = [(x, d.origin_px) for x, d in used if d.found]
-            points = np.array([x for x, _ in used]).reshape(-1, 3)
-            pixels = np.array([px for _, px in used]).reshape(-1, 2)
+            found = [(x, d) for x, d in used if d.found]
+            points = np.array([x for x, _ in found]).reshape(-1, 3)
+            pixels = np.array([d.origin_px for _, d in found]).reshape(-1, 2)
+            sigma = np.array([d.origin_sigma_px for _, d in found])
             try:
-                fit = fit_camera_matrix(points, pixels)
+                fit = fit_camera_matrix(points, pixels, sigma_px=sigma)
             except DegenerateError as exc:
                 lost = [
                     f"{_relative(p.images[cam], source)} ({d.reason}: {d.detail})"

@@ -93,3 +93,34 @@ def test_fewer_than_six_points_are_refused_and_fewer_than_28_warned(rig, caplog)
         fit = fit_camera_matrix(X, m)
     assert "28 are recommended" in caplog.text
     assert fit.rms_px < 1e-4
+
+
+def test_weights_by_the_pixels_standard_errors_keep_noisy_points_from_pulling(rig):
+    # A quarter of the points ten times noisier (grids with the mark hidden, or dusty):
+    # weighing by their standard errors brings the matrix nearer the truth, in most draws.
+    P_true = rig.P("C1", "S")
+    wins, errors = 0, {"plain": [], "weighted": []}
+    for seed in range(10):
+        rng = np.random.default_rng(100 + seed)
+        X = _volume(rig, "S", 32, rng)
+        sigma = np.where(np.arange(32) < 8, 0.3, 0.03)
+        m = project(P_true, X) + rng.normal(0, 1, (32, 2)) * sigma[:, None]
+        held_out = _volume(rig, "S", 200, rng)
+        for name, s in (("plain", None), ("weighted", sigma)):
+            P = fit_camera_matrix(X, m, sigma_px=s).P
+            err = np.linalg.norm(project(P, held_out) - project(P_true, held_out), axis=1)
+            errors[name].append(np.sqrt(np.mean(err**2)))
+        wins += errors["weighted"][-1] < errors["plain"][-1]
+    assert wins >= 8
+    # Eight 0.3 px points among 24 of 0.03 px: the weighted fit is set by the good ones.
+    assert np.mean(errors["weighted"]) < 0.5 * np.mean(errors["plain"])
+    assert np.mean(errors["weighted"]) < 0.04
+
+
+def test_bad_standard_errors_are_refused(rig):
+    rng = np.random.default_rng(3)
+    X = _volume(rig, "N", 12, rng)
+    m = project(rig.P("C1", "N"), X)
+    for bad in (np.ones(11), np.r_[np.ones(11), 0.0], np.r_[np.ones(11), np.nan]):
+        with pytest.raises(ValueError, match="positive finite pixel standard errors"):
+            fit_camera_matrix(X, m, sigma_px=bad)

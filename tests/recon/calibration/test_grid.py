@@ -370,3 +370,29 @@ def test_many_hidden_dots_are_accepted_only_while_every_row_and_column_keeps_one
     # The whole last row hidden: the seen dots no longer fix the grid's extent; rejected.
     row = _dark_speck(row, dots[index.index((6, 6))], radius_px)
     assert detect_grid(row, layout).reason == "layout"
+
+
+@pytest.mark.parametrize("hide_origin", [False, True])
+def test_origin_standard_error_matches_the_scatter_of_refits(hide_origin):
+    # Dots of the S layout under a perspective homography, 0.1 px of noise per axis: the
+    # predicted standard error of the origin matches the spread of the fitted origins over
+    # 400 noise draws, and grows when the origin's own dot is left out (extrapolated).
+    from recon.calibration.grid import _homography, _origin_sigma
+
+    layout = GRIPPER_LAYOUTS["S"]
+    H = np.array([[0.38, -0.07, 900.0], [0.05, 0.41, 700.0], [2e-5, -1e-5, 1.0]])
+    index = layout.index[1:] if hide_origin else layout.index
+    q = np.c_[index * layout.pitch_um, np.ones(len(index))] @ H.T
+    true = q[:, :2] / q[:, 2:]
+    rng = np.random.default_rng(4)
+    origins, predicted = [], []
+    for _ in range(400):
+        found = true + rng.normal(0, 0.1, true.shape)
+        Hf = _homography(index * layout.pitch_um, found)
+        assert Hf is not None
+        origin = Hf @ np.array([0.0, 0.0, 1.0])
+        origins.append(origin[:2] / origin[2])
+        predicted.append(_origin_sigma(Hf, index, found, layout.pitch_um, 0.01))
+    spread = np.sqrt(np.mean(np.var(np.array(origins), axis=0)))
+    assert np.mean(predicted) == pytest.approx(spread, rel=0.15)
+    assert (0.05 if hide_origin else 0.03) < spread < (0.12 if hide_origin else 0.07)

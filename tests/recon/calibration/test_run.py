@@ -117,7 +117,8 @@ def test_reported_rms_matches_a_direct_fit():
     positions = sequence.manipulators["N"].positions
     X = np.array([p.reading_um for p in positions])
     m = np.array([detections[p.images["C1"]].origin_px for p in positions])
-    fit = fit_camera_matrix(X, m)
+    sigma = np.array([detections[p.images["C1"]].origin_sigma_px for p in positions])
+    fit = fit_camera_matrix(X, m, sigma_px=sigma)
     (row,) = [r for r in report.matrices if (r.camera, r.frame) == ("C1", "N")]
     assert row.rms_px == pytest.approx(fit.rms_px) and row.max_px == pytest.approx(fit.max_px)
     assert row.n_points == 32
