@@ -348,21 +348,19 @@ def _stage_axis(
     if len(seen) < 3:
         log.warning("the target was found at only %d stage turns; no stage axis", len(seen))
         return None
-    # Dots found in both views at every turn, so each one gives a full circle.
-    common = set.intersection(
-        *({tuple(ij) for ij in d.index} for _, d1, d2 in seen for d in (d1, d2))
-    )
-    keys = sorted(common)
-    points = []
-    for _, d1, d2 in seen:
-        m = []
-        for d in (d1, d2):
-            lookup = {tuple(ij): k for k, ij in enumerate(d.index)}
-            m.append(d.dots_px[[lookup[k] for k in keys]])
-        points.append(triangulate(P1, P2, m[0], m[1]))
+    # Each dot at the turns it is found in both views (NaN at the others).
+    keys = sorted({tuple(ij) for _, d1, _ in seen for ij in d1.index})
+    column = {k: n for n, k in enumerate(keys)}
+    points = np.full((len(seen), len(keys), 3), np.nan)
+    for t, (_, d1, d2) in enumerate(seen):
+        in2 = {tuple(ij): k for k, ij in enumerate(d2.index)}
+        pairs = [(k, in2[tuple(ij)]) for k, ij in enumerate(d1.index) if tuple(ij) in in2]
+        i1, i2 = np.array(pairs, dtype=np.int64).reshape(-1, 2).T
+        cols = [column[tuple(ij)] for ij in d1.index[i1]]
+        points[t, cols] = triangulate(P1, P2, d1.dots_px[i1], d2.dots_px[i2])
     angles = np.array([a for a, _, _ in seen])
     try:
-        return fit_stage_axis(np.stack(points), angles, min_radius_um=config.min_axis_radius_um)
+        return fit_stage_axis(points, angles, min_radius_um=config.min_axis_radius_um)
     except InputError as exc:
         raise InputError(source, exc.detail, key="target.turns") from None
 

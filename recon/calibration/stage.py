@@ -8,6 +8,9 @@ import numpy as np
 
 from recon.errors import InputError
 
+#: Fewest angles a target point must be seen at for its circle (three fix a circle exactly).
+MIN_CIRCLE_ANGLES = 4
+
 
 @dataclass(frozen=True)
 class Circle3D:
@@ -75,9 +78,14 @@ def fit_stage_axis(
     it. The direction is the radius²-weighted mean of the circle normals and the point the
     same mean of the centres, moved along the axis onto the plane of the points.
 
+    A point not seen at some angles (NaN there: dust over a dot, a dot left out of its grid)
+    keeps its circle from the angles it was seen at, when there are at least
+    `MIN_CIRCLE_ANGLES` of them spanning 20 degrees or more; else it is left out. Dropping it
+    from every angle instead would leave few points once each image has lost a few.
+
     Parameters
     ----------
-    points_um : (A, K, 3) the K target points at each of A angles.
+    points_um : (A, K, 3) the K target points at each of A angles; NaN where not seen.
     angles_rad : (A,) stage angles, counter-clockwise positive seen from above.
     min_radius_um : points closer to the axis than this are left out (their circle is noise).
     """
@@ -87,7 +95,11 @@ def fit_stage_axis(
         raise ValueError(f"expected (A, K, 3) points for {len(angles)} angles, got {X.shape}")
     if len(angles) < 3 or np.ptp(angles) < np.deg2rad(20):
         raise InputError(None, "the stage axis needs at least 3 angles spanning >= 20 degrees")
-    circles = [fit_circle_3d(X[:, k], angles) for k in range(X.shape[1])]
+    circles = []
+    for k in range(X.shape[1]):
+        seen = np.all(np.isfinite(X[:, k]), axis=1)
+        if seen.sum() >= MIN_CIRCLE_ANGLES and np.ptp(angles[seen]) >= np.deg2rad(20):
+            circles.append(fit_circle_3d(X[seen, k], angles[seen]))
     circles = [c for c in circles if c.radius_um >= min_radius_um]
     if len(circles) < 2:
         raise InputError(None, f"fewer than 2 target points lie {min_radius_um} µm off the axis")
@@ -95,7 +107,8 @@ def fit_stage_axis(
     direction = np.sum([wi * c.normal for wi, c in zip(w, circles, strict=True)], axis=0)
     direction /= np.linalg.norm(direction)
     centre = np.sum([wi * c.centre_um for wi, c in zip(w, circles, strict=True)], axis=0) / w.sum()
-    plane_point = X.reshape(-1, 3).mean(axis=0)
+    flat = X.reshape(-1, 3)
+    plane_point = flat[np.all(np.isfinite(flat), axis=1)].mean(axis=0)
     point = centre + ((plane_point - centre) @ direction) * direction
     rms = float(np.sqrt(np.mean([c.rms_um**2 for c in circles])))
     return StageAxisFit(point_um=point, direction=direction, circles=tuple(circles), rms_um=rms)

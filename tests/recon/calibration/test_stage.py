@@ -63,3 +63,29 @@ def test_t_c_of_a_pure_translation_and_of_an_affine_field():
     field = np.array([[900.0, 1000.0], [1100.0, 1200.0]])
     want = [52.0, -3.0] + (field.mean(axis=0) - 1000.0) @ A.T
     np.testing.assert_allclose(measure_t_c(m1, m2, field), want, atol=1e-9)
+
+
+def test_points_missing_at_some_angles_keep_their_circles():
+    # The target of the test above, each point hidden at one or two of the six angles (NaN),
+    # a few at four: those seen at four angles or more still give the axis; the rest are out.
+    rng = np.random.default_rng(6)
+    axis_point = np.array([4200.0, 3100.0, 1800.0])
+    axis_dir = np.array([0.004, -0.003, 1.0]) / np.linalg.norm([0.004, -0.003, 1.0])
+    e1 = np.cross(axis_dir, [0, 1, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis_dir, e1)
+    grid = np.stack(np.meshgrid(np.arange(-3, 4), np.arange(-3, 4)), -1).reshape(-1, 2) * 400.0
+    target = axis_point + (grid + np.array([40.0, -25.0])) @ np.stack([e1, e2])
+    angles = np.deg2rad([0, 60, 120, 180, 240, 300])
+    turned = np.stack(
+        [axis_point + (target - axis_point) @ _rotation(axis_dir, a).T for a in angles]
+    )
+    noisy = turned + rng.normal(0, 0.3, turned.shape)
+    for k in range(turned.shape[1]):
+        hidden = rng.choice(6, size=4 if k % 10 == 3 else 1 + k % 2, replace=False)
+        noisy[hidden, k] = np.nan
+    fit = fit_stage_axis(noisy, angles)
+    assert np.linalg.norm(fit.point_um - axis_point) < 0.5
+    assert np.degrees(np.arccos(fit.direction @ axis_dir)) < 0.01
+    # 49 points: 5 seen at only two angles, the one nearest the axis too close to it.
+    assert len(fit.circles) == 49 - 5 - 1
