@@ -167,6 +167,9 @@ def test_calibration_images_are_flat_field_corrected_before_the_grid_is_found(tm
     np.testing.assert_array_equal(got.index, want.index)
     assert np.abs(got.dots_px - want.dots_px).max() < 0.05  # measured 0.012
     assert np.linalg.norm(got.origin_px - want.origin_px) < 0.02  # measured 0.003
-    # Uncorrected, the shadowed dots are found a pixel off (measured 1.0-1.4 px).
+    # Uncorrected, the shadowed dots are found a pixel off (measured 1.0-1.4 px): the grid's
+    # fit can only leave them out as lying off the others (corrected, every dot is used).
     raw = _detect_file((paths["seen"], layout, size, DetectorConfig(), None))
-    assert not raw.found or np.linalg.norm(raw.origin_px - want.origin_px) > 0.3  # meas. 0.67
+    shadowed = {tuple(ij) for ij in layout.index[[0, 5, 11]]}
+    assert raw.found and shadowed <= {tuple(ij) for ij in raw.missing}
+    assert len(got.missing) == 0 and len(got.index) == len(layout.index)
