@@ -48,6 +48,14 @@ class CalibrateConfig:
     """Smallest ratio of a dot's minor to major axis (second moments)."""
     max_missing_dots: int = 2
     """Dots of a layout that may be hidden (by dust or a glint) inside the view."""
+    max_missing_share: float = 0.2
+    """Share of a layout's dots that may be hidden when the rest still span every row and
+    column of it (more than ``max_missing_dots``)."""
+    dot_noise_floor_px: float = 0.03
+    """Smallest standard deviation of a dot centre (per axis) assumed by the outlier test, px."""
+    outlier_sigma: float = 3.7
+    """Dots further off the homography of the others than this many standard deviations of
+    the image's dot centres are left out of the grid's fit."""
     warn_rms_px: float = 0.2
     """Warn when a camera matrix's RMS reprojection error exceeds this, px (Section V)."""
     min_axis_radius_um: float = 200.0
@@ -66,6 +74,9 @@ class CalibrateConfig:
             min_convexity=self.min_convexity,
             min_axis_ratio=self.min_axis_ratio,
             max_missing_dots=self.max_missing_dots,
+            max_missing_share=self.max_missing_share,
+            dot_noise_floor_px=self.dot_noise_floor_px,
+            outlier_sigma=self.outlier_sigma,
         )
 
 
@@ -145,7 +156,10 @@ def solve_calibration(
     """Solve camera matrices, stage axis and t_c from the grids detected in a sequence.
 
     Each camera matrix comes from the grid origins in that camera's images and the sensor
-    readings (Eq. 1), by normalised DLT refined by LM. The stage axis comes from the target's
+    readings (Eq. 1), by normalised DLT refined by LM, each origin weighed by its standard
+    error from its grid's fit (a grid with noisier dots, or with its mark hidden so that the
+    origin is extrapolated, counts less). The sensor readings' own noise is not known to the
+    sequence and is left out of the weights. The stage axis comes from the target's
     dots triangulated (Eq. 4) at each stage turn, t_c from the target pair (or, when its grid
     was rejected, the first turn found in both views). Rejected images are left out; the run
     fails only when a matrix has too few correspondences left, naming the rejected images.
@@ -171,11 +185,12 @@ def solve_calibration(
     for frame, m in sequence.manipulators.items():
         for cam in CAMERAS:
             used = [(p.reading_um, detections[p.images[cam]]) for p in m.positions]
-            used = [(x, d.origin_px) for x, d in used if d.found]
-            points = np.array([x for x, _ in used]).reshape(-1, 3)
-            pixels = np.array([px for _, px in used]).reshape(-1, 2)
+            found = [(x, d) for x, d in used if d.found]
+            points = np.array([x for x, _ in found]).reshape(-1, 3)
+            pixels = np.array([d.origin_px for _, d in found]).reshape(-1, 2)
+            sigma = np.array([d.origin_sigma_px for _, d in found])
             try:
-                fit = fit_camera_matrix(points, pixels)
+                fit = fit_camera_matrix(points, pixels, sigma_px=sigma)
             except DegenerateError as exc:
                 lost = [
                     f"{_relative(p.images[cam], source)} ({d.reason}: {d.detail})"
@@ -333,21 +348,19 @@ def _stage_axis(
     if len(seen) < 3:
         log.warning("the target was found at only %d stage turns; no stage axis", len(seen))
         return None
-    # Dots found in both views at every turn, so each one gives a full circle.
-    common = set.intersection(
-        *({tuple(ij) for ij in d.index} for _, d1, d2 in seen for d in (d1, d2))
-    )
-    keys = sorted(common)
-    points = []
-    for _, d1, d2 in seen:
-        m = []
-        for d in (d1, d2):
-            lookup = {tuple(ij): k for k, ij in enumerate(d.index)}
-            m.append(d.dots_px[[lookup[k] for k in keys]])
-        points.append(triangulate(P1, P2, m[0], m[1]))
+    # Each dot at the turns it is found in both views (NaN at the others).
+    keys = sorted({tuple(ij) for _, d1, _ in seen for ij in d1.index})
+    column = {k: n for n, k in enumerate(keys)}
+    points = np.full((len(seen), len(keys), 3), np.nan)
+    for t, (_, d1, d2) in enumerate(seen):
+        in2 = {tuple(ij): k for k, ij in enumerate(d2.index)}
+        pairs = [(k, in2[tuple(ij)]) for k, ij in enumerate(d1.index) if tuple(ij) in in2]
+        i1, i2 = np.array(pairs, dtype=np.int64).reshape(-1, 2).T
+        cols = [column[tuple(ij)] for ij in d1.index[i1]]
+        points[t, cols] = triangulate(P1, P2, d1.dots_px[i1], d2.dots_px[i2])
     angles = np.array([a for a, _, _ in seen])
     try:
-        return fit_stage_axis(np.stack(points), angles, min_radius_um=config.min_axis_radius_um)
+        return fit_stage_axis(points, angles, min_radius_um=config.min_axis_radius_um)
     except InputError as exc:
         raise InputError(source, exc.detail, key="target.turns") from None
 
