@@ -17,6 +17,7 @@ import numpy as np
 
 from recon.background import constant_background, estimate_background
 from recon.branches import GapRule, sort_branches
+from recon.defects import correct_defects
 from recon.errors import InputError
 from recon.preprocess import Variant, clean_mask, threshold_fast, threshold_literal
 from recon.reasons import Reason
@@ -42,6 +43,9 @@ class PreprocessConfig:
     """With T = "auto": T is this many noise standard deviations above the background."""
     background_cell_um: float = 160.0
     """Grid cell of the background estimate (µm): a few fibre widths, below the light's scale."""
+    defects_k_sigma: float = 6.0
+    """Pixels this many noise levels from their 3x3 median are sensor defects (hot or dead
+    pixels) and take the median, before anything else (`recon.defects`); 0: none (the paper)."""
     denoise_um: float = 2.5
     """Gaussian sigma (µm) of a smoothing before thresholding, below a fibre's width; 0: none."""
     D_px: int = 100
@@ -88,7 +92,7 @@ class PreprocessConfig:
                 raise InputError(
                     None, f"expected a positive number, got {getattr(self, key)!r}", key=key
                 )
-        for key in ("denoise_um", "corner_fill_um"):
+        for key in ("defects_k_sigma", "denoise_um", "corner_fill_um"):
             if not getattr(self, key) >= 0:
                 raise InputError(None, f"expected 0 or more, got {getattr(self, key)!r}", key=key)
 
@@ -107,48 +111,62 @@ class ImageAnalysis:
     graph: SkeletonGraph | None  # None when the bond failed at the threshold
     bond: BondSkeleton2D | None  # None unless legal
     background: str  # what was taken off before thresholding: "grid" or "none"
+    image: np.ndarray  # (H, W) uint8, the input with its sensor defects replaced (or as it is)
+    defects_replaced: int  # pixels replaced as sensor defects (0 with defects_k_sigma = 0)
     noise_dn: float  # robust noise standard deviation of the background (DN)
     low_dn: int  # the low threshold T the walk started from (DN, of the thresholded image)
     timings_s: dict[str, float] = field(default_factory=dict)  # step -> seconds, and "total"
 
 
+@dataclass(frozen=True)
+class PreparedImage:
+    """One image made ready for III.A's walk: defects replaced, smoothed, background off."""
+
+    image: np.ndarray  # (H, W) uint8, the input with its sensor defects replaced (or as it is)
+    defects_replaced: int  # pixels replaced as sensor defects
+    walk: np.ndarray  # (H, W) uint8, the image the iterative threshold walks on
+    noise_dn: float | None  # the background's noise (DN); None when neither background nor T
+    low_dn: int  # the low threshold T (DN) of ``walk``
+
+
 def prepare_image(
     image_u8: np.ndarray, config: PreprocessConfig, *, pixel_size_um: float
-) -> tuple[np.ndarray, float | None, int]:
-    """Smooth, take the background off and choose the low threshold T (before III.A's walk).
+) -> PreparedImage:
+    """Replace defects, smooth, take the background off and choose the low threshold T.
 
-    With ``background = "grid"`` the image's own background (`recon.background`) is subtracted
-    and T counts from it; with ``"none"`` the image is thresholded as it is (the paper), and
-    ``T = "auto"`` counts from its median. ``T = "auto"`` is ``k_sigma`` robust noise standard
-    deviations (of the smoothed image, at least half a DN: the 8-bit rounding) above that.
-
-    Returns
-    -------
-    image : (H, W) uint8, the image the iterative threshold walks on.
-    noise_dn : the background's noise (DN), None when neither background nor T needed it.
-    low_dn : the low threshold T (DN) of ``image``.
+    Isolated defective pixels are replaced first (``defects_k_sigma``, `recon.defects`); the
+    corrected image is what every later step of the bond reads, the centreline profiles
+    included. With ``background = "grid"`` the image's own background (`recon.background`) is
+    subtracted and T counts from it; with ``"none"`` the image is thresholded as it is (the
+    paper), and ``T = "auto"`` counts from its median. ``T = "auto"`` is ``k_sigma`` robust
+    noise standard deviations (of the smoothed image, at least half a DN: the 8-bit rounding)
+    above that.
     """
-    image = image_u8
+    image, replaced = image_u8, 0
+    if config.defects_k_sigma > 0:
+        fixed = correct_defects(image_u8, k_sigma=config.defects_k_sigma)
+        image, replaced = fixed.image, fixed.replaced
+    walk = image
     if config.denoise_um > 0:
         sigma_px = config.denoise_um / pixel_size_um
         # A kernel of +-2 sigma: OpenCV's default +-4 sigma for 8 bits costs several times more.
         size = 2 * int(np.ceil(2 * sigma_px)) + 1
-        image = cv2.GaussianBlur(image, (size, size), sigma_px)
+        walk = cv2.GaussianBlur(walk, (size, size), sigma_px)
     base_dn = 0.0
     if config.background == "grid":
         background = estimate_background(
-            image, pixel_size_um=pixel_size_um, cell_um=config.background_cell_um
+            walk, pixel_size_um=pixel_size_um, cell_um=config.background_cell_um
         )
-        image = background.subtract(image)
+        walk = background.subtract(walk)
         noise_dn = background.noise_dn
     elif config.T == "auto":
-        base_dn, noise_dn = constant_background(image)
+        base_dn, noise_dn = constant_background(walk)
     else:
-        return image, None, config.T
+        return PreparedImage(image, replaced, walk, None, config.T)
     if config.T != "auto":
-        return image, noise_dn, config.T
+        return PreparedImage(image, replaced, walk, noise_dn, config.T)
     low = int(np.ceil(base_dn + config.k_sigma * max(noise_dn, 0.5)))
-    return image, noise_dn, min(max(low, 1), 255)
+    return PreparedImage(image, replaced, walk, noise_dn, min(max(low, 1), 255))
 
 
 def analyse_image(
@@ -172,12 +190,13 @@ def analyse_image(
         raise InputError(None, f"expected a positive pixel size, got {pixel_size_um!r}")
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    image, noise_dn, low_dn = prepare_image(image_u8, config, pixel_size_um=pixel_size_um)
+    prepared = prepare_image(image_u8, config, pixel_size_um=pixel_size_um)
+    low_dn = prepared.low_dn
     tb = time.perf_counter()
     times["background"] = tb - t0
     run = threshold_fast if config.method == "fast" else threshold_literal
     result = run(
-        image,
+        prepared.walk,
         low_dn=low_dn,
         diameter_px=config.D_px,
         variant=config.variant,
@@ -189,7 +208,9 @@ def analyse_image(
     times["threshold"] = t1 - tb
     common = dict(
         background=config.background,
-        noise_dn=noise_dn,
+        image=prepared.image,
+        defects_replaced=prepared.defects_replaced,
+        noise_dn=prepared.noise_dn,
         low_dn=low_dn,
         threshold_dn=result.threshold_dn,
         stable_levels=result.stable_levels,

@@ -102,13 +102,15 @@ def view_params(views: tuple[ImageAnalysis, ...], *, flat_field: list[str]) -> d
 
     ``flat_field`` (the cameras whose images were flat-field corrected first), and per camera
     analysed
-    (C1 first; C2 is absent when C1 failed): the background's noise ``noise_dn`` (None when
+    (C1 first; C2 is absent when C1 failed): the pixels replaced as sensor defects
+    ``defects_replaced``, the background's noise ``noise_dn`` (None when
     not estimated), the starting threshold ``threshold_start_dn`` (T) and the chosen level
     ``threshold_dn``.
     """
     cameras = ("C1", "C2")[: len(views)]
     return {
         "flat_field": flat_field,
+        "defects_replaced": {c: v.defects_replaced for c, v in zip(cameras, views, strict=True)},
         "noise_dn": {c: v.noise_dn for c, v in zip(cameras, views, strict=True)},
         "threshold_start_dn": {c: v.low_dn for c, v in zip(cameras, views, strict=True)},
         "threshold_dn": {c: v.threshold_dn for c, v in zip(cameras, views, strict=True)},
@@ -193,8 +195,10 @@ def detect_bond(
     fibers1, fibers2 = bond1.fibers_px, pairing.fibers_c2_px
     sigma1 = sigma2 = None
     if config.correspond.centreline == "profile":
-        lines1 = refine_fibers(image_c1, fibers1, w_um=preprocess.W_um, pixel_size_um=pixel_um)
-        lines2 = refine_fibers(image_c2, fibers2, w_um=preprocess.W_um, pixel_size_um=pixel_um)
+        # The images with their sensor defects replaced: a hot pixel is no edge.
+        image1, image2 = views[0].image, views[1].image
+        lines1 = refine_fibers(image1, fibers1, w_um=preprocess.W_um, pixel_size_um=pixel_um)
+        lines2 = refine_fibers(image2, fibers2, w_um=preprocess.W_um, pixel_size_um=pixel_um)
         fibers1 = tuple(c.points_px for c in lines1)
         fibers2 = tuple(c.points_px for c in lines2)
         sigma1 = tuple(c.sigma_px for c in lines1)

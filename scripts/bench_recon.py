@@ -104,7 +104,8 @@ def _peak_mb(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> float:
 
 def stage_threshold(frame: Frame, config: PreprocessConfig) -> dict[str, Any]:
     """Literal loop vs one-pass flood: times, levels walked, speed-up, identical output."""
-    image, _, low_dn = prepare_image(frame.image, config, pixel_size_um=frame.pixel_size_um)
+    prepared = prepare_image(frame.image, config, pixel_size_um=frame.pixel_size_um)
+    image, low_dn = prepared.walk, prepared.low_dn
     kwargs: dict[str, Any] = dict(
         low_dn=low_dn,
         diameter_px=config.D_px,
@@ -404,7 +405,7 @@ def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
 
 # "paper" is Sec. III.A's preprocessing (T = 30 on the image as it is): the baseline of "auto",
 # the default (background grid, T = "auto"), measured in the same run.
-PAPER = PreprocessConfig(T=30, background="none", denoise_um=0.0)
+PAPER = PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0)
 PRESETS: dict[str, PreprocessConfig] = {
     "paper": PAPER,
     "auto": PreprocessConfig(),

@@ -97,7 +97,7 @@ ROWS: dict[str, dict[str, Any]] = {
 }
 
 MODES: dict[str, PreprocessConfig] = {
-    "paper": PreprocessConfig(T=30, background="none", denoise_um=0.0),
+    "paper": PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0),
     "auto": PreprocessConfig(),
     "auto-half": PreprocessConfig(level_fraction=0.5),
 }

@@ -33,7 +33,7 @@ def test_each_case_gets_its_reason(case, variant):
         assert (analysis.bond is not None) == (EXPECTED[case] is None)
 
 
-PAPER = {"T": 30, "background": "none", "denoise_um": 0.0}
+PAPER = {"T": 30, "background": "none", "defects_k_sigma": 0.0, "denoise_um": 0.0}
 
 
 @pytest.mark.parametrize(("seed", "mode"), [(3, PAPER), (11, {})])

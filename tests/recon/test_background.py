@@ -8,7 +8,7 @@ from recon.background import estimate_background
 from recon.errors import ImageError, InputError
 from tests.recon._images import curve, make_case
 
-PAPER = PreprocessConfig(T=30, background="none", denoise_um=0.0)
+PAPER = PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0)
 
 
 def _light(shape: tuple[int, int], ramp_dn: float, corner_dn: float) -> np.ndarray:
@@ -77,7 +77,8 @@ def test_auto_threshold_on_pure_noise_finds_no_object(background):
     got = analyse_image(image, config, pixel_size_um=2.5)
     assert got.reason == "no-object"
     # The noise is that of the smoothed image, the threshold k of them above the background.
-    _, noise, low = prepare_image(image, config, pixel_size_um=2.5)
+    prepared = prepare_image(image, config, pixel_size_um=2.5)
+    noise, low = prepared.noise_dn, prepared.low_dn
     assert got.noise_dn == noise and 0.5 < noise < 4.0
     assert low == int(np.ceil((20.0 if background == "none" else 0.0) + 5.0 * noise))
 
@@ -85,8 +86,9 @@ def test_auto_threshold_on_pure_noise_finds_no_object(background):
 def test_paper_mode_thresholds_the_image_as_it_is():
     image = np.zeros((50, 60), np.uint8)
     image[20:23, 5:55] = 100
-    got, noise, low = prepare_image(image, PAPER, pixel_size_um=2.5)
-    assert got is image and noise is None and low == 30
+    got = prepare_image(image, PAPER, pixel_size_um=2.5)
+    assert got.walk is image and got.image is image and got.defects_replaced == 0
+    assert got.noise_dn is None and got.low_dn == 30
 
 
 def test_bad_settings_and_images_are_named():

@@ -14,7 +14,7 @@ from recon.io.result import read_result
 from workbench.detection import detect_dataset
 from workbench.synth.dataset import synth_dataset
 
-PAPER = PreprocessConfig(T=30, background="none", denoise_um=0.0)
+PAPER = PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0)
 
 
 def _optics(shape):
