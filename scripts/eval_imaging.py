@@ -11,7 +11,8 @@ same bonds, so a row's difference from ``clean`` is the imaging's; an existing s
 settings is reused), detected with each preprocessing mode (``paper``: T = 30 DN, no
 background, no smoothing, as Sec. III.A; ``auto``: the defaults, background grid and
 T = "auto"; ``auto-half``: the same keeping the level halfway from T to the highest
-one-object one) into ``OUT/<row>/<mode>``, and scored against the truth (`workbench.evaluate`).
+one-object one; ``auto-no-defects``: the defaults without the sensor-defect correction,
+`recon.defects`) into ``OUT/<row>/<mode>``, and scored against the truth (`workbench.evaluate`).
 Columns: legal agreement, share of truly legal bonds reconstructed, median centreline distance
 (µm), grasp validity on the true centrelines, and the end-point error (µm, 3D): for every true
 fibre end of a reconstructed legal bond, the distance to the nearest reconstructed fibre end
@@ -100,6 +101,7 @@ MODES: dict[str, PreprocessConfig] = {
     "paper": PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0),
     "auto": PreprocessConfig(),
     "auto-half": PreprocessConfig(level_fraction=0.5),
+    "auto-no-defects": PreprocessConfig(defects_k_sigma=0.0),
 }
 
 

@@ -57,7 +57,10 @@ def test_a_legal_pair_is_reconstructed_near_the_truth(dataset, tmp_path, capsys)
     # What preprocessing did, per view: background taken off, noise, the walk's start and end.
     params = result.params
     assert params["background"] == "grid" and params["flat_field"] == []
+    assert params["defects_k_sigma"] == 6.0
     for cam in ("C1", "C2"):
+        # A clean image: a few hundred pixels at most (on fibre edges) replaced.
+        assert 0 <= params["defects_replaced"][cam] < 2000
         assert 0.1 < params["noise_dn"][cam] < 5.0
         assert params["threshold_start_dn"][cam] == np.ceil(5.0 * params["noise_dn"][cam])
         assert params["threshold_dn"][cam] >= params["threshold_start_dn"][cam]

@@ -64,6 +64,7 @@ def test_flat_field_frames_correct_both_cameras_before_the_paper_threshold(shade
     result = read_result(tmp_path / "r1" / "b0001.json")
     assert result.params["flat_field"] == ["C1", "C2"]
     assert result.params["threshold_start_dn"] == {"C1": 30, "C2": 30}
+    assert result.params["defects_replaced"] == {"C1": 0, "C2": 0}
 
 
 def test_a_saturated_flat_stops_the_run_before_anything_is_written(shaded, tmp_path):
