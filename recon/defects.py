@@ -82,13 +82,20 @@ def correct_defects(image_u8: np.ndarray, *, k_sigma: float = 6.0) -> DefectCorr
     residual = cv2.absdiff(image_u8, median)
     noise = _band_noise(median[::SAMPLE_ROW_STEP], residual[::SAMPLE_ROW_STEP])
     limit = _limits(noise, k_sigma)
-    flagged = cv2.compare(residual, cv2.LUT(median, limit), cv2.CMP_GE)
-    replaced = cv2.countNonZero(flagged)
+    # The dark bands' limit is the lowest (the noise never falls with the light): only the few
+    # pixels beyond it are looked up against their own band's.
+    candidates = cv2.compare(residual, int(limit[0]), cv2.CMP_GE)
+    if cv2.countNonZero(candidates) == 0:
+        return DefectCorrection(image_u8, 0, noise, limit)
+    cols, rows = cv2.findNonZero(candidates).reshape(-1, 2).T
+    level = median[rows, cols]
+    flagged = residual[rows, cols] >= limit[level]
+    replaced = int(np.count_nonzero(flagged))
     if replaced == 0:
         return DefectCorrection(image_u8, 0, noise, limit)
     out = image_u8.copy()
-    cv2.copyTo(median, flagged, out)
-    return DefectCorrection(out, int(replaced), noise, limit)
+    out[rows[flagged], cols[flagged]] = level[flagged]
+    return DefectCorrection(out, replaced, noise, limit)
 
 
 def correct_defects_reference(image_u8: np.ndarray, *, k_sigma: float = 6.0) -> np.ndarray:
