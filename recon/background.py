@@ -19,7 +19,7 @@ It is a plain function of the image (`estimate_background`), for bond images and
 images alike; `Background.subtract` takes it off, `Background.level_dn` gives it per pixel.
 
 The noise level is the median absolute deviation (x 1.4826) of full-resolution pixels from that
-background, over a sparse lattice of background pixels: per pixel, so it is the sigma the
+background, over a sparse lattice of background pixels (every 40 µm): per pixel, so it is the sigma the
 threshold faces, whether or not the noise is spatially correlated.
 """
 
@@ -37,6 +37,10 @@ logger = logging.getLogger("fiberbond.background")
 
 MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per median absolute deviation
 _MIN_FREE = 0.3  # a cell with fewer background pixels than this share takes its neighbours'
+# The noise is measured on every this many binned pixels along each axis: a 40 µm lattice,
+# some 20 000 pixels of a full frame, gives the MAD to about 1 % at a quarter of the cost of
+# every other one.
+_NOISE_STEP = 4
 
 
 @dataclass(frozen=True)
@@ -109,22 +113,23 @@ def estimate_background(
     n = ordered.shape[-1]
     grid = 0.5 * (ordered[..., (n - 1) // 2] + ordered[..., n // 2])
     level_bins = _upsample(grid, shape_bins)
-    sigma_bin = _mad_sigma((binned - level_bins)[::2, ::2])
+    step = _NOISE_STEP
+    sigma_bin = _mad_sigma((binned - level_bins)[::step, ::step])
     # Quantisation keeps a floor under the binned noise of a very clean image.
     bright = binned > level_bins + mask_k * max(sigma_bin, 0.3)
     bright = cv2.dilate(bright.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
     grid, free = _cell_medians(cells, by_cell(bright), grid)
     grid = _fill(grid, free >= _MIN_FREE)
-    # Per-pixel noise: the full-resolution pixels nearest every other binned pixel's centre.
-    level_bins = _upsample(grid, shape_bins)[::2, ::2]
+    # Per-pixel noise: the full-resolution pixels nearest the lattice's binned pixel centres.
+    level_bins = _upsample(grid, shape_bins)[::step, ::step]
     rows = np.minimum(
-        ((np.arange(0, shape_bins[0], 2) + 0.5) * h / shape_bins[0]).astype(int), h - 1
+        ((np.arange(0, shape_bins[0], step) + 0.5) * h / shape_bins[0]).astype(int), h - 1
     )
     cols = np.minimum(
-        ((np.arange(0, shape_bins[1], 2) + 0.5) * w / shape_bins[1]).astype(int), w - 1
+        ((np.arange(0, shape_bins[1], step) + 0.5) * w / shape_bins[1]).astype(int), w - 1
     )
     resid = image[np.ix_(rows, cols)].astype(np.float32) - level_bins
-    keep = ~bright[::2, ::2]
+    keep = ~bright[::step, ::step]
     noise = _mad_sigma(resid[keep] if keep.sum() >= 100 else resid)
     logger.debug("background %.1f-%.1f DN, noise %.2f DN", grid.min(), grid.max(), noise)
     return Background(grid_dn=grid, shape=(h, w), noise_dn=noise)
