@@ -19,8 +19,8 @@ It is a plain function of the image (`estimate_background`), for bond images and
 images alike; `Background.subtract` takes it off, `Background.level_dn` gives it per pixel.
 
 The noise level is the median absolute deviation (x 1.4826) of full-resolution pixels from that
-background, over a sparse lattice of background pixels (every 40 µm): per pixel, so it is the sigma the
-threshold faces, whether or not the noise is spatially correlated.
+background, over a sparse lattice of background pixels (every 40 µm): per pixel, so it is the
+sigma the threshold faces, whether or not the noise is spatially correlated.
 """
 
 from __future__ import annotations

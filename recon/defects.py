@@ -84,12 +84,13 @@ def correct_defects(image_u8: np.ndarray, *, k_sigma: float = 6.0) -> DefectCorr
     limit = _limits(noise, k_sigma)
     # The dark bands' limit is the lowest (the noise never falls with the light): only the few
     # pixels beyond it are looked up against their own band's.
-    candidates = cv2.compare(residual, int(limit[0]), cv2.CMP_GE)
+    _, candidates = cv2.threshold(residual, float(limit[0]) - 0.5, 255, cv2.THRESH_BINARY)
     if cv2.countNonZero(candidates) == 0:
         return DefectCorrection(image_u8, 0, noise, limit)
-    cols, rows = cv2.findNonZero(candidates).reshape(-1, 2).T
-    level = median[rows, cols]
-    flagged = residual[rows, cols] >= limit[level]
+    points = np.asarray(cv2.findNonZero(candidates), dtype=np.intp).reshape(-1, 2)
+    cols, rows = points[:, 0], points[:, 1]
+    level = np.asarray(median[rows, cols], dtype=np.uint8)
+    flagged = residual[rows, cols] >= np.take(limit, level)
     replaced = int(np.count_nonzero(flagged))
     if replaced == 0:
         return DefectCorrection(image_u8, 0, noise, limit)
