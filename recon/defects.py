@@ -10,9 +10,11 @@ The optics cannot make such an impulse: the point spread function's sigma is at 
 (1 px at full resolution), so every detail of the light covers a 3x3 neighbourhood and stays
 close to that neighbourhood's median, however bright it is. A pixel further than ``k_sigma``
 noise levels from the median of its 3x3 window is therefore a defect and takes that median
-(the "cosmetic correction" of astronomical imaging); every other pixel is left as it is, so a
-clean image comes out unchanged. The median of the window is unmoved by up to four defects in
-it (a couplet of hot pixels included).
+(the "cosmetic correction" of astronomical imaging); every other pixel is left as it is. The
+median of the window is unmoved by up to four defects in it (a couplet of hot pixels included).
+A clean image comes out all but unchanged: on rendered clean bonds 100-500 of the 5 million
+pixels of a frame are replaced, on the sharpest stretches of fibre edges and specks, and the
+mask moves by under 0.2 % of its pixels (tests/recon/test_defects.py).
 
 The noise is that of the residual itself (image minus its 3x3 median), robustly (the median
 absolute residual x 1.4826, read off histograms with the integer bins taken as intervals: 8-bit
@@ -24,10 +26,13 @@ blurred edge spans the bands between the background and the fibre thinly) takes 
 interpolated linearly between the measured bands around it (shot noise's variance is linear in
 the light), or the nearest measured band's beyond them; the noise never falls as the light
 rises (the bands' running maximum).
+
 ``k_sigma = 6`` flags essentially no pixel of Gaussian noise (a one-sided chance of 1e-9), and
-an impulse it leaves on the background (at most 6 noise levels) adds at most 0.153 x 6 = 0.9
-noise levels to the 2.5 µm denoised image at full resolution (a Gaussian of 1 px keeps 0.153
-of a pixel at its centre while the noise drops to 0.28 of itself), below the threshold's 5.
+an impulse it leaves on the background (at most 6 sigma) is harmless: the 2.5 µm denoising (a
+Gaussian of 1 px at full resolution) keeps 0.16 of a pixel at its centre, so the impulse adds
+at most 1.0 sigma there, while it lowers the noise to 0.28 sigma and T = "auto" sits 5 of
+those, 1.4 sigma, above the background. On a fibre's edge such an impulse moves the edge by a
+small fraction of a pixel.
 """
 
 from __future__ import annotations
