@@ -48,7 +48,7 @@ MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per median absolute devi
 BAND_DN = 16
 """Width of the brightness bands (of the 3x3 median) with a noise level of their own (DN)."""
 MIN_BAND_PIXELS = 200
-"""Fewest sampled pixels of a band whose noise is measured (else the band below's)."""
+"""Fewest sampled pixels of a band whose noise is measured (else interpolated between bands)."""
 SAMPLE_ROW_STEP = 4
 """Every this many rows are sampled for the noise (a quarter of a frame is plenty)."""
 _SIGMA_FLOOR_DN = 0.5  # the 8-bit rounding: no image is known better than this
