@@ -33,12 +33,8 @@ ONE_THREAD_ENV = {
     "VECLIB_MAXIMUM_THREADS": "1",
     "NUMEXPR_NUM_THREADS": "1",
     "NUMBA_NUM_THREADS": "1",
-    "OPENCV_FOR_THREADS_NUM": "1",
 }
-"""Environment that holds numpy's BLAS, OpenMP, numba and OpenCV to one thread in a new process.
-
-OpenCV's own pool (pthreads, one thread per core) otherwise runs beside each worker's: on 2
-cores with 2 workers it cost 6 % more CPU (docs/benchmarks.md, issue 14)."""
+"""Environment that holds numpy's BLAS, OpenMP and numba to one thread in a new process."""
 
 _PR_SET_PDEATHSIG = 1
 _WATCH_PERIOD_S = 0.5

@@ -144,16 +144,11 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 
 def _threads_after_a_matrix_product():
-    import cv2
     import numpy as np
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
-    image = (a * 255).astype(np.uint8)
-    for _ in range(3):  # OpenCV's parallel loops start its thread pool on first use
-        image = cv2.GaussianBlur(cv2.resize(image, (2400, 2400)), (9, 9), 2.0)[:600, :600]
-    assert cv2.getNumThreads() == 1
     return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
@@ -166,17 +161,16 @@ def test_pool_workers_compute_on_one_thread():
     with process_pool(2) as pool:
         threads, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert threads == 1  # BLAS and OpenCV started no threads of their own
+    assert threads == 1  # BLAS started no threads of its own
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
     code = (
-        "import os, cv2, numpy as np; a = np.ones((600, 600)); a @ a; "
-        "print(len(os.listdir('/proc/self/task')), cv2.getNumThreads())"
+        "import os, numpy as np; a = np.ones((600, 600)); a @ a; "
+        "print(len(os.listdir('/proc/self/task')))"
     )
     run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
-    threads, cv2_threads = map(int, run.stdout.split())
-    assert threads > 1 and cv2_threads > 1
+    assert int(run.stdout) > 1
 
 
 def _one_error_line(err):
