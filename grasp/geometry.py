@@ -40,17 +40,20 @@ def line_angle_between_rad(a_rad: np.ndarray, b_rad: np.ndarray) -> np.ndarray:
 
 
 def nearest_distance_um(
-    query_um: np.ndarray, vertices_um: np.ndarray, *, upper_um: float = np.inf
+    query_um: np.ndarray, vertices_um: np.ndarray | KDTree, *, upper_um: float = np.inf
 ) -> np.ndarray:
     """Distance from each query point to the nearest vertex, by a KD-tree, (N,) µm.
 
-    Query points with no vertex within ``upper_um`` get inf (the search stops early there).
+    ``vertices_um`` are the (M, 3) vertices, or a KD-tree already built over them (to query one
+    set of vertices more than once). Query points with no vertex within ``upper_um`` get inf
+    (the search stops early there).
+
     SciPy's KD-tree rather than Open3D's: the answers are the same (a test holds them to each
     other), but importing Open3D costs every detection worker about 200 MB of memory for this
     one query (docs/benchmarks.md, issue 14). Open3D stays at the edges: LineSet export and
     the cross-check's fibre distances.
     """
-    tree = KDTree(np.asarray(vertices_um))
+    tree = vertices_um if isinstance(vertices_um, KDTree) else KDTree(np.asarray(vertices_um))
     return np.asarray(tree.query(np.asarray(query_um), distance_upper_bound=upper_um)[0], float)
 
 
@@ -72,7 +75,7 @@ def clear_of_polyline(
     """
     points = np.asarray(points_um, dtype=np.float64)
     need = np.broadcast_to(np.asarray(min_um, dtype=np.float64), (len(points),))
-    vertices = resample(polyline_um, spacing_um)
+    tree = KDTree(resample(polyline_um, spacing_um))  # built once, queried twice
     slack = spacing_um / 2
     n = len(points)
     if n == 0:
@@ -86,11 +89,11 @@ def clear_of_polyline(
     apart = np.minimum(to_before, to_after)
     upper = float(need.max() + slack + apart.max())  # beyond it every point is clear
     at_screen = np.full(n, np.nan)
-    at_screen[screened] = nearest_distance_um(points[screened], vertices, upper_um=upper)
+    at_screen[screened] = nearest_distance_um(points[screened], tree, upper_um=upper)
     vertex = at_screen[screen]
     clear = vertex - slack - apart >= need
     undecided = np.flatnonzero(~clear & (vertex + apart >= need))
-    fine = nearest_distance_um(points[undecided], vertices)
+    fine = nearest_distance_um(points[undecided], tree)
     clear[undecided] = fine >= need[undecided] + slack
     close = undecided[(fine >= need[undecided]) & (fine < need[undecided] + slack)]
     clear[close] = polyline_distance_um(points[close], polyline_um) >= need[close]
