@@ -30,8 +30,14 @@ from recon.calibration import calibrate_sequence
 from recon.calibration.compare import compare_calibrations
 from recon.io.calib import CAMERAS, read_calib
 
-#: 7301 and 7302 tuned the detector for harsh imaging (issue 16); 7303 and 7304 report it.
-SEEDS = {"plain": (7101,), "jaws": (7201, 7202), "harsh": (7301, 7302, 7303, 7304)}
+#: 7101-7304 tuned the detector (issue 16: 7301 and 7302 first, 7303 and 7304 after their
+#: fresh report); 7211, 7212 and 7311-7313 were first rendered to report the detector that
+#: followed them, never used to choose anything.
+SEEDS = {
+    "plain": (7101,),
+    "jaws": (7201, 7202, 7211, 7212),
+    "harsh": (7301, 7302, 7303, 7304, 7311, 7312, 7313),
+}
 
 
 def render(kind: str, seed: int, out: Path, workers: int) -> Path:

@@ -85,10 +85,8 @@ class DetectorConfig:
     min_axis_ratio: float = 0.7
     """Smallest ratio of a dot's minor to major axis (second moments)."""
     max_missing_dots: int = 2
-    """Dots of the layout that may be hidden (by dust or a glint) inside the view."""
-    max_missing_share: float = 0.2
-    """Share of the layout's dots that may be hidden when the rest still span every row and
-    column of the layout (more than ``max_missing_dots``)."""
+    """Dots of the layout that may always be hidden (by dust or a glint) inside the view; more
+    while the dots seen still determine the grid (`_determined`)."""
     dot_noise_floor_px: float = 0.03
     """Smallest standard deviation of a dot centre (per axis) assumed by the outlier test, px."""
     outlier_sigma: float = 3.7
@@ -175,7 +173,7 @@ def detect_grid(
     # wide in any field these optics give, only measures the dots' size in pixels.
     f = max(1, w // 1200)
     small = cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA) if f > 1 else img
-    coarse = _blobs(small, _odd(max(15, w // (10 * f))), 1.0, config)
+    coarse = _blobs(small, _odd(max(15, w // (10 * f))), 1.0, config, lines=False)
     scale = _dot_diameter(coarse, layout, config)
     if scale is None:
         if any(b.border for b in coarse):
@@ -190,7 +188,7 @@ def detect_grid(
     x1, y1 = np.minimum(np.ceil(voters.max(axis=0) + reach).astype(int) + 1, (w, h))
     area = np.pi / 4 * np.array([0.3 * dot_px**2, 4 * origin_px**2])
     side = _odd(1.4 * origin_px + 7)
-    blobs = _blobs(img[y0:y1, x0:x1], side, max(0.7, dot_px / 10), config, area)
+    blobs = _blobs(img[y0:y1, x0:x1], side, max(0.7, dot_px / 10), config, area, lines=True)
     blobs = [replace(b, centre=b.centre + np.array([x0, y0])) for b in blobs]
     ignored: list[IgnoredBlob] = []
     dots, origins = [], []
@@ -232,10 +230,9 @@ def detect_grid(
     ]
     index, ids, missing = fit.index, fit.nodes, fit.missing
     found = centres[ids]
-    n_layout = len(layout.index)
 
     def allowed(keep: np.ndarray) -> bool:
-        return n_layout - int(keep.sum()) <= _missing_allowed(layout, index[keep], config)
+        return _determined(layout, index[keep], fit.marked, config)
 
     H, keep, gross = _robust_homography(
         index * layout.pitch_um,
@@ -303,22 +300,30 @@ def _blobs(
     smooth_px: float,
     config: DetectorConfig,
     area_px: np.ndarray | None = None,
+    *,
+    lines: bool,
 ) -> list[_Blob]:
     """Bright blobs standing out of their local surround, measured at half their contrast.
 
-    The surround is the grey opening of the median-filtered image by a ``side_px`` square,
-    lifted by the median of what it leaves in each square block (an opening of noise sits
-    below its mean, more on a bright, noisier jaw than on the dark background). A
+    The surround is what lies behind each pixel of the median-filtered image once blobs
+    narrower than ``side_px`` in every direction are taken away (`_behind`; with ``lines``
+    False, only its square opening: enough for the first look, which only sizes the dots it
+    finds round), lifted by the median of what it leaves in each square block (an estimate
+    of noise sits below its mean, more on a bright, noisier jaw than on the dark background). A
     blob is where the contrast, smoothed by ``smooth_px``, exceeds ``threshold_sigma`` times
     the block's own noise (its median absolute deviation), and at least ``min_threshold_dn``.
     Blobs whose area lies outside ``area_px`` (smallest, largest) are only sized, not measured.
     """
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
     # A 5x5 median first: it keeps the jaw's edges where they are and takes most of the
     # noise out of the opening, whose bias grows with the noise (shot noise on a jaw).
     # In 8 bits: OpenCV's morphology is several times faster on bytes than on floats.
     img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    opened = cv2.morphologyEx(cv2.medianBlur(img8, 5), cv2.MORPH_OPEN, kernel).astype(np.float32)
+    median = cv2.medianBlur(img8, 5)
+    if lines:
+        opened = _behind(median, side_px).astype(np.float32)
+    else:
+        square = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
+        opened = cv2.morphologyEx(median, cv2.MORPH_OPEN, square).astype(np.float32)
     lift, _ = _block_stats(img - opened, side_px)
     surround = opened + lift
     smoothed = cv2.GaussianBlur(img - surround, (0, 0), smooth_px)
@@ -349,6 +354,43 @@ def _blobs(
             _measure(img[window], surround[window], smoothed[window], own, free, (x0, y0), border)
         )
     return blobs
+
+
+#: Largest distance (px) of a segment's end from a straight ridge it follows at the worst
+#: angle between two of `_behind`'s directions.
+LINE_STRAY_PX = 2.0
+
+
+def _behind(img8: np.ndarray, length_px: int) -> np.ndarray:
+    """What lies behind each pixel once the compact bright blobs (dots) are taken away.
+
+    The larger of two estimates, each exact for some background and never above it on a dot:
+    the grey opening by a ``length_px`` square, which keeps every bright structure wider than
+    that (a jaw, its edges and corners, a gradient); and, for thin elongated structures the
+    square removes (a glint line, a jaw's bright rim), the largest over directions of the
+    smallest value along a ``length_px`` segment centred on the pixel. That segment reaches
+    beyond a dot on both sides (``length_px`` exceeds the mark's blurred diameter), so on a
+    dot lying on a line it finds the line's level behind the dot along the line, and on a
+    dot straddling a jaw's edge the level along the edge at the pixel's own offset. An
+    opening by segments would not do: a segment need only contain the pixel, so from a dot's
+    dark side it could run through the dot onto the jaw and take the jaw's level. Without the
+    second estimate a row of dots on a glint fuses with it into one long blob. Directions are
+    spaced so that a segment at the worst angle to a ridge strays at most `LINE_STRAY_PX`
+    from it at its ends.
+    """
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (length_px, length_px))
+    out = cv2.morphologyEx(img8, cv2.MORPH_OPEN, square)
+    half = (length_px - 1) / 2
+    n = max(4, int(np.ceil(np.pi / (2 * np.arcsin(min(1.0, LINE_STRAY_PX / half))))))
+    for theta in np.arange(n) * np.pi / n:
+        kernel = np.zeros((length_px, length_px), np.uint8)
+        du, dv = half * np.cos(theta), half * np.sin(theta)
+        # Ends symmetric about the centre pixel, so the segment is centred on it.
+        a = (round(half + du), round(half + dv))
+        b = (2 * round(half) - a[0], 2 * round(half) - a[1])
+        cv2.line(kernel, a, b, 1, 1)
+        np.maximum(out, cv2.erode(img8, kernel), out=out)
+    return out
 
 
 def _block_stats(values: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:
@@ -532,6 +574,7 @@ class _Fit:
     nodes: np.ndarray  # candidate numbers of the dots used, in `index` order
     index: np.ndarray  # (K, 2) their layout indices
     missing: np.ndarray  # (M, 2) layout indices not seen
+    marked: bool  # read from the origin mark (else from the left-out dot and the extent)
 
 
 def _interpret(
@@ -590,7 +633,7 @@ def _interpret(
         px = np.c_[(absent + shift) @ M, np.ones(len(absent))] @ affine.T
         if np.any(px < lo) or np.any(px > hi):
             reasons.add("out-of-view")
-        elif len(absent) > _missing_allowed(layout, mapped[hit], config):
+        elif not _determined(layout, mapped[hit], origin is not None, config):
             reasons.add("layout")
         else:
             fitting.append((len(absent), M, hit, absent, mapped))
@@ -601,20 +644,40 @@ def _interpret(
     if len(fitting) > 1 and fitting[1][0] == fitting[0][0]:
         return "ambiguous", cluster, None
     _, M, hit, absent, mapped = fitting[0]
-    return None, cluster, _Fit(members[hit], mapped[hit], absent.astype(np.int64))
+    return (
+        None,
+        cluster,
+        _Fit(members[hit], mapped[hit], absent.astype(np.int64), origin is not None),
+    )
 
 
-def _missing_allowed(layout: GridLayout, seen: np.ndarray, config: DetectorConfig) -> int:
-    """How many of the layout's dots may be absent when ``seen`` (K, 2) indices are seen.
+#: Fewest dots of a grid with more than ``max_missing_dots`` hidden: 8 dots leave the
+#: homography's 8 parameters as many residual degrees of freedom (2 x 8 - 8), so the dots'
+#: scatter the outlier test and the origin's weight rest on is measured within about a
+#: quarter (1 / sqrt(2 x 8)), and every dot is still tested against 7 others.
+MIN_DETERMINING_DOTS = 8
 
-    ``max_missing_dots`` always; up to ``max_missing_share`` of the layout when the seen dots
-    still hold every row and column of it: the lattice's extent and turn are then fixed by
-    dots seen, not by where dots are missing, and every row and column keeps a dot to hold
-    the homography's perspective terms.
+
+def _determined(layout: GridLayout, seen: np.ndarray, marked: bool, config: DetectorConfig) -> bool:
+    """Whether the dots ``seen`` (K, 2 indices) still determine the grid, its reading and fit.
+
+    Up to ``max_missing_dots`` may always be absent. Beyond that, what the grid's use needs:
+    the reading unique and fixed by dots seen, and a fit that can check itself. The reading:
+    with the origin mark read (``marked``), the mark fixes (0, 0) and the left-out dot and
+    the dots seen the turn, whatever else is hidden, and a second reading fitting as well
+    is refused as a tie (`_interpret`); without it, the dots seen must hold every row and
+    column of the layout, since only their extent places the lattice. The fit: at least
+    `MIN_DETERMINING_DOTS` dots. How well the origin is then known is not a reason to
+    reject: its standard error (`_origin_sigma`, from the dots' scatter and where they lie)
+    weighs it in the camera matrix, so a grid with fewer dots counts less.
     """
-    spans = len(np.unique(seen[:, 0])) == layout.n_x and len(np.unique(seen[:, 1])) == layout.n_y
-    share = int(config.max_missing_share * len(layout.index))
-    return max(config.max_missing_dots, share) if spans else config.max_missing_dots
+    if len(layout.index) - len(seen) <= config.max_missing_dots:
+        return True
+    if len(seen) < MIN_DETERMINING_DOTS:
+        return False
+    if marked:
+        return True
+    return len(np.unique(seen[:, 0])) == layout.n_x and len(np.unique(seen[:, 1])) == layout.n_y
 
 
 def _robust_homography(

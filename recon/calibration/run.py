@@ -47,10 +47,8 @@ class CalibrateConfig:
     min_axis_ratio: float = 0.7
     """Smallest ratio of a dot's minor to major axis (second moments)."""
     max_missing_dots: int = 2
-    """Dots of a layout that may be hidden (by dust or a glint) inside the view."""
-    max_missing_share: float = 0.2
-    """Share of a layout's dots that may be hidden when the rest still span every row and
-    column of it (more than ``max_missing_dots``)."""
+    """Dots of a layout that may always be hidden (by dust or a glint) inside the view; more
+    while the dots seen still determine the grid (docs/calibration-sequence.md, step 4)."""
     dot_noise_floor_px: float = 0.03
     """Smallest standard deviation of a dot centre (per axis) assumed by the outlier test, px."""
     outlier_sigma: float = 3.7
@@ -74,7 +72,6 @@ class CalibrateConfig:
             min_convexity=self.min_convexity,
             min_axis_ratio=self.min_axis_ratio,
             max_missing_dots=self.max_missing_dots,
-            max_missing_share=self.max_missing_share,
             dot_noise_floor_px=self.dot_noise_floor_px,
             outlier_sigma=self.outlier_sigma,
         )
