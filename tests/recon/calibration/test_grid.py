@@ -349,7 +349,7 @@ def test_origin_hidden_with_the_dot_that_tells_a_mirror_apart_is_rejected(rig):
     _check_against_truth(detect_grid(image, layout), layout, P, pattern, hidden=2)
 
 
-def test_many_hidden_dots_are_accepted_only_while_every_row_and_column_keeps_one(rig):
+def test_many_hidden_dots_are_accepted_while_the_rest_determine_the_grid(rig):
     layout = TARGET_LAYOUT
     pattern = _pattern(rig, layout, 33.0, tilt_deg=0.0)
     image = _render(rig, [pattern])
@@ -357,19 +357,75 @@ def test_many_hidden_dots_are_accepted_only_while_every_row_and_column_keeps_one
     dots = project(P, pattern.dots_um)
     radius_px = 1.3 * _origin_sized(GRIPPER_LAYOUTS["N"], 6000.0 / rig.image_size[0])
     index = [tuple(ij) for ij in layout.index]
-    # Five scattered dots hidden (beyond max_missing_dots = 2, within a fifth of 48).
+    # Five scattered dots hidden (beyond max_missing_dots = 2).
     scattered = image
     for ij in [(3, 1), (5, 2), (2, 4), (6, 5), (4, 6)]:
         scattered = _dark_speck(scattered, dots[index.index(ij)], radius_px)
     _check_against_truth(detect_grid(scattered, layout), layout, P, pattern, hidden=5)
-    # Six dots hidden that empty the last row but for one: every row still holds a dot, found.
+    # The whole last row hidden: the mark and the left-out dot still fix the reading, 41 dots
+    # the fit; found, its origin as exact.
     row = image
-    for ij in [(0, 6), (1, 6), (2, 6), (3, 6), (4, 6), (5, 6)]:
-        row = _dark_speck(row, dots[index.index(ij)], radius_px)
-    _check_against_truth(detect_grid(row, layout), layout, P, pattern, hidden=6)
-    # The whole last row hidden: the seen dots no longer fix the grid's extent; rejected.
-    row = _dark_speck(row, dots[index.index((6, 6))], radius_px)
-    assert detect_grid(row, layout).reason == "layout"
+    for i in range(7):
+        row = _dark_speck(row, dots[index.index((i, 6))], radius_px)
+    _check_against_truth(detect_grid(row, layout), layout, P, pattern, hidden=7)
+    # The mark hidden as well: only the seen dots' extent could place the lattice, and they
+    # no longer span it (the grid might as well reach one row further): rejected.
+    assert detect_grid(_dark_speck(row, dots[0], radius_px), layout).reason == "no-origin"
+
+
+def test_a_grid_needs_eight_dots_beyond_two_hidden(rig):
+    # The S grid with its mark and 7 of its other 18 dots seen (a chain along its first two
+    # rows): the reading is fixed by the mark, 8 dots give the homography as many residual
+    # degrees of freedom as parameters; found. One dot fewer: rejected.
+    layout = GRIPPER_LAYOUTS["S"]
+    pattern = _pattern(rig, layout, 70.0)
+    P = _crop(rig, pattern)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(6), style=STYLE)
+    dots = project(P, pattern.dots_um)
+    radius_px = 1.3 * _origin_sized(GRIPPER_LAYOUTS["S"], 6000.0 / rig.image_size[0])
+    keep = {(0, 0), (0, 1), (1, 1), (2, 1), (2, 0), (3, 0), (4, 0), (4, 1)}
+    for k, ij in enumerate(layout.index):
+        if tuple(ij) not in keep:
+            image = _dark_speck(image, dots[k], radius_px)
+    got = detect_grid(image, layout)
+    _check_against_truth(got, layout, P, pattern, hidden=11)
+    assert {tuple(ij) for ij in got.index} == keep
+    fewer = _dark_speck(image, dots[[tuple(ij) for ij in layout.index].index((4, 1))], radius_px)
+    got = detect_grid(fewer, layout)
+    assert got.reason == "layout", got.detail
+
+
+def _glint_strip(y_um, half_width_um=8.0, level_dn=60.0):
+    """A thin bright line behind the grid along its x axis at y_um (a jaw's rim, a glint)."""
+    return Body(
+        normals=np.array([[0.0, 1.0], [0.0, -1.0]]),
+        offsets=np.array([y_um + half_width_um, -(y_um - half_width_um)]),
+        level_dn=level_dn,
+        edge=half_width_um,
+        waves=np.zeros((0, 4)),
+    )
+
+
+@pytest.mark.parametrize(("frame", "row", "offset_um"), [("S", 2, 0.0), ("W", 4, 14.0)])
+def test_row_of_dots_on_a_glint_line_is_found_with_true_centres(rig, frame, row, offset_um):
+    # A thin bright line behind a row of dots, through their centres or near their edge: a
+    # square surround removes it with the dots, so the row fused with it into one long blob
+    # and the grid was rejected (the harsh_7303/7304 bench failures).
+    layout = GRIPPER_LAYOUTS[frame]
+    y_um = row * layout.pitch_um + offset_um
+    pattern = replace(_pattern(rig, layout, 25.0), jaw=_glint_strip(y_um))
+    P = _crop(rig, pattern)
+    style = replace(STYLE, blur_px=1.0, read_noise_dn=2.0)
+    image = render_image(CROP, P, [pattern], np.random.default_rng(4), style=style)
+    index = [tuple(ij) for ij in layout.index]
+    dots = project(P, pattern.dots_um)
+    between = (dots[index.index((2, row))] + dots[index.index((3, row))]) / 2
+    between += project(P, (pattern.origin_um + offset_um * pattern.axes[1])[None])[0]
+    between -= project(P, pattern.origin_um[None])[0]
+    u, v = np.rint(between).astype(int)
+    assert image[v - 1 : v + 2, u - 1 : u + 2].mean() > 20  # the line is there, over threshold
+    got = detect_grid(image, layout)
+    _check_against_truth(got, layout, P, pattern, dot_px=0.15)
 
 
 @pytest.mark.parametrize("hide_origin", [False, True])
