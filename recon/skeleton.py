@@ -4,10 +4,12 @@ The paper thins with "the thinning method described in [17]" and prunes with "th
 method presented in [18]"; our copy of the paper lacks its reference list, so we stand in
 for them with what is standard and checked here:
 
-- [17], thinning: Zhang-Suen parallel thinning (`skimage.morphology.skeletonize`, the
-  default; Lee's 3D-capable method as an option). It is the classic one-pixel-wide,
-  8-connected, topology-preserving thinning of the period, and the fastest available here
-  (~90 ms a full frame, much less on the bond's bounding box).
+- [17], thinning: Zhang-Suen parallel thinning as `skimage.morphology.skeletonize` does it
+  (the default; scikit-image's Lee method, 3D-capable, as an option). It is the classic
+  one-pixel-wide, 8-connected, topology-preserving thinning of the period. A compiled kernel
+  (`recon._thin`) gives scikit-image's skeleton pixel for pixel, visiting only the mask's
+  border pixels: about 3 ms a full-resolution view against 15-20 ms for scikit-image on the
+  mask's bounding box.
 - [18], pruning: iterative spur removal on the skeleton graph. A spur is an edge from an end
   point to a branch point shorter than ``spur_px``; each round removes the shortest spur at
   every branch point, dissolves branch points left with two edges (rejoining the paths), and
@@ -39,9 +41,9 @@ from typing import Literal
 import cv2
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
-from skimage.morphology import skeletonize
 
 from recon._graph import trace_graph
+from recon._thin import removal_table, thin_in_place
 
 logger = logging.getLogger("fiberbond.skeleton")
 
@@ -50,6 +52,7 @@ GraphMethod = Literal["compiled", "python"]
 _NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], np.uint8)
 _STEPS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)
 LENGTH_SIGMA_PX = 2.0
+_REMOVAL = removal_table()
 
 
 @dataclass(frozen=True)
@@ -92,14 +95,30 @@ class SkeletonGraph:
 
 
 def thin(mask: np.ndarray, *, method: Thinning = "zhang") -> np.ndarray:
-    """Thin a (H, W) bool mask to a one-pixel-wide 8-connected skeleton (the paper's [17])."""
-    out = np.zeros_like(mask, dtype=bool)
-    if not mask.any():
-        return out
+    """Thin a (H, W) bool mask to a one-pixel-wide 8-connected skeleton (the paper's [17]).
+
+    ``"zhang"`` is the compiled kernel of `recon._thin`, pixel for pixel
+    `skimage.morphology.skeletonize`'s Zhang-Suen; ``"lee"`` is scikit-image's Lee thinning.
+    """
+    out = np.zeros(mask.shape, bool)
     rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, mask.shape[0])
-    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, mask.shape[1])
+    if not len(rows):
+        return out
+    r0, r1 = rows[0], rows[-1] + 1
+    cols = np.flatnonzero(mask[r0:r1].any(axis=0))
+    c0, c1 = cols[0], cols[-1] + 1
+    if method == "zhang":
+        h, w = r1 - r0 + 2, c1 - c0 + 2
+        buffer = np.zeros(-(-h * w // 8) * 8, np.uint8)
+        work = buffer[: h * w].reshape(h, w)
+        work[1:-1, 1:-1] = mask[r0:r1, c0:c1]
+        thin_in_place(buffer, w, _REMOVAL)
+        out[r0:r1, c0:c1] = work[1:-1, 1:-1].view(bool)
+        return out
+    from skimage.morphology import skeletonize  # only Lee's method needs scikit-image
+
+    r0, c0 = max(r0 - 1, 0), max(c0 - 1, 0)
+    r1, c1 = min(r1 + 1, mask.shape[0]), min(c1 + 1, mask.shape[1])
     out[r0:r1, c0:c1] = skeletonize(mask[r0:r1, c0:c1].astype(bool), method=method)
     return out
 

@@ -122,6 +122,76 @@ def test_thin_gives_a_one_pixel_centreline_of_a_thick_stroke():
         assert true_length - 12 < graph.lengths_px[0] < true_length + 1
 
 
+def _thinning_cases() -> list[np.ndarray]:
+    """Masks for the thinning comparison: blobs, strokes, 1-px features, borders, corners."""
+    rng = np.random.default_rng(14)
+    cases = []
+    for k in range(60):
+        shape = (int(rng.integers(3, 70)), int(rng.integers(3, 70)))
+        noise = rng.random(shape) < rng.uniform(0.05, 0.95)
+        if k % 3 == 0:  # smooth blobs, touching the border
+            smooth = cv2.GaussianBlur(noise.astype(np.float32), (0, 0), rng.uniform(0.5, 3.0))
+            noise = smooth > rng.uniform(0.2, 0.6)
+        cases.append(noise)
+    for seed in range(8):  # thick and 1-px strokes crossing each other and the border
+        stroke_rng = np.random.default_rng(seed)
+        mask = np.zeros((90, 110), np.uint8)
+        for _ in range(3):
+            a, b = stroke_rng.uniform(-0.1, 1.1, (2, 2)) * (110, 90)
+            line = curve(a, b, stroke_rng.uniform(-30, 30))
+            width = int(stroke_rng.integers(1, 14))
+            cv2.polylines(mask, [np.round(line).astype(np.int32)], False, 1, width)
+        cases.append(mask > 0)
+    full = np.ones((7, 9), bool)  # the whole image on
+    single = np.zeros((5, 5), bool)  # one pixel, and one in a corner
+    single[2, 2] = single[0, 4] = True
+    staircase = np.zeros((10, 10), bool)  # a 4-connected staircase (the table's departures)
+    for i in range(8):
+        staircase[i + 1, i + 1] = staircase[i + 1, i + 2] = True
+    cases += [full, single, staircase, np.ones((1, 6), bool), np.ones((6, 1), bool)]
+    return cases
+
+
+def test_compiled_thinning_equals_scikit_image_pixel_for_pixel(synthetic_masks):
+    from skimage.morphology import skeletonize
+
+    for mask in [*_thinning_cases(), *synthetic_masks]:
+        np.testing.assert_array_equal(thin(mask), skeletonize(mask))
+
+
+def test_compiled_thinning_leaves_the_input_alone_and_an_empty_mask_empty():
+    mask = np.zeros((40, 50), bool)
+    assert not thin(mask).any()
+    mask[10:20, 5:45] = True
+    before = mask.copy()
+    skel = thin(mask)
+    np.testing.assert_array_equal(mask, before)
+    # A 10 x 40 bar thins to a horizontal line on its middle rows, shortened at both ends.
+    rows, cols = np.nonzero(skel)
+    assert set(rows) <= {14, 15} and cols.min() >= 5 + 3 and cols.max() <= 44 - 3
+
+
+@pytest.fixture(scope="module")
+def synthetic_masks() -> list[np.ndarray]:
+    """Cleaned masks of bonds from the workbench's renderer (half scale), as detect makes them."""
+    from recon.analyse import PreprocessConfig, analyse_image
+    from workbench.synth.bond import make_bond
+    from workbench.synth.render import render_pair
+    from workbench.synth.rig import random_rig
+
+    rig = random_rig(np.random.default_rng(41), scale=0.5)
+    pixel_um = rig.calibration().pixel_size_um()
+    masks = []
+    for k, case in enumerate(["legal", "legal", "t-junction", "triple"]):
+        rng = np.random.default_rng(2000 + k)
+        for image in render_pair(make_bond(rng, rig, case), rig, rng):
+            analysis = analyse_image(image, PreprocessConfig(), pixel_size_um=pixel_um)
+            if analysis.binary.any():
+                masks.append(analysis.binary)
+    assert len(masks) >= 6
+    return masks
+
+
 def _assert_same_graph(got, want):
     np.testing.assert_array_equal(got.nodes_px, want.nodes_px)
     np.testing.assert_array_equal(got.edges, want.edges)
