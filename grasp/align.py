@@ -90,6 +90,30 @@ def aligned_turn_rad(alpha_rad: float, section_rad: np.ndarray) -> float:
     return float(alpha_rad + correction)
 
 
+def least_squares_turn_rad(alpha_rad: float, section_rad: np.ndarray) -> float:
+    """Return Eq. (9)'s turn corrected to minimise the sum of the squared `jaw_misalign_rad`.
+
+    After ``alpha_rad`` each section lies at a signed angle to the direction its jaws want (a
+    primary's to y, the secondary's to x); a further turn by c changes every one by c, so the
+    sum of their squares is least at c = minus their mean, and the angles left are their
+    deviations from that mean. This is the turn of least slip where a grip's slip chance grows
+    with the square of its angle (docs/runs.md). The signed angles are taken in [-π/2, π/2),
+    so with each within 45 degrees of its jaws (Condition 5 with γ < 45) the mean is the
+    circular one and the correction is at most the largest of them: Eq. (9)'s choice of the
+    secondary's side stands.
+
+    Parameters
+    ----------
+    alpha_rad : Eq. (9)'s turn (`alignment_angle_rad`).
+    section_rad : (3,) xy directions in frame N of the sections of the two primaries (N's and
+        S's) and the secondary (W's).
+    """
+    wanted = np.array([np.pi / 2, np.pi / 2, 0.0])
+    turned = np.asarray(section_rad, dtype=np.float64) + alpha_rad - wanted
+    signed = np.mod(turned + np.pi / 2, np.pi) - np.pi / 2
+    return float(alpha_rad - signed.mean())
+
+
 def turn_points(
     points_um: np.ndarray, alpha_rad: float, axis_point_um: np.ndarray, axis_dir: np.ndarray
 ) -> np.ndarray:

@@ -42,27 +42,46 @@ class GraspParams:
     fibres; docs/benchmarks.md, issue 9)."""
     margin_um: float = 0.0
     """Tightening (µm) of Conditions 2-4 with "fixed"; 0 gives the paper's literal plan."""
-    turn: Literal["eq9", "aligned"] = "eq9"
-    """The turn ``jaw_tolerance_deg`` is checked after: "eq9", Eq. (9)'s (the primaries' line on
-    the north and south jaws, so the angles are the β's); "aligned", the turn aligning the
-    sections with their jaws best (`grasp.align.aligned_turn_rad`), which a rig run then makes
-    (docs/runs.md). result.json's ``alpha_rad`` and ``stage_move`` stay Eq. (9)'s either way."""
+    turn: Literal["eq9", "aligned", "least-squares"] = "eq9"
+    """The turn ``jaw_tolerance_deg`` is checked after, and what it bounds: "eq9", Eq. (9)'s
+    (the primaries' line on the north and south jaws, so the angles are the β's; the largest
+    is bounded); "aligned", the turn making the largest section-to-jaw angle least
+    (`grasp.align.aligned_turn_rad`; the largest is bounded); "least-squares", the turn making
+    the sum of the three squared angles least (`grasp.align.least_squares_turn_rad`; their
+    root mean square is bounded). A rig run makes the turn named here (docs/runs.md).
+    result.json's ``alpha_rad`` and ``stage_move`` stay Eq. (9)'s whatever it is."""
     jaw_tolerance_deg: float = 90.0
-    """Largest angle between a grasp section and its gripper's jaws after the plan's turn,
-    degrees (90: no bound beyond Condition 5). The gripper's tolerance in a rig run."""
+    """Bound on the sections' angles to their jaws after the plan's turn, degrees (the largest
+    angle, or with "least-squares" their root mean square; 90: no bound beyond Condition 5).
+    The gripper's tolerance in a rig run."""
+    objective: Literal["distance", "alignment"] = "distance"
+    """What chooses among the combinations the conditions admit: "distance", Condition 1's
+    smallest summed distance (the paper); "alignment", the least angle to the jaws after the
+    turn (the measure ``turn`` bounds), plans within ``align_resolution_deg`` of the least
+    counted as equal and Condition 1 choosing among them (docs/runs.md)."""
+    align_resolution_deg: float = 1.0
+    """With ``objective = "alignment"``: how much worse than the best alignment a plan may be
+    and still count as aligned as well, degrees (below it the reconstruction's section
+    directions cannot tell plans apart; docs/runs.md)."""
 
     def __post_init__(self) -> None:
         if self.margin not in ("auto", "fixed"):
             raise InputError(None, f"expected 'auto' or 'fixed', got {self.margin!r}", key="margin")
-        if self.turn not in ("eq9", "aligned"):
-            raise InputError(None, f"expected 'eq9' or 'aligned', got {self.turn!r}", key="turn")
+        if self.turn not in ("eq9", "aligned", "least-squares"):
+            raise InputError(
+                None, f"expected 'eq9', 'aligned' or 'least-squares', got {self.turn!r}", key="turn"
+            )
+        if self.objective not in ("distance", "alignment"):
+            raise InputError(
+                None, f"expected 'distance' or 'alignment', got {self.objective!r}", key="objective"
+            )
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("margin", "turn"):
+            if f.name in ("margin", "turn", "objective"):
                 continue
             if not value >= 0.0:
                 raise InputError(None, f"expected a number >= 0, got {value!r}", key=f.name)
-        for key in ("gamma_deg", "jaw_tolerance_deg"):
+        for key in ("gamma_deg", "jaw_tolerance_deg", "align_resolution_deg"):
             if getattr(self, key) > 90.0:
                 raise InputError(None, f"expected at most 90, got {getattr(self, key)!r}", key=key)
 

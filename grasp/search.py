@@ -75,8 +75,9 @@ def search_grasp(
     candidates, ``no-straight-combination`` when no combination satisfies Condition 5.
     """
     return _search(
-        fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_pruned, uncertainty
-    )
+        fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_pruned,
+        _least_sampled, uncertainty,
+    )  # fmt: skip
 
 
 def search_grasp_brute_force(
@@ -91,11 +92,14 @@ def search_grasp_brute_force(
 
     Cost grows as the cube of the number of vertices: use it on coarsely resampled fibres.
     """
-    return _search(fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_brute_force)
+    return _search(
+        fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, _best_brute_force,
+        _least_brute_force,
+    )  # fmt: skip
 
 
 def _search(
-    fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in, uncertainty=None
+    fiber_a_um, fiber_b_um, bond_point_um, params, spacing_um, best_in, least_in, uncertainty=None
 ) -> SearchOutcome:
     bond = np.asarray(bond_point_um, dtype=np.float64)
     a = np.asarray(fiber_a_um, dtype=np.float64)
@@ -119,16 +123,20 @@ def _search(
         return SearchOutcome(None, "no-secondary-point")
     gamma_rad = np.deg2rad(max(params.gamma_deg - margin_a.angle_deg, 0.0))
     jaw_rad = np.deg2rad(max(params.jaw_tolerance_deg - margin_a.angle_deg, 0.0))
-    if params.turn == "eq9":
+    kind = params.turn
+    if kind == "eq9" and params.objective == "distance":
         # Eq. (9) turns the primaries' line onto the jaws: then β is the angle to the jaws.
-        gamma_rad, spread_rad = min(gamma_rad, jaw_rad), np.inf
-    else:
-        # The aligned turn leaves every section within half the spread of the signed β's.
-        spread_rad = 2 * jaw_rad
+        gamma_rad, jaw_rad = min(gamma_rad, jaw_rad), np.inf
+    bound_rad = jaw_rad
+    if params.objective == "alignment":
+        least = min((least_in(prim, sec, gamma_rad, kind) for _, prim, sec in ways), default=np.inf)
+        if least <= jaw_rad:
+            # Plans within the resolution of the best alignment count as aligned as well.
+            bound_rad = min(least + np.deg2rad(params.align_resolution_deg), jaw_rad)
     best_total = np.inf
     choice = None
     for name, prim, sec in ways:
-        found = best_in(prim, sec, gamma_rad, spread_rad, best_total)
+        found = best_in(prim, sec, gamma_rad, _Bound(kind, bound_rad), best_total)
         if found is not None:
             best_total, i, j, k = found
             choice = GraspChoice(
@@ -141,6 +149,53 @@ def _search(
     if choice is None:
         return SearchOutcome(None, "no-straight-combination")
     return SearchOutcome(choice, None)
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """The bound on the sections' angles to their jaws after a turn (`GraspParams.turn`).
+
+    ``kind`` "eq9": the largest signed β; "aligned": half the spread of the three signed β's
+    (each section against the primaries' line, the secondary's against its perpendicular),
+    the largest angle the aligned turn leaves; "least-squares": their standard deviation, the
+    root mean square angle the least-squares turn leaves. ``rad`` is the bound (inf: none).
+    """
+
+    kind: str
+    rad: float
+
+    def interval(self, b1: np.ndarray, b2: np.ndarray, gamma_rad: float):
+        """For pairs with primary β's ``b1``, ``b2`` (within γ): which pairs can meet the bound
+        with some secondary, and the interval [lo, hi] of the secondary's signed β that does."""
+        lo = np.full(np.shape(b1), -gamma_rad)
+        hi = np.full(np.shape(b1), gamma_rad)
+        if not np.isfinite(self.rad):
+            return np.ones(np.shape(b1), dtype=bool), lo, hi
+        if self.kind == "eq9":
+            ok = (np.abs(b1) <= self.rad) & (np.abs(b2) <= self.rad)
+            return ok, np.maximum(lo, -self.rad), np.minimum(hi, self.rad)
+        if self.kind == "aligned":
+            ok = np.abs(b1 - b2) <= 2 * self.rad
+            lo = np.maximum(lo, np.maximum(b1, b2) - 2 * self.rad)
+            hi = np.minimum(hi, np.minimum(b1, b2) + 2 * self.rad)
+            return ok, lo, hi
+        # Three values' variance is u²/6 + 2v²/9, u = b1 - b2, v the secondary's β less the
+        # primaries' mean c: within the bound R for |v| <= sqrt(4.5 R² - 0.75 u²).
+        u2 = (b1 - b2) ** 2
+        room = 4.5 * self.rad**2 - 0.75 * u2
+        ok = room >= 0.0
+        w = np.sqrt(np.maximum(room, 0.0))
+        c = (b1 + b2) / 2
+        return ok, np.maximum(lo, c - w), np.minimum(hi, c + w)
+
+
+def _misalign_rad(kind: str, signed: np.ndarray) -> np.ndarray:
+    """The measure `_Bound` bounds, of signed β's stacked along the first axis, (...)."""
+    if kind == "eq9":
+        return np.abs(signed).max(axis=0)
+    if kind == "aligned":
+        return (signed.max(axis=0) - signed.min(axis=0)) / 2
+    return signed.std(axis=0)
 
 
 def _sides(prim: FiberCandidates, sec: FiberCandidates):
@@ -163,14 +218,13 @@ def _signed_rad(angle_rad: np.ndarray) -> np.ndarray:
 
 
 def _best_pruned(
-    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, spread_rad: float, bound: float
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, jaw: _Bound, bound: float
 ):
     """Best (total, i, j, k) of one way round beating ``bound``, or None; exact, pruned.
 
-    Condition 5 with ``gamma_rad``; with a finite ``spread_rad`` the three signed β's (each
-    section against the primaries' line, the secondary's against its perpendicular) must also
-    lie within ``spread_rad`` of each other (`GraspParams.jaw_tolerance_deg` with the aligned
-    turn), which leaves each secondary an interval of directions still.
+    Condition 5 with ``gamma_rad``; the three signed β's must also meet ``jaw``
+    (`GraspParams.jaw_tolerance_deg` after the plan's turn), which leaves each pair of
+    primaries an interval of secondary directions still (`_Bound.interval`).
     """
     idx1, idx2, idxs = _sides(prim, sec)
     if len(idxs) == 0:
@@ -201,12 +255,13 @@ def _best_pruned(
         theta = np.mod(np.arctan2(xy2[jj, 1] - xy1[ii, 1], xy2[jj, 0] - xy1[ii, 0]), np.pi)
         b1 = _signed_rad(c1[ii] - theta)
         b2 = _signed_rad(c2[jj] - theta)
-        ok = (np.abs(b1) <= gamma_rad) & (np.abs(b2) <= gamma_rad) & (np.abs(b1 - b2) <= spread_rad)
+        ok = (np.abs(b1) <= gamma_rad) & (np.abs(b2) <= gamma_rad)
         ii, jj, theta, b1, b2 = ii[ok], jj[ok], theta[ok], b1[ok], b2[ok]
+        fits, lo, hi = jaw.interval(b1, b2, gamma_rad)
+        fits &= lo <= hi
+        ii, jj, theta, lo, hi = ii[fits], jj[fits], theta[fits], lo[fits], hi[fits]
         if len(ii) == 0:
             return
-        lo = np.maximum(-gamma_rad, np.maximum(b1, b2) - spread_rad)
-        hi = np.minimum(gamma_rad, np.minimum(b1, b2) + spread_rad)
         ds, ks = nearest(theta, lo, hi)
         total = d1[ii] + d2[jj] + ds
         m = int(np.argmin(total))
@@ -294,7 +349,7 @@ class _SecondaryQuery:
 
 
 def _best_brute_force(
-    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, spread_rad: float, bound: float
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, jaw: _Bound, bound: float
 ):
     """Best (total, i, j, k) of one way round beating ``bound``, or None; every triple tried."""
     idx1, idx2, idxs = _sides(prim, sec)
@@ -308,15 +363,9 @@ def _best_brute_force(
         beta_2 = line_angle_between_rad(prim.chord_rad[idx2], theta)
         beta_s = np.pi / 2 - line_angle_between_rad(sec.chord_rad[idxs][None, :], theta[:, None])
         ok = (beta_1 <= gamma_rad)[:, None] & (beta_2 <= gamma_rad)[:, None] & (beta_s <= gamma_rad)
-        if np.isfinite(spread_rad):
-            signed = np.stack(
-                np.broadcast_arrays(
-                    _signed_rad(prim.chord_rad[i] - theta)[:, None],
-                    _signed_rad(prim.chord_rad[idx2] - theta)[:, None],
-                    _signed_rad(sec.chord_rad[idxs][None, :] - theta[:, None] - np.pi / 2),
-                )
-            )
-            ok &= signed.max(axis=0) - signed.min(axis=0) <= spread_rad
+        if np.isfinite(jaw.rad):
+            signed = _signed_triples(prim, sec, i, idx2, idxs, theta)
+            ok &= _misalign_rad(jaw.kind, signed) <= jaw.rad
         total = (
             prim.bond_distance_um[i]
             + prim.bond_distance_um[idx2][:, None]
@@ -328,3 +377,82 @@ def _best_brute_force(
             best = float(total[jj, kk])
             found = (best, i, idx2[jj], idxs[kk])
     return found
+
+
+def _signed_triples(prim, sec, i, idx2, idxs, theta):
+    """The signed β's (3, n2, ns) of primary ``i`` with each of ``idx2`` and each secondary."""
+    return np.stack(
+        np.broadcast_arrays(
+            _signed_rad(prim.chord_rad[i] - theta)[:, None],
+            _signed_rad(prim.chord_rad[idx2] - theta)[:, None],
+            _signed_rad(sec.chord_rad[idxs][None, :] - theta[:, None] - np.pi / 2),
+        )
+    )
+
+
+def _least_brute_force(
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, kind: str
+) -> float:
+    """The least `_misalign_rad` of one way round under Condition 5 (inf if none); every triple."""
+    idx1, idx2, idxs = _sides(prim, sec)
+    least = np.inf
+    for i in idx1:
+        p1 = prim.points_um[i]
+        p2 = prim.points_um[idx2]
+        theta = np.mod(np.arctan2(p2[:, 1] - p1[1], p2[:, 0] - p1[0]), np.pi)
+        signed = _signed_triples(prim, sec, i, idx2, idxs, theta)
+        ok = np.all(np.abs(signed) <= gamma_rad, axis=0)
+        if ok.any():
+            least = min(least, float(_misalign_rad(kind, signed)[ok].min()))
+    return least
+
+
+_LEAST_PER_SIDE = 256
+
+
+def _least_sampled(
+    prim: FiberCandidates, sec: FiberCandidates, gamma_rad: float, kind: str
+) -> float:
+    """The least `_misalign_rad` of one way round under Condition 5 (inf if none), fast.
+
+    For a pair of primaries the best secondary is the one whose signed β lies nearest the
+    pair's own best value (0 for "eq9", the primaries' interval for "aligned", their mean for
+    "least-squares"): one of the two secondaries on either side of it in direction, found by
+    bisection. Every secondary is tried that way, but of each primary side only every k-th
+    candidate, k the least that leaves at most 256 (all of them on the coarse fibres of tests):
+    the answer is then the exact least or a little above it, never below, so a plan within it
+    plus `GraspParams.align_resolution_deg` always exists.
+    """
+    idx1, idx2, idxs = _sides(prim, sec)
+    if len(idx1) == 0 or len(idx2) == 0 or len(idxs) == 0:
+        return np.inf
+    idx1 = idx1[:: -(-len(idx1) // _LEAST_PER_SIDE)]
+    idx2 = idx2[:: -(-len(idx2) // _LEAST_PER_SIDE)]
+    order = np.argsort(sec.chord_rad[idxs], kind="stable")
+    a = sec.chord_rad[idxs][order]
+    line = np.concatenate([a - np.pi, a, a + np.pi])  # directions unwrapped over three turns
+    xy1, xy2 = prim.points_um[idx1, :2], prim.points_um[idx2, :2]
+    theta = np.mod(
+        np.arctan2(xy2[None, :, 1] - xy1[:, None, 1], xy2[None, :, 0] - xy1[:, None, 0]), np.pi
+    ).ravel()
+    b1 = _signed_rad(np.repeat(prim.chord_rad[idx1], len(idx2)) - theta)
+    b2 = _signed_rad(np.tile(prim.chord_rad[idx2], len(idx1)) - theta)
+    ok = (np.abs(b1) <= gamma_rad) & (np.abs(b2) <= gamma_rad)
+    theta, b1, b2 = theta[ok], b1[ok], b2[ok]
+    if len(theta) == 0:
+        return np.inf
+    if kind == "eq9":
+        target = np.zeros_like(b1)
+    elif kind == "aligned":
+        target = np.minimum(b1, b2)  # the nearest to the interval [min, max] is on one side
+    else:
+        target = (b1 + b2) / 2
+    direction = np.mod(theta + np.pi / 2 + target, np.pi)
+    right = np.searchsorted(line, direction, side="left")  # within [n, 2n]: a turn either side
+    best = np.full(len(theta), np.inf)
+    for at in (right, right - 1):
+        bs = target + (line[at] - direction)
+        signed = np.stack([b1, b2, bs])
+        value = np.where(np.abs(bs) <= gamma_rad, _misalign_rad(kind, signed), np.inf)
+        best = np.minimum(best, value)
+    return float(best.min())

@@ -3,7 +3,7 @@
 The sequence is a plain list of steps over the driver layer (`rig.platform.Rig`) and two
 cameras (`rig.camera.Camera`); the plan is read from the ``result.json`` the first detection
 writes (``stage_move``, ``grasp.targets``), the stage turn is made (Eq. (9)'s, or with the rig
-planning the turn aligning the file's grasp sections with the jaws best, docs/runs.md), both
+planning the turn aligning the file's grasp sections with their jaws, docs/runs.md), both
 cameras are read again and the bond re-detected and re-planned, as the paper does. Every step
 is written to an append-only, fsynced JSON-lines log (`recon.io.runlog`, docs/formats.md). On
 any error, Ctrl-C or timeout all axes are stopped (``Rig.guard``) and the grippers are then
@@ -22,7 +22,12 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from grasp.align import aligned_turn_rad, apply_stage_move, jaw_misalign_rad
+from grasp.align import (
+    aligned_turn_rad,
+    apply_stage_move,
+    jaw_misalign_rad,
+    least_squares_turn_rad,
+)
 from grasp.params import GraspParams
 from grasp.plan import grasp_sections_rad, plan_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
@@ -48,13 +53,18 @@ PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
 
 
 def rig_grasp_params(jaw_tolerance_deg: float, base: GraspParams | None = None) -> GraspParams:
-    """The rig run's planning: ``base`` (Table I) with the aligned turn and the gripper's tolerance.
+    """The rig run's planning: ``base`` (Table I) with the least-squares turn, the gripper's
+    tolerance and the alignment first.
 
-    The paper's conditions still choose the admissible grasps; of those the run takes the
-    smallest summed distance whose sections the aligned turn brings within
-    ``jaw_tolerance_deg`` of their jaws (`GraspParams.turn`, `GraspParams.jaw_tolerance_deg`).
+    The paper's conditions still decide which grasps are admissible; of those whose sections
+    the least-squares turn brings within ``jaw_tolerance_deg`` of their jaws (root mean square
+    of the three angles), the run takes the best aligned, and among the plans aligned as well
+    to within `GraspParams.align_resolution_deg` the smallest summed distance (docs/runs.md).
     """
-    return replace(base or GraspParams(), turn="aligned", jaw_tolerance_deg=jaw_tolerance_deg)
+    return replace(
+        base or GraspParams(), turn="least-squares", jaw_tolerance_deg=jaw_tolerance_deg,
+        objective="alignment",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -294,6 +304,8 @@ class Run:
         turn = alpha
         if self.grasp_params.turn == "aligned":
             turn = aligned_turn_rad(alpha, sections)
+        elif self.grasp_params.turn == "least-squares":
+            turn = least_squares_turn_rad(alpha, sections)
         return _StageMove(shift, turn, alpha, sections)
 
     def _align(self, move: _StageMove) -> None:

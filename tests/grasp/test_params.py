@@ -21,6 +21,8 @@ def test_defaults_are_table_one():
         "margin_um": 0.0,
         "turn": "eq9",
         "jaw_tolerance_deg": 90.0,
+        "objective": "distance",
+        "align_resolution_deg": 1.0,
     }
 
 
