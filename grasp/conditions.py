@@ -96,7 +96,9 @@ def fiber_candidates(
     distance to the nearer end of the same fibre with d_e; Condition 3 compares the distance to
     every point of the other fibre with d_a, answered by `clear_of_polyline` (KD-tree
     queries over the other fibre resampled as densely, settled on its segments where close).
-    Grasp sections are measured on the given polyline.
+    Grasp sections are measured on the given polyline. With ``params.straightness_deg`` below
+    90 a vertex whose section's middle quarter lies more than that off the section's chord is
+    no candidate (not in the paper: the rig planning's, docs/runs.md).
 
     Parameters
     ----------
@@ -131,13 +133,18 @@ def fiber_candidates(
     d_a = params.d_a_um + tight_adjacent
     adjacent = clear_of_polyline(points, other_um, d_a, spacing_um=spacing_um)
     common = (end_distance >= params.d_e_um + tight_end) & adjacent
+    chord = chord_angle_rad(fiber_um, s_own, s, params.l_grasp_um)
+    if params.straightness_deg < 90.0:
+        middle = chord_angle_rad(fiber_um, s_own, s, params.l_grasp_um / 4)
+        bent = ~(line_angle_between_rad(chord, middle) <= np.deg2rad(params.straightness_deg))
+        common &= ~bent
     s_bond = project_arc_length_um(bond_point_um, fiber_um)[0]
     return FiberCandidates(
         points_um=points,
         s_um=s,
         bond_distance_um=bond_distance,
         side=np.sign(s - s_bond).astype(np.int8),
-        chord_rad=chord_angle_rad(fiber_um, s_own, s, params.l_grasp_um),
+        chord_rad=chord,
         primary=common & (bond_distance >= params.d_p_um + tight_bond),
         secondary=common & (bond_distance >= params.d_s_um + tight_bond),
     )

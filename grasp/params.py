@@ -64,6 +64,13 @@ class GraspParams:
     and still count as aligned as well, degrees (below it the reconstruction's section
     directions cannot tell plans apart; docs/runs.md)."""
 
+    straightness_deg: float = 90.0
+    """Largest angle between the middle quarter of a grasp section (its central
+    ``l_grasp_um / 4``) and the whole section's chord, degrees; candidates bent more within
+    their section are not grasped (90: no bound, the paper's). The chord is Condition 5's
+    direction; where the fibre kinks within the section the jaws' middle meets it at another
+    angle than the chord's (docs/runs.md)."""
+
     def __post_init__(self) -> None:
         if self.margin not in ("auto", "fixed"):
             raise InputError(None, f"expected 'auto' or 'fixed', got {self.margin!r}", key="margin")
@@ -81,7 +88,7 @@ class GraspParams:
                 continue
             if not value >= 0.0:
                 raise InputError(None, f"expected a number >= 0, got {value!r}", key=f.name)
-        for key in ("gamma_deg", "jaw_tolerance_deg", "align_resolution_deg"):
+        for key in ("gamma_deg", "jaw_tolerance_deg", "align_resolution_deg", "straightness_deg"):
             if getattr(self, key) > 90.0:
                 raise InputError(None, f"expected at most 90, got {getattr(self, key)!r}", key=key)
 

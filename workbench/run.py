@@ -33,6 +33,7 @@ from grasp.plan import grasp_sections_rad, plan_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
 from recon.analyse import PreprocessConfig
 from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.errors import InputError
 from recon.io.calib import Calibration
 from recon.io.config import config_to_dict
 from recon.io.images import write_png
@@ -52,6 +53,13 @@ OUTCOMES = ("broken", "slipped", "missed", "ungraspable", "error", "planned")
 PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
 
 
+RIG_STRAIGHTNESS_DEG = 3.0
+"""The rig planning's `GraspParams.straightness_deg`: on the reconstructed fibres of 20 bonds
+(seeds 7727, 7737) the middle quarter of a 200 µm section lies within 0.7 degrees of its chord
+at 95 % of the fibres' points and beyond 3 degrees at 1.3 %, at kinks and sharp bends: 3 is
+far above the reconstruction's noise and a third of the simulated gripper's tolerance."""
+
+
 def rig_grasp_params(jaw_tolerance_deg: float, base: GraspParams | None = None) -> GraspParams:
     """The rig run's planning: ``base`` (Table I) with the least-squares turn, the gripper's
     tolerance and the alignment first.
@@ -59,12 +67,81 @@ def rig_grasp_params(jaw_tolerance_deg: float, base: GraspParams | None = None) 
     The paper's conditions still decide which grasps are admissible; of those whose sections
     the least-squares turn brings within ``jaw_tolerance_deg`` of their jaws (root mean square
     of the three angles), the run takes the best aligned, and among the plans aligned as well
-    to within `GraspParams.align_resolution_deg` the smallest summed distance (docs/runs.md).
+    to within `GraspParams.align_resolution_deg` the smallest summed distance; no section may
+    bend more than `RIG_STRAIGHTNESS_DEG` within itself (docs/runs.md).
     """
     return replace(
         base or GraspParams(), turn="least-squares", jaw_tolerance_deg=jaw_tolerance_deg,
-        objective="alignment",
+        objective="alignment", straightness_deg=RIG_STRAIGHTNESS_DEG,
     )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """``[run]`` of a run's TOML config (``run --config``, ``validate --config``): the planning.
+
+    Flags given on the command line override the file's keys (docs/runs.md).
+    """
+
+    planning: Literal["rig", "paper"] = "rig"
+    """``rig``: `rig_grasp_params`; ``paper``: Eq. (9)'s turn and Table I alone."""
+    jaw_tolerance_deg: float | None = None
+    """The gripper's tolerance, degrees (the root mean square angle of the three sections to
+    their jaws after the least-squares turn); absent: the simulated gripper's, from its
+    contact model (`workbench.simrig.contact.ContactParams.jaw_tolerance_deg`). On hardware,
+    the gripper's measured tolerance (docs/runs.md)."""
+    align_resolution_deg: float = 1.0
+    """`GraspParams.align_resolution_deg` of the rig planning."""
+
+    def __post_init__(self) -> None:
+        if self.planning not in ("rig", "paper"):
+            raise InputError(
+                None, f"expected 'rig' or 'paper', got {self.planning!r}", key="planning"
+            )
+        for key in ("jaw_tolerance_deg", "align_resolution_deg"):
+            value = getattr(self, key)
+            if value is not None and not 0.0 <= value <= 90.0:
+                raise InputError(None, f"expected 0 to 90 degrees, got {value!r}", key=key)
+        if self.planning == "paper" and self.jaw_tolerance_deg is not None:
+            raise InputError(
+                None, "the paper's planning has no jaw tolerance: set planning = 'rig'",
+                key="jaw_tolerance_deg",
+            )  # fmt: skip
+
+    def grasp_params(
+        self, default_tolerance_deg: float, base: GraspParams | None = None
+    ) -> GraspParams:
+        """The planning's `GraspParams`: ``base`` (Table I, or a file's ``[grasp]``) for the
+        paper's; with the rig's, the tolerance given or ``default_tolerance_deg``."""
+        base = base or GraspParams()
+        if self.planning == "paper":
+            return base
+        tolerance = self.jaw_tolerance_deg
+        if tolerance is None:
+            tolerance = default_tolerance_deg
+        return replace(
+            rig_grasp_params(tolerance, base), align_resolution_deg=self.align_resolution_deg
+        )
+
+
+def stage_turn_rad(turn: str, alpha_rad: float, section_rad: np.ndarray) -> float:
+    """The turn a run makes for ``GraspParams.turn``, in [-π, π).
+
+    ``eq9``: Eq. (9)'s ``alpha_rad``; ``aligned``, ``least-squares``: corrected by
+    `grasp.align.aligned_turn_rad`, `grasp.align.least_squares_turn_rad`. A turn and the same
+    turn less a whole one reach the same pose, and the correction can take α past ±π, where a
+    rotary stage's travel ends (±3.3 rad in the simulation): the turn is taken within [-π, π).
+
+    Parameters
+    ----------
+    section_rad : (3,) xy directions in frame N of N's, S's and W's grasp sections.
+    """
+    made = alpha_rad
+    if turn == "aligned":
+        made = aligned_turn_rad(alpha_rad, section_rad)
+    elif turn == "least-squares":
+        made = least_squares_turn_rad(alpha_rad, section_rad)
+    return float(np.mod(made + np.pi, 2 * np.pi) - np.pi)
 
 
 @dataclass(frozen=True)
@@ -301,12 +378,8 @@ class Run:
             np.asarray(plan.grasp["secondary"]), self.grasp_params.l_grasp_um, self.calib,
             plan.frame,
         )  # fmt: skip
-        turn = alpha
-        if self.grasp_params.turn == "aligned":
-            turn = aligned_turn_rad(alpha, sections)
-        elif self.grasp_params.turn == "least-squares":
-            turn = least_squares_turn_rad(alpha, sections)
-        return _StageMove(shift, turn, alpha, sections)
+        return _StageMove(shift, stage_turn_rad(self.grasp_params.turn, alpha, sections), alpha,
+                          sections)  # fmt: skip
 
     def _align(self, move: _StageMove) -> None:
         dx, dy = (float(v) for v in move.xy_shift_um)

@@ -126,7 +126,12 @@ def validate(
         logger.info("%s: %s", entry.id, outcome.outcome)
     summary = summarise(rows, motion) | {
         "fuse_depth": fuse_depth,
-        "planning": {"turn": grasp.turn, "jaw_tolerance_deg": grasp.jaw_tolerance_deg},
+        "planning": {
+            "turn": grasp.turn,
+            "jaw_tolerance_deg": grasp.jaw_tolerance_deg,
+            "objective": grasp.objective,
+            "align_resolution_deg": grasp.align_resolution_deg,
+        },
     }
     write_json(out / "summary.json", summary)
     return rows, summary

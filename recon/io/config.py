@@ -10,7 +10,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from recon.errors import FormatError
+from recon.errors import FormatError, InputError
 
 C = TypeVar("C")
 
@@ -25,7 +25,14 @@ def config_from_mapping(cls: type[C], values: Mapping[str, Any], *, source: Path
             known = ", ".join(sorted(fields))
             raise FormatError(source, f"unknown key; {cls.__name__} knows: {known}", key=key)
         kwargs[key] = _coerce(value, hints[key], source, key)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except FormatError:
+        raise
+    except InputError as exc:  # a value the config's own checks refuse: name the file too
+        if exc.path is not None or source is None:
+            raise
+        raise FormatError(source, exc.detail, key=exc.key) from None
 
 
 def read_toml_table(path: str | Path, section: str) -> dict[str, Any]:

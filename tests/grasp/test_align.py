@@ -13,6 +13,7 @@ from grasp.align import (
     centring_shift_um,
     in_view,
     jaw_misalign_rad,
+    least_squares_turn_rad,
     rotation_z,
     turn_points,
 )
@@ -133,3 +134,37 @@ def test_no_turn_aligns_the_sections_better_and_the_correction_is_the_least(alph
     wanted = np.sort(np.mod(sections + np.array([0.0, 0.0, np.pi / 2]), np.pi))
     arc = np.pi - np.diff(np.r_[wanted, wanted[0] + np.pi]).max()
     assert worst == pytest.approx(arc / 2, abs=1e-9)
+
+
+def test_the_least_squares_turn_takes_a_third_of_a_lone_oblique_secondary():
+    # Primaries along y, the secondary 24 degrees off x: the mean signed angle is 8 degrees,
+    # so turning by -8 leaves (8, 8, 16) degrees: 11.3 RMS against 12 for the aligned turn's
+    # (12, 12, 12), and 13.9 for Eq. (9)'s (0, 0, 24).
+    sections = _deg(90.0, 90.0, 24.0)
+    turn = least_squares_turn_rad(0.0, sections)
+    assert np.rad2deg(turn) == pytest.approx(-8.0)
+    np.testing.assert_allclose(np.rad2deg(jaw_misalign_rad(sections, turn)), [8.0, 8.0, 16.0])
+    rms = {
+        name: np.sqrt(np.mean(np.rad2deg(jaw_misalign_rad(sections, t)) ** 2))
+        for name, t in (("eq9", 0.0), ("aligned", aligned_turn_rad(0.0, sections)),
+                        ("least-squares", turn))
+    }  # fmt: skip
+    assert rms == pytest.approx({"eq9": 13.856, "aligned": 12.0, "least-squares": 11.314}, abs=1e-3)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    alpha=st.floats(-np.pi, np.pi),
+    beta=st.lists(st.floats(-40.0, 40.0), min_size=3, max_size=3),
+)
+def test_no_turn_gives_a_smaller_sum_of_squared_jaw_angles(alpha, beta):
+    # Sections whose signed angles to their jaws after Eq. (9)'s turn are ``beta`` (within 45
+    # degrees, as Condition 5 leaves them).
+    sections = np.deg2rad(np.asarray(beta)) + np.array([np.pi / 2, np.pi / 2, 0.0]) - alpha
+    turn = least_squares_turn_rad(alpha, sections)
+    total = float(np.sum(jaw_misalign_rad(sections, turn) ** 2))
+    grid = alpha + np.deg2rad(np.linspace(-45.0, 45.0, 1801))
+    every = np.array([np.sum(jaw_misalign_rad(sections, t) ** 2) for t in grid])
+    assert total <= every.min() + 1e-12
+    assert np.rad2deg(turn - alpha) == pytest.approx(-np.mean(beta), abs=1e-9)
+    assert abs(turn - alpha) <= np.deg2rad(max(abs(b) for b in beta)) + 1e-12

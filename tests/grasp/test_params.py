@@ -23,6 +23,7 @@ def test_defaults_are_table_one():
         "jaw_tolerance_deg": 90.0,
         "objective": "distance",
         "align_resolution_deg": 1.0,
+        "straightness_deg": 90.0,
     }
 
 

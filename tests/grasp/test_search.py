@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from grasp._testdata import crossing_fibers, random_fibers
-from grasp.conditions import condition_margins
+from grasp.conditions import condition_margins, fiber_candidates
 from grasp.params import GraspParams
 from grasp.search import search_grasp, search_grasp_brute_force
 from recon.polyline import polyline_distance_um
@@ -144,18 +144,36 @@ def test_the_other_fibre_is_primary_when_one_side_of_the_first_is_too_short():
     np.testing.assert_allclose(np.sort(out.choice.primary_um[:, 1]), [-500.0, 500.0], atol=1.0)
 
 
-def _jaw_worst_deg(choice) -> tuple[float, float]:
-    """The largest section-to-jaw angle after Eq. (9)'s turn (the largest β) and after the
-    aligned turn (half the spread of the signed β's), degrees."""
+def _signed_deg(choice) -> np.ndarray:
+    """The signed β's of a choice: each section against the primaries' line, the secondary's
+    against its perpendicular, degrees."""
     d = choice.primary_um[1, :2] - choice.primary_um[0, :2]
     line = np.arctan2(d[1], d[0])
     signed = np.mod(choice.chord_rad - line - [0.0, 0.0, np.pi / 2] + np.pi / 2, np.pi) - np.pi / 2
-    return float(np.rad2deg(np.abs(signed).max())), float(np.rad2deg(np.ptp(signed)) / 2)
+    return np.rad2deg(signed)
+
+
+def _jaw_worst_deg(choice) -> tuple[float, float]:
+    """The largest section-to-jaw angle after Eq. (9)'s turn (the largest β) and after the
+    aligned turn (half the spread of the signed β's), degrees."""
+    signed = _signed_deg(choice)
+    return float(np.abs(signed).max()), float(np.ptp(signed) / 2)
+
+
+def _jaw_measure_deg(choice, turn: str) -> float:
+    """What ``jaw_tolerance_deg`` bounds after ``turn``: the largest angle (Eq. (9)'s turn, the
+    aligned one) or the root mean square angle (the least-squares turn), degrees."""
+    eq9, aligned = _jaw_worst_deg(choice)
+    return {"eq9": eq9, "aligned": aligned, "least-squares": float(np.std(_signed_deg(choice)))}[
+        turn
+    ]
 
 
 @pytest.mark.parametrize(
     ("turn", "edge_deg"),
-    [("eq9", 24.0), ("aligned", 12.0)],  # β = (0, 0, 24): after the aligned turn 12 each
+    # β = (0, 0, 24): after the aligned turn 12 each; after the least-squares turn (8, 8, 16),
+    # 11.31 degrees RMS.
+    [("eq9", 24.0), ("aligned", 12.0), ("least-squares", float(np.sqrt(128.0)))],
 )
 def test_the_jaw_tolerance_refuses_a_66_degree_cross_1_degree_past_its_edge(turn, edge_deg):
     a, b, bond = _cross(1000.0, angle_deg=66.0)
@@ -211,16 +229,75 @@ def test_the_jaw_tolerance_takes_the_secondary_past_the_kink_where_it_lies_acros
     assert rig.choice.summed_distance_um - paper.choice.summed_distance_um == pytest.approx(extra)
 
 
+def test_a_section_bent_within_itself_is_no_candidate_with_a_straightness_bound():
+    a, b, bond, kink = _kinked_secondary()
+    # 50 µm past the kink the section holds 50 µm of B's 66-degree part: its chord lies 5.9
+    # degrees off y, its middle quarter (25-75 µm past the kink) on y. 90 µm past, 1.2 degrees.
+    at = {
+        m: int(np.argmin(np.linalg.norm(b - kink - np.array([0.0, m, 0.0]), axis=1)))
+        for m in (50, 90)
+    }
+    for straightness, expected in ((90.0, [True, True]), (3.0, [False, True])):
+        params = GraspParams(straightness_deg=straightness)
+        cand = fiber_candidates(b, a, bond, params, spacing_um=1.0)
+        k = [int(np.argmin(np.linalg.norm(cand.points_um - b[at[m]], axis=1))) for m in (50, 90)]
+        assert cand.secondary[k].tolist() == expected
+    chord = np.rad2deg(np.pi / 2 - cand.chord_rad[k])
+    assert chord == pytest.approx([5.93, 1.17], abs=0.01)
+
+
+@pytest.mark.parametrize(
+    ("turn", "past_kink_um"),
+    # Everything but the secondary's section lies on its jaws' direction, so the best alignment
+    # is 0 and the resolution (1 degree) bounds the secondary's angle: by 1 degree ("eq9"), by
+    # 2 (half the spread, "aligned"), by 3 / sqrt(2) = 2.12 (the RMS of (0, 0, β_s) is
+    # |β_s| sqrt(2) / 3, "least-squares"). With k µm of the 66-degree part in the section its
+    # angle is atan(k cos 66 / (200 - k + k sin 66)): 0.93 at k = 8 (1.04 at 9), 1.99 at 17
+    # (2.11 at 18), 2.11 at 18 (2.23 at 19); the nearest such section is 100 - k past the kink.
+    [("eq9", 92.0), ("aligned", 83.0), ("least-squares", 82.0)],
+)
+def test_the_alignment_first_takes_the_nearest_secondary_within_a_degree_of_the_best(
+    turn, past_kink_um
+):
+    a, b, bond, kink = _kinked_secondary()
+    paper = search_grasp(a, b, bond, GraspParams())
+    rig = search_grasp(a, b, bond, GraspParams(turn=turn, objective="alignment"))
+    assert rig.choice is not None and paper.choice is not None
+    np.testing.assert_allclose(rig.choice.primary_um, paper.choice.primary_um)
+    np.testing.assert_allclose(
+        rig.choice.secondary_um, kink + np.array([0.0, past_kink_um, 0.0]), atol=1e-6
+    )
+    assert _jaw_measure_deg(rig.choice, turn) <= 1.0 + 1e-9
+    # A coarser resolution lets the secondary come nearer the bond, still past the kink.
+    coarse = search_grasp(
+        a, b, bond, GraspParams(turn=turn, objective="alignment", align_resolution_deg=1.5)
+    )
+    assert coarse.choice is not None
+    assert coarse.choice.summed_distance_um < rig.choice.summed_distance_um
+    assert (
+        _jaw_measure_deg(coarse.choice, turn) <= 1.5 + 1e-9 < _jaw_measure_deg(paper.choice, turn)
+    )
+    # With the resolution at 90 degrees every admissible plan counts as aligned as well: the
+    # paper's plan.
+    loose = search_grasp(
+        a, b, bond, GraspParams(turn=turn, objective="alignment", align_resolution_deg=90.0)
+    )
+    assert loose.choice is not None
+    np.testing.assert_allclose(loose.choice.secondary_um, paper.choice.secondary_um)
+
+
 def test_pruned_search_with_a_jaw_tolerance_finds_the_brute_force_optimum():
     rng = np.random.default_rng(12)
     outcomes = set()
-    for _ in range(30):
+    for _ in range(45):
         fibers = random_fibers(rng)
         params = GraspParams(
             gamma_deg=rng.uniform(15.0, 45.0),
             d_a_um=rng.uniform(100.0, 600.0),
-            turn=str(rng.choice(["eq9", "aligned"])),  # type: ignore[arg-type]
+            turn=str(rng.choice(["eq9", "aligned", "least-squares"])),  # type: ignore[arg-type]
             jaw_tolerance_deg=rng.uniform(2.0, 20.0),
+            objective=str(rng.choice(["distance", "alignment"])),  # type: ignore[arg-type]
+            align_resolution_deg=rng.uniform(0.0, 3.0),
         )
         args = (fibers.fiber_a_um, fibers.fiber_b_um, fibers.bond_point_um, params)
         fast = search_grasp(*args, spacing_um=25.0)
@@ -230,7 +307,6 @@ def test_pruned_search_with_a_jaw_tolerance_finds_the_brute_force_optimum():
         if fast.choice is not None and slow.choice is not None:
             assert fast.choice.summed_distance_um == pytest.approx(slow.choice.summed_distance_um)
             np.testing.assert_allclose(fast.choice.secondary_um, slow.choice.secondary_um)
-            eq9, aligned = _jaw_worst_deg(fast.choice)
-            worst = aligned if params.turn == "aligned" else eq9
-            assert worst <= params.jaw_tolerance_deg + 1e-9
-    assert {None, "no-straight-combination"} <= outcomes
+            assert _jaw_measure_deg(fast.choice, params.turn) <= params.jaw_tolerance_deg + 1e-9
+            outcomes.add(params.objective)
+    assert {None, "no-straight-combination", "distance", "alignment"} <= outcomes

@@ -69,13 +69,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--planning`` and ``--jaw-tolerance-deg`` (the run's grasp planning)."""
+    """Add ``--config``, ``--planning`` and ``--jaw-tolerance-deg`` (the run's grasp planning)."""
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="TOML file with a [run] table (planning, jaw_tolerance_deg, align_resolution_deg) "
+        "and a [grasp] table (Table I, the margin); flags override it (docs/runs.md)",
+    )
     parser.add_argument(
         "--planning",
         choices=("rig", "paper"),
-        default="rig",
-        help="rig: the paper's conditions, the turn aligning the sections with the jaws best, "
-        "and only grasps the gripper's tolerance allows; paper: Eq. (9)'s turn and Table I "
+        default=None,
+        help="rig (default): the paper's conditions, the least-squares turn, only grasps within "
+        "the gripper's tolerance, the best aligned first; paper: Eq. (9)'s turn and Table I "
         "alone (docs/runs.md)",
     )
     parser.add_argument(
@@ -83,31 +90,28 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="DEG",
-        help="largest angle of a grasp section to its jaws after the turn (rig planning; default: "
-        "the simulated gripper's, from its contact model: 9.0)",
+        help="root mean square angle of the grasp sections to their jaws after the turn that "
+        "the gripper tolerates (rig planning; default: the simulated gripper's, from its "
+        "contact model: 9.0)",
     )
 
 
 def planning_params(args: argparse.Namespace, sim: SimSettings) -> GraspParams:
-    """The grasp planning ``--planning`` and ``--jaw-tolerance-deg`` ask for."""
-    from grasp.params import GraspParams
-    from workbench.run import rig_grasp_params
+    """The grasp planning the config file and the flags ask for (flags override the file).
 
-    if args.planning == "paper":
-        return GraspParams()
-    tolerance = args.jaw_tolerance_deg
-    return rig_grasp_params(sim.contact.jaw_tolerance_deg() if tolerance is None else tolerance)
+    Raises `recon.errors.RecordError` subclasses naming the file and key on a bad config.
+    """
+    from grasp.params import load_grasp_params
+    from recon.io.config import check_toml_tables, config_from_toml, with_overrides
+    from workbench.run import RunConfig
 
-
-def planning_usage_error(args: argparse.Namespace) -> str | None:
-    """What is wrong with the planning flags, or None."""
-    if args.jaw_tolerance_deg is None:
-        return None
-    if args.planning == "paper":
-        return "--jaw-tolerance-deg applies to --planning rig only"
-    if not 0.0 <= args.jaw_tolerance_deg <= 90.0:
-        return f"--jaw-tolerance-deg: expected 0 to 90, got {args.jaw_tolerance_deg}"
-    return None
+    if args.config is not None:
+        check_toml_tables(args.config, ("run", "grasp"))
+    config = with_overrides(
+        config_from_toml(RunConfig, args.config, section="run"),
+        {"planning": args.planning, "jaw_tolerance_deg": args.jaw_tolerance_deg},
+    )
+    return config.grasp_params(sim.contact.jaw_tolerance_deg(), load_grasp_params(args.config))
 
 
 def _end_stop(text: str) -> tuple[int, float]:
@@ -127,9 +131,6 @@ def _run(args: argparse.Namespace) -> int:
             "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
         )
         return 2
-    if (problem := planning_usage_error(args)) is not None:
-        print(f"fiberbond run: error: {problem}")
-        return 2
     if (args.out / "log.jsonl").exists():
         print(
             f"fiberbond run: error: {args.out / 'log.jsonl'} exists: a run log is never rewritten"
@@ -141,6 +142,7 @@ def _run(args: argparse.Namespace) -> int:
         jammed=tuple(args.jammed),
         silent_after=args.silent_after,
     )
+    grasp = planning_params(args, sim)
     outcome, _ = run_simulated(
         args.dataset,
         args.bond,
@@ -148,7 +150,7 @@ def _run(args: argparse.Namespace) -> int:
         motion=args.motion,
         dry_run=args.dry_run,
         sim=sim,
-        grasp=planning_params(args, sim),
+        grasp=grasp,
         timeout_s=args.timeout,
     )
     if args.dry_run:

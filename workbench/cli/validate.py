@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.cli import HelpFormatter
-from workbench.cli.run import add_planning_arguments, planning_params, planning_usage_error
+from workbench.cli.run import add_planning_arguments, planning_params
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,9 +50,6 @@ def _run(args: argparse.Namespace) -> int:
             "(docs/rig.md, Cameras); only the simulated platform is available: omit --rig"
         )
         return 2
-    if (problem := planning_usage_error(args)) is not None:
-        print(f"fiberbond validate: error: {problem}")
-        return 2
     sim = SimSettings(seed=args.seed)
     rows, summary = validate(
         args.dataset,
@@ -78,7 +75,8 @@ def _run(args: argparse.Namespace) -> int:
     time_s = s["median_time_per_test_s"]
     print()
     plan = s["planning"]
-    print(f"planning: turn {plan['turn']}, jaw tolerance {plan['jaw_tolerance_deg']:.1f} deg")
+    print(f"planning: turn {plan['turn']}, jaw tolerance {plan['jaw_tolerance_deg']:.1f} deg, "
+          f"choosing by {plan['objective']}")  # fmt: skip
     print(f"bonds {s['n_bonds']}, judged graspable {s['n_graspable']}, broken {s['n_broken']}")
     print(f"graspable on their true fibres (paper's conditions): {s['n_truly_graspable']}, "
           f"judged ungraspable by the run: {s['n_truly_graspable_turned_away']}")  # fmt: skip

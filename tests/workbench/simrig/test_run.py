@@ -55,14 +55,16 @@ def test_a_full_run_breaks_the_bond_and_the_log_says_where_the_jaws_were(dataset
     grips = log.events("grip")
     assert [g["gripper"] for g in grips] == ["N", "S", "W"]
     assert all(len(g["sensor_um"]) == 3 and len(g["sample_shift_um"]) == 2 for g in grips)
-    # The rig planning turns the stage by the aligned turn, not by result.json's Eq. (9) one:
-    # the logged pose says so, and the turn left every section within the simulated gripper's
-    # tolerance of its jaws (less the planning margin's angle, which the search takes off).
+    # The rig planning turns the stage by the least-squares turn, not by result.json's Eq. (9)
+    # one: the logged pose says so, and the turn left the sections within the simulated
+    # gripper's tolerance of their jaws in root mean square (less the planning margin's angle,
+    # which the search takes off).
     detection = log.events("detection")[0]
     move = next(d for d in log.events("decision") if d["what"] == "stage_move")
-    assert move["turn"] == "aligned" and move["eq9_alpha_rad"] == detection["alpha_rad"]
+    assert move["turn"] == "least-squares" and move["eq9_alpha_rad"] == detection["alpha_rad"]
     assert move["alpha_rad"] != detection["alpha_rad"]
-    assert max(move["jaw_misalign_deg"]) <= ContactParams().jaw_tolerance_deg()
+    rms = float(np.sqrt(np.mean(np.square(move["jaw_misalign_deg"]))))
+    assert rms <= ContactParams().jaw_tolerance_deg()
     # Aligned: the re-detection's points, each at the mean height of both detections.
     targets = next(d for d in log.events("decision") if d["what"] == "targets")
     assert targets["source"] == "detect_2" and targets["depth"]["fused"] == [True] * 3
@@ -217,8 +219,10 @@ def test_validate_tables_each_bond_and_sums_up_against_the_paper(dataset, tmp_pa
     # The rig planning with the simulated gripper's tolerance, and its yield: the one bond
     # graspable on its true fibres was kept.
     assert summary["planning"] == {
-        "turn": "aligned",
+        "turn": "least-squares",
         "jaw_tolerance_deg": ContactParams().jaw_tolerance_deg(),
+        "objective": "alignment",
+        "align_resolution_deg": 1.0,
     }
     assert (summary["n_truly_graspable"], summary["n_truly_graspable_turned_away"]) == (1, 0)
     assert 0.005 < summary["calibration_error"]["matrix_rms_px_median"] < 0.1
