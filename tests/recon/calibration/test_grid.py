@@ -300,9 +300,10 @@ def test_origin_mark_on_a_jaw_corner_is_left_out_of_the_fit(rig, frame, yaw_deg,
     assert [tuple(ij) for ij in got.missing] == [(0, 0)]
     assert any(b.reason == "off-lattice" for b in got.ignored)
     assert np.linalg.norm(got.origin_px - true_origin) < 0.06
-    # Without the outlier test the same image gives the biased origin.
+    # Without the outlier test the same image gives a biased origin (0.10-0.11 px measured
+    # with the surround that follows the corner's edges; 0.2-0.5 px with a square opening).
     plain = detect_grid(image, layout, config=DetectorConfig(outlier_sigma=np.inf))
-    assert np.linalg.norm(plain.origin_px - true_origin) > 0.15
+    assert np.linalg.norm(plain.origin_px - true_origin) > 0.08
 
 
 def _dark_speck(image, centre_px, radius_px):
