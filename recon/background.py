@@ -109,12 +109,12 @@ def estimate_background(
         return a.reshape(gh, cell_bins, gw, cell_bins).transpose(0, 2, 1, 3).reshape(gh, gw, -1)
 
     cells = by_cell(binned)
-    ordered = np.sort(cells, axis=-1)
-    n = ordered.shape[-1]
-    grid = 0.5 * (ordered[..., (n - 1) // 2] + ordered[..., n // 2])
+    n = cells.shape[-1]
+    middle = np.partition(cells, [(n - 1) // 2, n // 2], axis=-1)
+    grid = 0.5 * (middle[..., (n - 1) // 2] + middle[..., n // 2])
     level_bins = _upsample(grid, shape_bins)
     step = _NOISE_STEP
-    sigma_bin = _mad_sigma((binned - level_bins)[::step, ::step])
+    sigma_bin = _mad_sigma(binned[::step, ::step] - level_bins[::step, ::step])
     # Quantisation keeps a floor under the binned noise of a very clean image.
     bright = binned > level_bins + mask_k * max(sigma_bin, 0.3)
     bright = cv2.dilate(bright.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
