@@ -25,7 +25,12 @@ The script exits 1 if the fast and literal thresholds, or the pruned and brute-f
 disagree on any input. Without ``--dataset`` only the per-image stages run, on the drawn
 bonds. Where the truth is known (drawn strokes, or a dataset's ``truth.json``
 projected through its calibration), `stage_accuracy` scores each view's analysis; ``--variants
-paper,ignore-small`` repeats the per-image stages per threshold variant.
+paper,ignore-small`` repeats the per-image stages per threshold variant; with two or more
+variants and a dataset, `stage_cost` then times `detect_bond` plus `plan_grasp` of every
+variant on every pair interleaved (the order rotating), and prints each variant's cost against
+the first (ratio of the sums over the same pairs, wall and CPU, with and without decoding):
+the figure for what a variant costs, which the variants' sequential blocks confound with the
+machine's state while they run.
 """
 
 from __future__ import annotations
@@ -237,6 +242,64 @@ def stage_total(
             plan_grasp(detection.fibers, params, calib)
 
     return {"total_s": _timed(run)[0], "total_MB": _peak_mb(run)}
+
+
+def stage_cost(
+    frames: list[Frame],
+    decode_s: list[float],
+    calib: Calibration,
+    config: DetectConfig,
+    variants: list[str],
+    params: GraspParams,
+    rounds: int = 2,
+) -> dict[str, Any]:
+    """Per-pair cost of each variant against the first, timed interleaved on the same pairs.
+
+    The variants' own blocks above run one after the other, so a change in the machine's
+    state between them (another process, the clock) shows as a difference between variants:
+    on identical work (the same fibres into `match_fibers`) a quiet run once gave 24 % more
+    to the second variant. Here every pair runs `detect_bond` and `plan_grasp` in every
+    variant back to back, the order rotating from pair to pair and round to round, and the
+    ratios are of the sums over the same pairs (a dataset's time), with and without the
+    decoding of both PNGs (the same for every variant, measured once per pair); CPU seconds
+    (`time.process_time`, this process's threads) beside the wall ones.
+    """
+    wall = {v: np.zeros(len(frames) // 2) for v in variants}
+    cpu = {v: np.zeros(len(frames) // 2) for v in variants}
+    for r in range(rounds):
+        for k, (c1, c2) in enumerate(zip(frames[::2], frames[1::2], strict=True)):
+            shift = (k + r) % len(variants)
+            for name in variants[shift:] + variants[:shift]:
+                preprocess = PRESETS[name]
+                c0, t0 = time.process_time(), time.perf_counter()
+                detection = detect_bond(c1.image, c2.image, calib, config, preprocess)
+                if detection.fibers is not None:
+                    plan_grasp(detection.fibers, params, calib)
+                wall[name][k] += (time.perf_counter() - t0) / rounds
+                cpu[name][k] += (time.process_time() - c0) / rounds
+    decode = float(np.sum(decode_s))
+    base = variants[0]
+    print(f"\n### per-pair cost, interleaved ({len(frames) // 2} pairs x {rounds} rounds)")
+    print(f"\n| variant | mean ms | median ms | CPU mean ms | vs {base} | vs {base}, CPU "
+          f"| vs {base} with decoding |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    out: dict[str, Any] = {"decode_mean_ms": 1e3 * decode / max(len(decode_s), 1)}
+    for name in variants:
+        ratio = wall[name].sum() / wall[base].sum()
+        ratio_cpu = cpu[name].sum() / cpu[base].sum()
+        ratio_dec = (wall[name].sum() + decode) / (wall[base].sum() + decode)
+        print(f"| {name} | {1e3 * wall[name].mean():.1f} | {1e3 * np.median(wall[name]):.1f} "
+              f"| {1e3 * cpu[name].mean():.1f} | {ratio:.3f} | {ratio_cpu:.3f} "
+              f"| {ratio_dec:.3f} |")  # fmt: skip
+        out[name] = {
+            "mean_ms": 1e3 * wall[name].mean(),
+            "median_ms": 1e3 * float(np.median(wall[name])),
+            "cpu_mean_ms": 1e3 * cpu[name].mean(),
+            "ratio": ratio,
+            "ratio_cpu": ratio_cpu,
+            "ratio_with_decoding": ratio_dec,
+        }
+    return out
 
 
 def drawn_frames(n: int, seed: int, scale: float) -> list[Frame]:
@@ -517,6 +580,9 @@ def main() -> int:
         summary.update(_accuracy([f.row for f in (frames or drawn)]))
         print(json.dumps(summary))
         report[name] = {"summary": summary, "images": [f.row for f in everything], "pairs": pairs}
+    names = args.variants.split(",")
+    if calib is not None and frames and len(names) > 1:
+        report["cost"] = stage_cost(frames, decode_s, calib, config, names, params)
     if args.dataset and not args.no_cli:
         report["cli"] = bench_cli(args.dataset, args.code)
         _print_cli(report["cli"])
