@@ -5,9 +5,16 @@ executor) is made here, so they all share two rules:
 
 - Each worker computes on one thread. With two workers on two cores, a BLAS or numba pool per
   worker only oversubscribes the cores (the dense correspondence multiply left OpenBLAS threads
-  spinning). The thread counts are read when a library loads, so the pool uses the ``spawn``
-  start method (a fresh interpreter that has not imported numpy yet) and starts its workers
-  with the variables below set.
+  spinning). Workers start with the variables below set, and hold the BLAS and OpenMP pools
+  they inherit to one thread at run time (threadpoolctl; the variables are read only when a
+  library loads).
+- On Linux a pool started from a process with no other Python thread forks its workers: they
+  inherit the imported libraries and loaded numba kernels instead of importing them again
+  (``spawn`` redid about 0.9 s of imports in each worker: docs/benchmarks.md, issue 14). With
+  another thread running (a progress monitor, a reader) a fork could copy a lock that thread
+  holds, so such a pool, and every pool off Linux, spawns fresh interpreters instead. OpenBLAS
+  and OpenCV ready their own thread pools for a fork; numba starts none until a parallel
+  kernel runs.
 - A worker exits when its parent process dies, even by SIGKILL (Linux: ``PR_SET_PDEATHSIG``;
   elsewhere a thread watching the parent's pid), so a killed run leaves no orphans writing on.
 """
@@ -60,7 +67,7 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     try:
         with ProcessPoolExecutor(
             max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=multiprocessing.get_context(start_method()),
             initializer=init_worker,
             initargs=(os.getpid(),),
         ) as pool:
@@ -73,11 +80,22 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ[key] = value
 
 
+def start_method() -> str:
+    """How `process_pool` starts its workers here and now: ``fork`` or ``spawn`` (see above)."""
+    if sys.platform.startswith("linux") and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
+
+
 def init_worker(parent_pid: int) -> None:
     """Pool initializer: one numerical thread, and exit when ``parent_pid`` is gone."""
     os.environ.update(ONE_THREAD_ENV)
-    if "numba" in sys.modules:  # imported before the variables were set (not under spawn)
+    if "numba" in sys.modules:  # imported before the variables were set (a forked worker)
         sys.modules["numba"].set_num_threads(1)
+    if "numpy" in sys.modules or "cv2" in sys.modules:  # their BLAS pools are already sized
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
     exit_with_parent(parent_pid)
 
 
