@@ -8,13 +8,13 @@ executor) is made here, so they all share two rules:
   spinning). Workers start with the variables below set, and hold the BLAS and OpenMP pools
   they inherit to one thread at run time (threadpoolctl; the variables are read only when a
   library loads).
-- On Linux a pool started from a process with no other Python thread forks its workers: they
-  inherit the imported libraries and loaded numba kernels instead of importing them again
-  (``spawn`` redid about 0.9 s of imports in each worker: docs/benchmarks.md, issue 14). With
-  another thread running (a progress monitor, a reader) a fork could copy a lock that thread
-  holds, so such a pool, and every pool off Linux, spawns fresh interpreters instead. OpenBLAS
-  and OpenCV ready their own thread pools for a fork; numba starts none until a parallel
-  kernel runs.
+- On Linux a pool started from a process with no other Python thread, and with no compiled
+  library loaded beyond those of detection and the study (`FORK_SAFE`, checked by the tests),
+  forks its workers: they inherit the imported libraries and loaded numba kernels instead of
+  importing them again (``spawn`` redid about 0.9 s of imports in each worker:
+  docs/benchmarks.md, issue 14). Anything else spawns fresh interpreters: a fork copies no
+  other thread, so a lock another thread holds stays held, and libraries with threads or
+  signal handlers of their own (pycolmap, VTK, Open3D) have died in forked workers.
 - A worker exits when its parent process dies, even by SIGKILL (Linux: ``PR_SET_PDEATHSIG``;
   elsewhere a thread watching the parent's pid), so a killed run leaves no orphans writing on.
 """
@@ -80,11 +80,32 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ[key] = value
 
 
+FORK_SAFE = frozenset(
+    {"PIL", "charset_normalizer", "cv2", "kiwisolver", "llvmlite", "matplotlib", "numba",
+     "numpy", "pyarrow", "scipy", "skimage", "yaml"}
+)  # fmt: skip
+"""Packages whose compiled modules may be loaded in a process that forks its workers."""
+
+
 def start_method() -> str:
     """How `process_pool` starts its workers here and now: ``fork`` or ``spawn`` (see above)."""
-    if sys.platform.startswith("linux") and threading.active_count() == 1:
-        return "fork"
-    return "spawn"
+    if not sys.platform.startswith("linux") or threading.active_count() > 1:
+        return "spawn"
+    return "fork" if compiled_packages() <= FORK_SAFE else "spawn"
+
+
+def compiled_packages() -> set[str]:
+    """The installed packages (top-level names) whose compiled modules this process has loaded.
+
+    Only modules under a ``site-packages`` or ``dist-packages`` folder count: the
+    interpreter's own extension modules are not a package's."""
+    packages = set()
+    for module in list(sys.modules.values()):
+        path = getattr(module, "__file__", None) or ""
+        _, site, rest = path.partition("-packages/")
+        if site and ".so" in rest:
+            packages.add(rest.split("/")[0])
+    return packages
 
 
 def init_worker(parent_pid: int) -> None:

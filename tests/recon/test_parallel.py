@@ -1,5 +1,6 @@
 """How `recon.parallel.process_pool` starts its workers: forked from a process with no other
-thread (inheriting its imports), spawned otherwise; one numerical thread either way."""
+thread and only fork-safe compiled packages (inheriting its imports), spawned otherwise; one
+numerical thread either way."""
 
 import subprocess
 import sys
@@ -67,6 +68,20 @@ def test_a_pool_from_a_single_thread_forks_workers_that_inherit_and_run_one_thre
         assert worker["blas_threads"] and set(worker["blas_threads"]) == {1}
         assert worker["env"]
         assert worker["sum"] == pytest.approx(report["sum"], rel=1e-12)
+
+
+@pytest.mark.skipif(not LINUX, reason="workers are forked on Linux only")
+def test_a_process_with_a_library_not_known_to_survive_a_fork_spawns():
+    code = (
+        "import workbench.detection; from recon.parallel import start_method as m; a = m(); "
+        "import pycolmap; print(a, m())"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["fork", "spawn"]
 
 
 def test_a_pool_started_beside_another_thread_spawns():
