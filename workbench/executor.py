@@ -51,7 +51,8 @@ LOCAL_SCHEDULER = "local"
 """The scheduler address that starts a Dask `LocalCluster` of ``workers`` processes."""
 
 _Progress = Callable[["BondOutcome"], None] | None
-_CHUNKS_PER_WORKER = 4  # small runs balance the load; long ones keep decoding overlapped
+MAX_CHUNK = 16
+"""The most bonds a worker is given at once (a worker's outcomes come back a chunk at a time)."""
 
 
 class BondWork(Protocol):
@@ -209,9 +210,25 @@ def _resume(work: BondWork, target: Path, block: Mapping[str, Any]) -> Mapping[s
         return None
 
 
+def chunk_sizes(n_tasks: int, n_workers: int) -> list[int]:
+    """Guided self-scheduling: each chunk takes a share of what is left, the last ones one bond.
+
+    A worker decodes the next bond of its chunk while computing the current one, so long
+    chunks keep decoding overlapped; chunks shrinking to single bonds at the end leave the
+    workers finishing within about one bond of each other (equal chunks left up to a whole
+    chunk on one worker while the others idled).
+    """
+    sizes, left = [], n_tasks
+    while left > 0:
+        size = min(MAX_CHUNK, max(1, math.ceil(left / (2 * n_workers))))
+        sizes.append(size)
+        left -= size
+    return sizes
+
+
 def _chunks(tasks: list[_Task], n_workers: int) -> list[list[_Task]]:
-    size = max(1, math.ceil(len(tasks) / (n_workers * _CHUNKS_PER_WORKER)))
-    return [tasks[i : i + size] for i in range(0, len(tasks), size)]
+    ends = list(itertools.accumulate(chunk_sizes(len(tasks), n_workers)))
+    return [tasks[start:end] for start, end in zip([0, *ends], ends, strict=False)]
 
 
 def _run_pool(

@@ -14,6 +14,7 @@ import pytest
 
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.cli import main
+from workbench.executor import MAX_CHUNK, chunk_sizes
 from workbench.synth.dataset import synth_dataset
 
 CASES = ("legal", "triple", "legal", "border", "separate")
@@ -282,3 +283,19 @@ def test_progress_hears_of_each_bond_that_runs_and_not_of_resumed_ones(dataset, 
     (out / "b0003.json").unlink()
     assert [o.status for o in run()] == ["resumed"] * 2 + ["done"] + ["resumed"] * 2
     assert heard == [("b0003", 1, 1)]
+
+
+@pytest.mark.parametrize("n_workers", [1, 2, 3, 4])
+def test_chunks_cover_every_bond_once_and_shrink_to_single_bonds(n_workers):
+    for n_tasks in range(1, 400):
+        sizes = chunk_sizes(n_tasks, n_workers)
+        assert sum(sizes) == n_tasks
+        assert sizes == sorted(sizes, reverse=True)
+        assert max(sizes) <= MAX_CHUNK
+        assert sizes[-min(n_tasks, n_workers) :] == [1] * min(n_tasks, n_workers)
+        # Chunks taken in order by whichever worker is free first: the workers finish
+        # within one bond of each other (bonds of equal cost).
+        finish = [0] * n_workers
+        for size in sizes:
+            finish[finish.index(min(finish))] += size
+        assert max(finish) - min(finish) <= 1
