@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import KDTree
 
-from recon._local_fit import local_linear_fit
+from recon._local_fit import local_linear_fit, local_quadratic_fit
 
 
 def arc_length_um(polyline_um: np.ndarray) -> np.ndarray:
@@ -160,6 +160,27 @@ def local_quadratic_support(
     fibre across the overlap in 2D, `recon.centreline`; the top fibre's drape in height,
     `recon.correspond.epipolar`); where the window's points cannot fix a parabola, the local
     line (`local_linear_support`). ``support`` is the summed weight of the window.
+
+    Compiled (`recon._local_fit`); `local_quadratic_support_reference` is the same fit in numpy.
+    """
+    s_in = np.ascontiguousarray(s_in, dtype=np.float64)
+    s_out = np.ascontiguousarray(s_out, dtype=np.float64)
+    lo = np.searchsorted(s_in, s_out - 4 * sigma)
+    hi = np.searchsorted(s_in, s_out + 4 * sigma, side="right")
+    w = np.ascontiguousarray(weights, np.float64)
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    fit, support, ok = local_quadratic_fit(s_in, v, w, s_out, lo, hi, float(sigma))
+    if not np.all(ok):
+        fit[~ok], _ = local_linear_fit(s_in, v, w, s_out[~ok], lo[~ok], hi[~ok], float(sigma))
+    return fit, support
+
+
+def local_quadratic_support_reference(
+    s_in: np.ndarray, values: np.ndarray, s_out: np.ndarray, sigma: float, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`local_quadratic_support` vectorised in numpy (the reference the compiled one is tested on).
+
+    Here the conditioning test takes the determinant from `numpy.linalg.det`.
     """
     idx, valid = window_indices(s_in, s_out, 4 * sigma)
     ds = (s_in[idx] - s_out[:, None]) / sigma

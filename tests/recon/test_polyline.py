@@ -11,11 +11,13 @@ from recon.polyline import (
     local_linear_support,
     local_linear_support_reference,
     local_quadratic_support,
+    local_quadratic_support_reference,
     match_to_truth,
     polyline_distance_um,
     project_arc_length_um,
     resample,
     symmetric_mean_distance_um,
+    window_indices,
 )
 
 
@@ -126,6 +128,40 @@ def test_compiled_local_linear_fit_equals_the_numpy_sums(seed):
             np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-300)
             np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=1e-9)
     assert local_linear(s_in, values, s_in, 6.0).shape == values.shape
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_local_quadratic_fit_equals_the_numpy_reference(seed):
+    rng = np.random.default_rng(seed)
+    s_in = np.sort(rng.uniform(0, 300, 700))
+    s_in[100:140] = s_in[100]  # repeated positions
+    values = np.c_[np.sin(s_in / 20), s_in**1.5 / 100, rng.normal(0, 1, s_in.size)]
+    weights = rng.uniform(0, 4, s_in.size) * (rng.random(s_in.size) > 0.1)
+    weights[300:420] = 0.0  # a gap to bridge
+    weights[520:560] = 0.0
+    weights[540] = 1.0  # one weighted point in a gap: no parabola there, the line
+    # Outputs inside, in the gaps, beyond both ends (one-sided windows) and far off.
+    s_out = np.r_[np.linspace(-40, 340, 500), s_in[300:420:7], 1e4]
+    n_linear = 0
+    for sigma in (0.7, 6.0, 35.0):
+        got = local_quadratic_support(s_in, values, s_out, sigma, weights)
+        want = local_quadratic_support_reference(s_in, values, s_out, sigma, weights)
+        np.testing.assert_allclose(got[1], want[1], rtol=1e-12, atol=1e-300)
+        # The two sum in different orders, so they differ by rounding times the condition of
+        # the window's moment matrix: 1e-9 where it is below 1e6 (every window with points on
+        # both sides), relatively 1e-3 on the one-sided windows near the ends (up to 1e9).
+        idx, valid = window_indices(s_in, s_out, 4 * sigma)
+        ds = (s_in[idx] - s_out[:, None]) / sigma
+        w = np.exp(-0.5 * ds**2) * valid * weights[idx]
+        m = np.stack([(w * ds**k).sum(1) for k in range(5)], 1)
+        cond = np.linalg.cond(m[:, [[0, 1, 2], [1, 2, 3], [2, 3, 4]]] + 1e-300)
+        good = cond < 1e6
+        assert good.sum() > 200
+        np.testing.assert_allclose(got[0][good], want[0][good], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got[0][~good], want[0][~good], rtol=1e-3, atol=1e-9)
+        linear, _ = local_linear_support(s_in, values, s_out, sigma, weights=weights)
+        n_linear += int(np.sum(np.all(got[0] == linear, axis=1)))
+    assert n_linear > 0  # the cases where the window cannot fix a parabola were reached
 
 
 def test_local_quadratic_bridges_a_crest_the_local_line_flattens():
