@@ -14,6 +14,7 @@ import pytest
 
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.cli import main
+from workbench.executor import MAX_CHUNK, chunk_sizes
 from workbench.synth.dataset import synth_dataset
 
 CASES = ("legal", "triple", "legal", "border", "separate")
@@ -145,11 +146,13 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 def _threads_after_a_matrix_product():
     import numpy as np
+    from threadpoolctl import threadpool_info
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
-    return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    blas = [pool["num_threads"] for pool in threadpool_info()]
+    return blas, {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
 @pytest.mark.skipif(
@@ -159,15 +162,16 @@ def _threads_after_a_matrix_product():
 def test_pool_workers_compute_on_one_thread():
     before = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
     with process_pool(2) as pool:
-        threads, env = pool.submit(_threads_after_a_matrix_product).result()
+        blas, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert threads == 1  # BLAS started no threads of its own
+    assert blas and set(blas) == {1}  # every BLAS pool computes on one thread
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
     code = (
-        "import os, numpy as np; a = np.ones((600, 600)); a @ a; "
-        "print(len(os.listdir('/proc/self/task')))"
+        "import numpy as np; from threadpoolctl import threadpool_info; "
+        "a = np.ones((600, 600)); a @ a; "
+        "print(max(pool['num_threads'] for pool in threadpool_info()))"
     )
     run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
     assert int(run.stdout) > 1
@@ -279,3 +283,19 @@ def test_progress_hears_of_each_bond_that_runs_and_not_of_resumed_ones(dataset, 
     (out / "b0003.json").unlink()
     assert [o.status for o in run()] == ["resumed"] * 2 + ["done"] + ["resumed"] * 2
     assert heard == [("b0003", 1, 1)]
+
+
+@pytest.mark.parametrize("n_workers", [1, 2, 3, 4])
+def test_chunks_cover_every_bond_once_and_shrink_to_single_bonds(n_workers):
+    for n_tasks in range(1, 400):
+        sizes = chunk_sizes(n_tasks, n_workers)
+        assert sum(sizes) == n_tasks
+        assert sizes == sorted(sizes, reverse=True)
+        assert max(sizes) <= MAX_CHUNK
+        assert sizes[-min(n_tasks, n_workers) :] == [1] * min(n_tasks, n_workers)
+        # Chunks taken in order by whichever worker is free first: the workers finish
+        # within one bond of each other (bonds of equal cost).
+        finish = [0] * n_workers
+        for size in sizes:
+            finish[finish.index(min(finish))] += size
+        assert max(finish) - min(finish) <= 1
