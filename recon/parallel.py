@@ -5,16 +5,9 @@ executor) is made here, so they all share two rules:
 
 - Each worker computes on one thread. With two workers on two cores, a BLAS or numba pool per
   worker only oversubscribes the cores (the dense correspondence multiply left OpenBLAS threads
-  spinning). Workers start with the variables below set, and hold the BLAS and OpenMP pools
-  they inherit to one thread at run time (threadpoolctl; the variables are read only when a
-  library loads).
-- On Linux a pool started from a process with no other Python thread, and with no compiled
-  library loaded beyond those of detection and the study (`FORK_SAFE`, checked by the tests),
-  forks its workers: they inherit the imported libraries and loaded numba kernels instead of
-  importing them again (``spawn`` redid about 0.9 s of imports in each worker:
-  docs/benchmarks.md, issue 14). Anything else spawns fresh interpreters: a fork copies no
-  other thread, so a lock another thread holds stays held, and libraries with threads or
-  signal handlers of their own (pycolmap, VTK, Open3D) have died in forked workers.
+  spinning). The thread counts are read when a library loads, so the pool uses the ``spawn``
+  start method (a fresh interpreter that has not imported numpy yet) and starts its workers
+  with the variables below set.
 - A worker exits when its parent process dies, even by SIGKILL (Linux: ``PR_SET_PDEATHSIG``;
   elsewhere a thread watching the parent's pid), so a killed run leaves no orphans writing on.
 """
@@ -67,7 +60,7 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     try:
         with ProcessPoolExecutor(
             max_workers=workers,
-            mp_context=multiprocessing.get_context(start_method()),
+            mp_context=multiprocessing.get_context("spawn"),
             initializer=init_worker,
             initargs=(os.getpid(),),
         ) as pool:
@@ -80,43 +73,11 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ[key] = value
 
 
-FORK_SAFE = frozenset(
-    {"PIL", "charset_normalizer", "cv2", "kiwisolver", "llvmlite", "matplotlib", "numba",
-     "numpy", "pyarrow", "scipy", "skimage", "yaml"}
-)  # fmt: skip
-"""Packages whose compiled modules may be loaded in a process that forks its workers."""
-
-
-def start_method() -> str:
-    """How `process_pool` starts its workers here and now: ``fork`` or ``spawn`` (see above)."""
-    if not sys.platform.startswith("linux") or threading.active_count() > 1:
-        return "spawn"
-    return "fork" if compiled_packages() <= FORK_SAFE else "spawn"
-
-
-def compiled_packages() -> set[str]:
-    """The installed packages (top-level names) whose compiled modules this process has loaded.
-
-    Only modules under a ``site-packages`` or ``dist-packages`` folder count: the
-    interpreter's own extension modules are not a package's."""
-    packages = set()
-    for module in list(sys.modules.values()):
-        path = getattr(module, "__file__", None) or ""
-        _, site, rest = path.partition("-packages/")
-        if site and ".so" in rest:
-            packages.add(rest.split("/")[0])
-    return packages
-
-
 def init_worker(parent_pid: int) -> None:
     """Pool initializer: one numerical thread, and exit when ``parent_pid`` is gone."""
     os.environ.update(ONE_THREAD_ENV)
-    if "numba" in sys.modules:  # imported before the variables were set (a forked worker)
+    if "numba" in sys.modules:  # imported before the variables were set (not under spawn)
         sys.modules["numba"].set_num_threads(1)
-    if "numpy" in sys.modules or "cv2" in sys.modules:  # their BLAS pools are already sized
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
     exit_with_parent(parent_pid)
 
 

@@ -146,13 +146,11 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 def _threads_after_a_matrix_product():
     import numpy as np
-    from threadpoolctl import threadpool_info
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
-    blas = [pool["num_threads"] for pool in threadpool_info()]
-    return blas, {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
 @pytest.mark.skipif(
@@ -162,16 +160,15 @@ def _threads_after_a_matrix_product():
 def test_pool_workers_compute_on_one_thread():
     before = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
     with process_pool(2) as pool:
-        blas, env = pool.submit(_threads_after_a_matrix_product).result()
+        threads, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert blas and set(blas) == {1}  # every BLAS pool computes on one thread
+    assert threads == 1  # BLAS started no threads of its own
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
     code = (
-        "import numpy as np; from threadpoolctl import threadpool_info; "
-        "a = np.ones((600, 600)); a @ a; "
-        "print(max(pool['num_threads'] for pool in threadpool_info()))"
+        "import os, numpy as np; a = np.ones((600, 600)); a @ a; "
+        "print(len(os.listdir('/proc/self/task')))"
     )
     run = subprocess.run([sys.executable, "-c", code], env=plain, capture_output=True, text=True)
     assert int(run.stdout) > 1
