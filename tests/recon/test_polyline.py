@@ -112,13 +112,19 @@ def test_naming_with_its_lower_bound_equals_the_exact_rule(seed):
         assert match.distance_um[r] == symmetric_mean_distance_um(reconstructed[r], true[name])
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_compiled_local_linear_fit_equals_the_numpy_sums(seed):
+def _fit_inputs(seed):
+    """Positions (some repeated), three value columns and weights (a tenth zero) to fit."""
     rng = np.random.default_rng(seed)
     s_in = np.sort(rng.uniform(0, 300, 700))
     s_in[100:140] = s_in[100]  # repeated positions
     values = np.c_[np.sin(s_in / 20), s_in**1.5 / 100, rng.normal(0, 1, s_in.size)]
     weights = rng.uniform(0, 4, s_in.size) * (rng.random(s_in.size) > 0.1)
+    return s_in, values, weights
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_local_linear_fit_equals_the_numpy_sums(seed):
+    s_in, values, weights = _fit_inputs(seed)
     # Outputs inside, beyond both ends (one-sided windows: the mean) and in an empty stretch.
     s_out = np.r_[np.linspace(-40, 340, 500), 1e4]
     for w in (None, weights):
@@ -132,11 +138,7 @@ def test_compiled_local_linear_fit_equals_the_numpy_sums(seed):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_compiled_local_quadratic_fit_equals_the_numpy_reference(seed):
-    rng = np.random.default_rng(seed)
-    s_in = np.sort(rng.uniform(0, 300, 700))
-    s_in[100:140] = s_in[100]  # repeated positions
-    values = np.c_[np.sin(s_in / 20), s_in**1.5 / 100, rng.normal(0, 1, s_in.size)]
-    weights = rng.uniform(0, 4, s_in.size) * (rng.random(s_in.size) > 0.1)
+    s_in, values, weights = _fit_inputs(seed)
     weights[300:420] = 0.0  # a gap to bridge
     weights[520:560] = 0.0
     weights[540] = 1.0  # one weighted point in a gap: no parabola there, the line
