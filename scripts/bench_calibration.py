@@ -32,11 +32,12 @@ from recon.io.calib import CAMERAS, read_calib
 
 #: 7101-7304 tuned the detector (issue 16: 7301 and 7302 first, 7303 and 7304 after their
 #: fresh report); 7211, 7212 and 7311-7313 were first rendered to report the detector that
-#: followed them, never used to choose anything.
+#: followed them, never used to choose anything (they then tuned session 6's choice of
+#: surround); 7321 and 7322 were first rendered to report that choice.
 SEEDS = {
     "plain": (7101,),
     "jaws": (7201, 7202, 7211, 7212),
-    "harsh": (7301, 7302, 7303, 7304, 7311, 7312, 7313),
+    "harsh": (7301, 7302, 7303, 7304, 7311, 7312, 7313, 7321, 7322),
 }
 
 

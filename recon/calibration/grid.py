@@ -319,11 +319,10 @@ def _blobs(
     # In 8 bits: OpenCV's morphology is several times faster on bytes than on floats.
     img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     median = cv2.medianBlur(img8, 5)
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
+    opened = cv2.morphologyEx(median, cv2.MORPH_OPEN, square).astype(np.float32)
     if lines:
-        opened = _behind(median, side_px).astype(np.float32)
-    else:
-        square = cv2.getStructuringElement(cv2.MORPH_RECT, (side_px, side_px))
-        opened = cv2.morphologyEx(median, cv2.MORPH_OPEN, square).astype(np.float32)
+        opened = _behind(img, median, opened, side_px)
     lift, _ = _block_stats(img - opened, side_px)
     surround = opened + lift
     smoothed = cv2.GaussianBlur(img - surround, (0, 0), smooth_px)
@@ -360,28 +359,43 @@ def _blobs(
 #: angle between two of `_behind`'s directions.
 LINE_STRAY_PX = 2.0
 
+#: How far (in the image's noise, per block) the segment estimate of `_behind` must stand
+#: above the square opening before it is taken as a line's level. Measured on harsh rendered
+#: images (4.5-5.9 DN of noise): where no line is, the segment estimate lies 0.4 sigma above
+#: the opening in the median pixel and below 0.67 sigma in 99 % of pixels; the holder's
+#: glint (20-50 DN) stands 4-10 sigma clear. Three sigma leaves the noise to the opening
+#: with a wide margin; a faint line below it fuses with a dot or two at worst, which the
+#: layout's hidden dots absorb. (1 sigma recovered a few more dots and gave matrices as
+#: good within the bench's scatter, docs/benchmarks.md, issue 16.)
+LINE_MARGIN_SIGMA = 3.0
 
-def _behind(img8: np.ndarray, length_px: int) -> np.ndarray:
+
+def _behind(img: np.ndarray, median8: np.ndarray, opened: np.ndarray, length_px: int) -> np.ndarray:
     """What lies behind each pixel once the compact bright blobs (dots) are taken away.
 
-    The larger of two estimates, each exact for some background and never above it on a dot:
-    the grey opening by a ``length_px`` square, which keeps every bright structure wider than
-    that (a jaw, its edges and corners, a gradient); and, for thin elongated structures the
-    square removes (a glint line, a jaw's bright rim), the largest over directions of the
-    smallest value along a ``length_px`` segment centred on the pixel. That segment reaches
-    beyond a dot on both sides (``length_px`` exceeds the mark's blurred diameter), so on a
-    dot lying on a line it finds the line's level behind the dot along the line, and on a
-    dot straddling a jaw's edge the level along the edge at the pixel's own offset. An
-    opening by segments would not do: a segment need only contain the pixel, so from a dot's
-    dark side it could run through the dot onto the jaw and take the jaw's level. Without the
-    second estimate a row of dots on a glint fuses with it into one long blob. Directions are
-    spaced so that a segment at the worst angle to a ridge strays at most `LINE_STRAY_PX`
-    from it at its ends.
+    ``opened`` is the grey opening of ``median8`` (the median-filtered ``img``, bytes) by a
+    ``length_px`` square, which keeps every bright structure wider than that (a jaw, its
+    edges, a gradient) but removes thin elongated ones (a glint line, a jaw's bright rim)
+    with the dots, so that a row of dots on a glint fused with it into one long blob. For
+    those, the largest over directions of the smallest value along a ``length_px`` segment
+    centred on the pixel: the segment reaches beyond a dot on both sides (``length_px``
+    exceeds the mark's blurred diameter), so on a dot lying on a line it finds the line's
+    level behind the dot along the line, and on a dot straddling a jaw's edge the level
+    along the edge at the pixel's own offset. An opening by segments would not do: a segment
+    need only contain the pixel, so from a dot's dark side it could run through the dot onto
+    the jaw and take the jaw's level. Directions are spaced so that a segment at the worst
+    angle to a ridge strays at most `LINE_STRAY_PX` from it at its ends.
+
+    The segment estimate is taken only where it stands `LINE_MARGIN_SIGMA` times the
+    block's noise above the opening (a line is there); elsewhere the opening is kept. A
+    maximum over directions of minima rides on the noise: taken everywhere (as the larger
+    of the two), it sat a noisy fraction of a sigma above the opening under every dot and
+    shifted the grid origins of harsh sequences by up to 0.02 px in common, enough to carry
+    camera matrices past 0.05 px (docs/benchmarks.md, issue 16, session 6).
     """
-    square = cv2.getStructuringElement(cv2.MORPH_RECT, (length_px, length_px))
-    out = cv2.morphologyEx(img8, cv2.MORPH_OPEN, square)
     half = (length_px - 1) / 2
     n = max(4, int(np.ceil(np.pi / (2 * np.arcsin(min(1.0, LINE_STRAY_PX / half))))))
+    along = np.zeros_like(median8)
     for theta in np.arange(n) * np.pi / n:
         kernel = np.zeros((length_px, length_px), np.uint8)
         du, dv = half * np.cos(theta), half * np.sin(theta)
@@ -389,8 +403,10 @@ def _behind(img8: np.ndarray, length_px: int) -> np.ndarray:
         a = (round(half + du), round(half + dv))
         b = (2 * round(half) - a[0], 2 * round(half) - a[1])
         cv2.line(kernel, a, b, 1, 1)
-        np.maximum(out, cv2.erode(img8, kernel), out=out)
-    return out
+        np.maximum(along, cv2.erode(median8, kernel), out=along)
+    _, noise = _block_stats(img - opened, length_px)
+    line = along.astype(np.float32)
+    return np.where(line - opened > LINE_MARGIN_SIGMA * noise, line, opened)
 
 
 def _block_stats(values: np.ndarray, block_px: int) -> tuple[np.ndarray, np.ndarray]:

@@ -11,11 +11,12 @@ from recon.calibration.grid import (
     TARGET_LAYOUT,
     DetectorConfig,
     GridLayout,
+    _behind,
     detect_grid,
 )
 from recon.camera import project
 from workbench.synth.calibration_scene import DotPattern, ImageStyle, render_image
-from workbench.synth.clutter import Body, SceneClutter, draw_jaw, draw_lighting
+from workbench.synth.clutter import Body, Lighting, SceneClutter, draw_jaw, draw_lighting
 from workbench.synth.rig import random_rig
 
 SCALE = 0.5
@@ -427,6 +428,43 @@ def test_row_of_dots_on_a_glint_line_is_found_with_true_centres(rig, frame, row,
     assert image[v - 1 : v + 2, u - 1 : u + 2].mean() > 20  # the line is there, over threshold
     got = detect_grid(image, layout)
     _check_against_truth(got, layout, P, pattern, dot_px=0.15)
+
+
+def test_surround_follows_a_glint_line_and_keeps_the_square_opening_elsewhere(rig):
+    # The S grid on 20 DN of stray light with 3 DN of read noise and a glint line through its
+    # row j = 2. Behind the row's dots the surround is the line's level, as between them;
+    # away from the line it is the square opening itself, pixel for pixel: the maximum over
+    # directions of segment minima rides 0.4 sigma above it on the noise there, which
+    # shifted harsh sequences' grid origins (taken everywhere, it left 3 % of the pixels
+    # equal).
+    layout = GRIPPER_LAYOUTS["S"]
+    y_um = 2 * layout.pitch_um
+    pattern = replace(_pattern(rig, layout, 25.0), jaw=_glint_strip(y_um))
+    P = _crop(rig, pattern)
+    style = replace(STYLE, blur_px=1.0, read_noise_dn=3.0)
+    image = render_image(
+        CROP, P, [pattern], np.random.default_rng(4), style=style, lighting=Lighting(20.0)
+    ).astype(np.float32)
+    median = cv2.medianBlur(np.clip(np.rint(image), 0, 255).astype(np.uint8), 5)
+    side = 41
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (side, side))
+    opened = cv2.morphologyEx(median, cv2.MORPH_OPEN, square).astype(np.float32)
+    behind = _behind(image, median, opened, side)
+    # Each pixel's place on the grid's plane (µm from the origin along the grid's axes).
+    plane = (
+        P @ np.c_[np.r_[pattern.axes[0], 0], np.r_[pattern.axes[1], 0], np.r_[pattern.origin_um, 1]]
+    )
+    v, u = np.mgrid[0 : CROP[1], 0 : CROP[0]]
+    q = np.c_[u.ravel(), v.ravel(), np.ones(u.size)] @ np.linalg.inv(plane).T
+    x_um, y = (q[:, :2] / q[:, 2:]).T.reshape(2, *u.shape)
+    off = np.abs(y - y_um) > 30
+    assert np.mean(behind[off] == opened[off]) > 0.999
+    dots = project(P, pattern.dots_um)
+    near = np.min(np.hypot(u[..., None] - dots[:, 0], v[..., None] - dots[:, 1]), axis=-1)
+    on_row = (np.abs(y - y_um) < 3) & (x_um > 0) & (x_um < (layout.n_x - 1) * layout.pitch_um)
+    line = np.median(median[on_row & (near > 20)] - opened[on_row & (near > 20)])
+    assert line > 15  # the line stands clear of the opening
+    assert np.median(behind[on_row & (near < 3)] - opened[on_row & (near < 3)]) > 0.6 * line
 
 
 @pytest.mark.parametrize("hide_origin", [False, True])
