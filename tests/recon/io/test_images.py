@@ -105,3 +105,13 @@ def test_a_wrong_size_is_refused_from_the_header(tmp_path):
     path = huge_png(tmp_path / "big.png", 6000, 6000, bits=8)
     with pytest.raises(ImageError, match="expected 2452x2056 px.*got 6000x6000"):
         read_image(path, size=(2452, 2056))
+
+
+def test_a_corrupt_byte_in_the_pixel_data_is_an_image_error(tmp_path, image):
+    # The header still reads (size, mode); the damaged stream fails its checksum on decoding.
+    path = write_png(tmp_path / "a.png", image)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(ImageError, match="a.png: unreadable or truncated.*expected 64x48 px"):
+        read_image(path, size=(64, 48))
