@@ -1,20 +1,31 @@
-"""Benchmark a study serially and on two Dask workers in the same run; print a table.
+"""Benchmark a study strictly serially, serially and on two Dask workers in one run; a table.
 
 Run from the repository root under the shared benchmark lock::
 
     python -m workbench synth D --n 200 --seed 7301
     flock /tmp/bench.lock .venv/bin/python -m scripts.bench_study --dataset D [--workers 2]
 
-The serial study (``study D --out T/serial --workers 1``, one process: the baseline) runs as a
-subprocess; its peak RSS is that child's. Then a Dask ``LocalCluster`` of ``--workers``
-processes with one thread each is started here and the same study runs against it as a
-subprocess (``--scheduler tcp://...``, into a fresh folder, so nothing is resumed); each
-worker's peak RSS is read from the worker itself at the end. Both runs' tables must agree in
-every column but the timings (exit 1 otherwise). Printed: bonds per second of each, the
-speed-up, the CPU seconds (serial: its process; Dask: the study's process and the workers') and
-the cores they kept busy, the speed-up two cores allow against this serial run (which decodes
-on a thread beside its computing), the 1000-bond time extrapolated from the Dask rate, and the
-load average before and after (the machine is shared).
+Three studies of the same dataset, each a fresh subprocess into a fresh folder (nothing is
+resumed), their peak RSS that child's:
+
+- **strictly serial**: one process on one thread, each bond decoded just before it computes,
+  OpenCV held to one thread (`run_study` with ``prefetch=False``): what "serial" meant before
+  the executor decoded the next bond on a thread (issue 14);
+- **serial**: ``study D --out T/serial --workers 1``, one process, decoding the next bond on
+  a thread while it computes the current one (the baseline of the targets);
+- **Dask**: a ``LocalCluster`` of ``--workers`` processes of one thread each, started here
+  before the timing as `workbench.executor.local_cluster` starts it for ``--scheduler
+  local`` (preloading the study's module), and the same study run against it (``--scheduler
+  tcp://...``); each worker's CPU seconds and peak RSS are read from the worker itself.
+
+All three tables must agree in every column but the timings (exit 1 otherwise). Printed:
+bonds per second of each, the speed-up against serial and against strictly serial (the first
+is scaling and overlap mixed; against the strictly serial run the serial run's own gain from
+overlapping decoding shows apart), the CPU seconds (Dask: the study's process and the workers')
+and the cores each kept busy, the speed-up two cores allow against the serial run, what Dask's
+task stream says of the workers (seconds computing, idle before the first task and after the
+last), the 1000-bond time extrapolated from the Dask rate, and the load average before and
+after (the machine is shared).
 """
 
 from __future__ import annotations
@@ -38,21 +49,59 @@ TARGET_SPEEDUP = 1.7
 TARGET_1000_S = 300.0
 
 
-def _children_cpu_s() -> float:
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+_STRICT = "import sys; from scripts.bench_study import strictly_serial_study; "
+_STRICT += "strictly_serial_study(*sys.argv[1:])"
 
 
-def _study(dataset: Path, out: Path, *extra: str) -> tuple[float, float]:
-    """Wall and CPU seconds of one study subprocess."""
-    start, cpu = time.perf_counter(), _children_cpu_s()
-    cmd = [sys.executable, "-m", "workbench", "study", str(dataset), "--out", str(out), *extra]
-    done = subprocess.run(cmd, capture_output=True, text=True, env=os.environ | ONE_THREAD_ENV)
-    seconds = time.perf_counter() - start
-    if done.returncode not in (0, 1):  # 1: some bond failed, which the table shows
-        sys.stderr.write(done.stderr)
-        raise SystemExit(f"study exited {done.returncode}")
-    return seconds, _children_cpu_s() - cpu
+def _study(
+    dataset: Path, out: Path, *extra: str, strict: bool = False
+) -> tuple[float, float, float]:
+    """Wall and CPU seconds and peak RSS (MB) of one study subprocess.
+
+    ``strict`` runs `strictly_serial_study` instead of the ``study`` command."""
+    if strict:
+        cmd = [sys.executable, "-c", _STRICT, str(dataset), str(out)]
+    else:
+        cmd = [sys.executable, "-m", "workbench", "study", str(dataset), "--out", str(out), *extra]
+    with tempfile.TemporaryFile() as stderr:
+        start = time.perf_counter()
+        child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=stderr,
+                                 env=os.environ | ONE_THREAD_ENV)  # fmt: skip
+        _, status, usage = os.wait4(child.pid, 0)
+        seconds = time.perf_counter() - start
+        child.returncode = os.waitstatus_to_exitcode(status)
+        if child.returncode not in (0, 1):  # 1: some bond failed, which the table shows
+            stderr.seek(0)
+            sys.stderr.write(stderr.read().decode(errors="replace"))
+            raise SystemExit(f"study exited {child.returncode}")
+    return seconds, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+
+
+def strictly_serial_study(dataset: str, out: str) -> None:
+    """``study DATASET --out OUT --workers 1`` on one thread: no decoding ahead, OpenCV on one."""
+    import cv2
+
+    from workbench.cli.study import dataset_file, load_stage_configs
+    from workbench.study.run import run_study
+
+    cv2.setNumThreads(1)
+    config, preprocess, grasp = load_stage_configs(None)
+    run_study(dataset_file(Path(dataset)), out, config=config, preprocess=preprocess,
+              grasp=grasp, workers=1, prefetch=False)  # fmt: skip
+
+
+def _busy(stream: list[dict], start: float, end: float) -> dict[str, tuple[float, float, float]]:
+    """Per worker, from Dask's task stream: seconds computing, idle before the first task and
+    after the last, within the study run from ``start`` to ``end`` (epoch seconds)."""
+    spans: dict[str, list[tuple[float, float]]] = {}
+    for task in stream:
+        for piece in task["startstops"]:
+            if piece["action"] == "compute":
+                spans.setdefault(task["worker"], []).append((piece["start"], piece["stop"]))
+    return {
+        worker: (sum(b - a for a, b in s), min(a for a, _ in s) - start, end - max(b for _, b in s))
+        for worker, s in spans.items()
+    }
 
 
 def _worker_usage() -> tuple[float, float]:
@@ -72,34 +121,42 @@ def main(argv: list[str] | None = None) -> int:
     load_start = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench_study_") as tmp:
         root = args.keep or Path(tmp)
-        serial_s, serial_cpu = _study(args.dataset, root / "serial", "--workers", "1")
-        serial_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-        # Imported here so the serial run's numbers owe nothing to a cluster in this process.
-        from dask.distributed import Client
+        strict_s, strict_cpu, strict_mb = _study(args.dataset, root / "strict", strict=True)
+        serial_s, serial_cpu, serial_mb = _study(args.dataset, root / "serial", "--workers", "1")
+        # Imported here so the serial runs' numbers owe nothing to a cluster in this process.
+        from dask.distributed import Client, get_task_stream
 
         from workbench.executor import local_cluster
 
-        cluster = local_cluster(args.workers)
+        cluster = local_cluster(args.workers, preload=("workbench.study.bond",))
         try:
             with Client(cluster) as client:
                 before = client.run(_worker_usage)
-                dask_s, client_cpu = _study(
-                    args.dataset, root / "dask", "--scheduler", cluster.scheduler_address
-                )
+                with get_task_stream(client) as stream:  # its data arrive as the block ends
+                    started = time.time()
+                    dask_s, client_cpu, _ = _study(
+                        args.dataset, root / "dask", "--scheduler", cluster.scheduler_address
+                    )
+                    ended = time.time()
+                busy = _busy(stream.data, started, ended)
                 after = client.run(_worker_usage)
         finally:
             cluster.close()
         dask_cpu = client_cpu + sum(after[w][0] - before[w][0] for w in after)
         peaks = sorted(usage[1] for usage in after.values())
         timings = [c for c in NAMES if c.endswith("_s")]
-        serial = pq.read_table(root / "serial" / "bonds.parquet").drop(timings)
-        dask = pq.read_table(root / "dask" / "bonds.parquet").drop(timings)
-        identical = serial.equals(dask)
+        tables = {
+            run: pq.read_table(root / run / "bonds.parquet").drop(timings)
+            for run in ("strict", "serial", "dask")
+        }
+        serial = tables["serial"]
         differing = [
-            name
+            (run, name)
+            for run in ("strict", "dask")
             for name in serial.column_names
-            if not serial.column(name).equals(dask.column(name))
+            if not serial.column(name).equals(tables[run].column(name))
         ]
+        identical = not differing and all(t.equals(serial) for t in tables.values())
     load_end = os.getloadavg()
     speedup = serial_s / dask_s
     per_1000 = dask_s / n * 1000
@@ -110,21 +167,28 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{n} bonds; load average {load_start[0]:.2f} at start, {load_end[0]:.2f} at end")
     print(f"{'run':24} {'seconds':>8} {'bonds/s':>8} {'speed-up':>9} {'CPU s':>8} "
           f"{'cores busy':>10} {'peak RSS MB':>14}")  # fmt: skip
+    print(f"{'strictly serial (1 thread)':24} {strict_s:8.1f} {n / strict_s:8.2f} "
+          f"{serial_s / strict_s:9.2f} {strict_cpu:8.1f} {strict_cpu / strict_s:10.2f} "
+          f"{strict_mb:14.0f}")  # fmt: skip
     print(f"{'serial (1 process)':24} {serial_s:8.1f} {n / serial_s:8.2f} {1.0:9.2f} "
           f"{serial_cpu:8.1f} {serial_cpu / serial_s:10.2f} {serial_mb:14.0f}")  # fmt: skip
     rss = " / ".join(f"{p:.0f}" for p in peaks)
     print(f"{f'Dask, {args.workers} workers':24} {dask_s:8.1f} {n / dask_s:8.2f} "
           f"{speedup:9.2f} {dask_cpu:8.1f} {dask_cpu / dask_s:10.2f} {rss:>14}")  # fmt: skip
-    print(f"speed-up {speedup:.2f} (target >= {TARGET_SPEEDUP}; at most {bound:.2f} on "
-          f"{args.workers} cores against this serial run); 1000 bonds extrapolated "
-          f"{per_1000:.0f} s (target <= {TARGET_1000_S:.0f} s)")  # fmt: skip
+    print(f"speed-up {speedup:.2f} against serial (target >= {TARGET_SPEEDUP}; at most "
+          f"{bound:.2f} on {args.workers} cores against this serial run), {strict_s / dask_s:.2f} "
+          f"against strictly serial (serial itself {strict_s / serial_s:.2f}); 1000 bonds "
+          f"extrapolated {per_1000:.0f} s (target <= {TARGET_1000_S:.0f} s)")  # fmt: skip
+    for worker, (computing, idle_start, idle_end) in sorted(busy.items()):
+        print(f"Dask worker {worker}: computing {computing:.1f} s of the study's {dask_s:.1f} s "
+              f"({computing / dask_s:.0%}); idle {idle_start:.1f} s before its first task, "
+              f"{idle_end:.1f} s after its last")  # fmt: skip
     print(f"tables identical but for timings: {identical}")
-    if differing:
-        ids = serial.column("id").to_pylist()
-        for name in differing:
-            a, b = serial.column(name).to_pylist(), dask.column(name).to_pylist()
-            rows = [f"{i}: {x!r} / {y!r}" for i, x, y in zip(ids, a, b, strict=True) if x != y]
-            print(f"  {name} (serial / Dask): " + "; ".join(rows[:5]))
+    ids = serial.column("id").to_pylist()
+    for run, name in differing:
+        a, b = serial.column(name).to_pylist(), tables[run].column(name).to_pylist()
+        rows = [f"{i}: {x!r} / {y!r}" for i, x, y in zip(ids, a, b, strict=True) if x != y]
+        print(f"  {name} (serial / {run}): " + "; ".join(rows[:5]))
     return 0 if identical else 1
 
 

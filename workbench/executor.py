@@ -14,10 +14,12 @@
    starts a `LocalCluster` of ``workers`` processes).
 
 Each worker runs a run of consecutive bonds and decodes the next bond's inputs on a thread
-while it computes the current one (image decoding releases the GIL). A bond's document is
-written atomically with its provenance block as soon as it is done, so a run killed at any
-moment keeps every finished bond. Every bond's work is independent of the others and of the
-worker that ran it, so the results are those of a serial run.
+while it computes the current one (image decoding releases the GIL); ``prefetch=False``
+decodes each bond in line instead (one thread: the strictly serial run of
+``scripts/bench_study.py``). A bond's document is written atomically with its provenance
+block as soon as it is done, so a run killed at any moment keeps every finished bond. Every
+bond's work is independent of the others and of the worker that ran it, so the results are
+those of a serial run.
 
 Bad input or an unexpected error on one bond (and a failed write of its result) is recorded in
 its outcome; the other bonds go on.
@@ -25,6 +27,7 @@ its outcome; the other bonds go on.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
@@ -102,6 +105,7 @@ def run_bonds(
     scheduler: str | None = None,
     overwrite: bool = False,
     progress: Callable[[BondOutcome, int, int], None] | None = None,
+    prefetch: bool = True,
 ) -> list[BondOutcome]:
     """Run ``work`` on every bond not already done into ``out_dir/<id>.json``.
 
@@ -120,6 +124,8 @@ def run_bonds(
     progress : called in this process as ``progress(outcome, done, to_run)`` for each bond
         that runs (not the resumed ones), as its outcome comes in: one by one for bonds run
         in this process, a batch at a time from workers. For a progress bar.
+    prefetch : decode the next bond's inputs on a thread while the current one computes (in
+        every worker); False decodes each bond just before computing it, on the one thread.
 
     Returns
     -------
@@ -166,11 +172,11 @@ def run_bonds(
         report = _report
 
     if scheduler is not None and pending:
-        done = _run_dask(work, pending, scheduler, workers or default_workers(), report)
+        done = _run_dask(work, pending, scheduler, workers or default_workers(), report, prefetch)
     elif n_workers <= 1:
-        done = _run_chunk(work, pending, report)
+        done = _run_chunk(work, pending, report, prefetch)
     else:
-        done = _run_pool(work, pending, n_workers, report)
+        done = _run_pool(work, pending, n_workers, report, prefetch)
     outcomes.update((o.id, o) for o in done)
     return [outcomes[entry.id] for entry in bonds]
 
@@ -232,13 +238,13 @@ def _chunks(tasks: list[_Task], n_workers: int) -> list[list[_Task]]:
 
 
 def _run_pool(
-    work: BondWork, tasks: list[_Task], n_workers: int, progress: _Progress
+    work: BondWork, tasks: list[_Task], n_workers: int, progress: _Progress, prefetch: bool
 ) -> list[BondOutcome]:
     chunks = _chunks(tasks, n_workers)
     outcomes: list[BondOutcome] = []
     with process_pool(n_workers) as pool:
         futures: dict[Future[list[BondOutcome]], list[_Task]] = {
-            pool.submit(_run_chunk, work, chunk): chunk for chunk in chunks
+            pool.submit(_run_chunk, work, chunk, None, prefetch): chunk for chunk in chunks
         }
         try:
             for future in as_completed(futures):
@@ -254,7 +260,12 @@ def _run_pool(
 
 
 def _run_dask(
-    work: BondWork, tasks: list[_Task], scheduler: str, n_workers: int, progress: _Progress
+    work: BondWork,
+    tasks: list[_Task],
+    scheduler: str,
+    n_workers: int,
+    progress: _Progress,
+    prefetch: bool,
 ) -> list[BondOutcome]:
     # Imported here: Dask is only needed when a scheduler is named.
     from dask.distributed import Client
@@ -262,7 +273,8 @@ def _run_dask(
 
     cluster = None
     if scheduler == LOCAL_SCHEDULER:
-        cluster = local_cluster(n_workers)
+        module = type(work).__module__
+        cluster = local_cluster(n_workers, preload=() if module == "__main__" else (module,))
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -271,7 +283,8 @@ def _run_dask(
         _warn_trimmed_workers(client)
         threads: dict[str, int] = client.nthreads()  # type: ignore[assignment]
         chunks = _chunks(tasks, max(1, sum(threads.values())))
-        futures = client.map(_run_chunk, [work] * len(chunks), chunks, pure=False)
+        n = len(chunks)
+        futures = client.map(_run_chunk, [work] * n, chunks, [None] * n, [prefetch] * n, pure=False)
         chunk_of = {future.key: chunk for future, chunk in zip(futures, chunks, strict=True)}
         for future in dask_completed(futures):
             try:
@@ -288,9 +301,11 @@ def _run_dask(
 
 DASK_MALLOC_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 """Dask's default for its workers' ``MALLOC_TRIM_THRESHOLD_`` (64 KiB), unset by `local_cluster`."""
+DASK_PROFILE_SETTING = "distributed.worker.profile.enabled"
+"""Dask's statistical profiler of its workers (on by default), turned off by `local_cluster`."""
 
 
-def local_cluster(n_workers: int) -> LocalCluster:
+def local_cluster(n_workers: int, preload: Sequence[str] = ()) -> LocalCluster:
     """A Dask `LocalCluster` of ``n_workers`` processes of one thread, set up as the local pool.
 
     Each worker computes on one numerical thread (`ONE_THREAD_ENV`), and starts with glibc's
@@ -298,19 +313,24 @@ def local_cluster(n_workers: int) -> LocalCluster:
     which turns off glibc's adaptive mmap threshold, so every temporary array of a
     full-resolution image (5-20 MB) is mapped and zeroed afresh by the kernel; on the study's
     bonds that cost 40 % more CPU per bond, most of it system time (docs/benchmarks.md,
-    issue 10). The dashboard is served on a free port (``":0"``): on a shared machine another
-    cluster may hold 8787.
+    issue 10). Dask's statistical profiler is off: every 10 ms the worker's event loop takes
+    the computing thread's stack and merges it into the profile (holding the GIL), a few per
+    cent of a core per worker, for the dashboard's profile page only. Each worker imports the
+    ``preload`` modules (e.g. the work's own module) as it starts, so its first task does not
+    wait for the imports (about 1.5 s per worker process). The dashboard is served on a free
+    port (``":0"``): on a shared machine another cluster may hold 8787.
     """
     import dask.config
     from dask.distributed import LocalCluster
 
-    with dask.config.set({DASK_MALLOC_SETTING: None}):
+    with dask.config.set({DASK_MALLOC_SETTING: None, DASK_PROFILE_SETTING: False}):
         return LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
             processes=True,
             dashboard_address=":0",
             env=dict(ONE_THREAD_ENV),
+            preload=list(preload),
         )
 
 
@@ -345,11 +365,19 @@ def _reported(batch: list[BondOutcome], progress: _Progress) -> list[BondOutcome
     return batch
 
 
-def _run_chunk(work: BondWork, tasks: list[_Task], progress: _Progress = None) -> list[BondOutcome]:
+def _run_chunk(
+    work: BondWork, tasks: list[_Task], progress: _Progress = None, prefetch: bool = True
+) -> list[BondOutcome]:
     """Run consecutive bonds, decoding the next one's inputs while the current one computes.
 
-    ``progress`` (in-process runs only: it does not travel to workers) hears of each bond."""
+    ``progress`` (in-process runs only: it does not travel to workers) hears of each bond.
+    Without ``prefetch`` each bond is decoded just before it computes, on this thread."""
     outcomes = []
+    if not prefetch:
+        for task in tasks:
+            loaded = functools.partial(work.load, task.entry)
+            outcomes.extend(_reported([_finish(work, task, loaded)], progress))
+        return outcomes
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bond-reader") as reader:
         ahead = reader.submit(work.load, tasks[0].entry) if tasks else None
         for i, task in enumerate(tasks):
@@ -357,14 +385,15 @@ def _run_chunk(work: BondWork, tasks: list[_Task], progress: _Progress = None) -
             loading = ahead
             if i + 1 < len(tasks):
                 ahead = reader.submit(work.load, tasks[i + 1].entry)
-            outcomes.extend(_reported([_finish(work, task, loading)], progress))
+            outcomes.extend(_reported([_finish(work, task, loading.result)], progress))
     return outcomes
 
 
-def _finish(work: BondWork, task: _Task, loading: Future[Any]) -> BondOutcome:
+def _finish(work: BondWork, task: _Task, loaded: Callable[[], Any]) -> BondOutcome:
+    """Compute and write one bond; ``loaded`` gives its decoded inputs (or raises their error)."""
     bond_id = task.entry.id
     try:
-        doc = work.compute(task.entry, loading.result())
+        doc = work.compute(task.entry, loaded())
         summary = work.summarise(doc)
         try:
             write_json(task.target, {**doc, KEY: task.block})

@@ -8,12 +8,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
 
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.cli import main
+from workbench.detection import DetectWork
 from workbench.executor import MAX_CHUNK, chunk_sizes
 from workbench.synth.dataset import synth_dataset
 
@@ -81,10 +83,14 @@ def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial,
 
     from workbench.executor import _malloc_trim_threshold, local_cluster
 
-    with local_cluster(1) as ours, Client(ours) as client:
+    with local_cluster(1, preload=("workbench.detection",)) as ours, Client(ours) as client:
         env = next(iter(client.run(lambda: dict(os.environ)).values()))
         assert "MALLOC_TRIM_THRESHOLD_" not in env
         assert {k: env.get(k) for k in ONE_THREAD_ENV} == ONE_THREAD_ENV
+        # No statistical profiler on the worker's event loop, the work's module imported
+        # before any task arrived.
+        state = next(iter(client.run(_worker_state).values()))
+        assert state == {"profiling": False, "preloaded": True}
     # A cluster started with Dask's defaults (as `dask worker` does) trims memory at 64 KiB:
     # the run still gives the serial results, and says how to start the workers instead.
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as theirs:
@@ -96,6 +102,60 @@ def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial,
     warned = [r.getMessage() for r in caplog.records if "MALLOC_TRIM_THRESHOLD_" in r.getMessage()]
     assert len(warned) == 1 and "1 of 1 Dask workers" in warned[0]
     assert "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null" in warned[0]
+
+
+def _worker_state(dask_worker):
+    """Whether a Dask worker profiles its tasks, and has imported the detection's module."""
+    return {
+        "profiling": "profile" in dask_worker.periodic_callbacks,
+        "preloaded": "workbench.detection" in sys.modules,
+    }
+
+
+def test_without_prefetch_each_bond_decodes_on_the_calling_thread(dataset, tmp_path):
+    from recon.io.calib import read_calib
+    from recon.io.dataset import read_dataset
+    from workbench.executor import run_bonds
+
+    data = tmp_path / "ds"
+    shutil.copytree(dataset, data)
+    c1 = data / "b0002" / "c1.png"
+    c1.write_bytes(c1.read_bytes()[:2000])  # truncated mid-stream
+    bonds = read_dataset(data / "dataset.json").bonds
+    work = _ThreadRecordingWork(read_calib(data / "calib.json"), *_detect_configs())
+    runs = {}
+    for prefetch in (True, False):
+        _LOADED_ON.clear()
+        out = tmp_path / f"prefetch_{prefetch}"
+        outcomes = run_bonds(work, bonds, out, stage="detect", inputs=lambda e: e.images,
+                             params={}, workers=1, prefetch=prefetch)  # fmt: skip
+        assert [o.status for o in outcomes] == ["done", "failed", "done", "done", "done"]
+        assert "c1.png" in (outcomes[1].error or "")
+        runs[prefetch] = (list(_LOADED_ON), out)
+    here = threading.current_thread().name
+    assert runs[False][0] == [here] * 5
+    assert here not in runs[True][0] and len(runs[True][0]) == 5  # on the reader thread
+    for bond in ("b0001", "b0003", "b0004", "b0005"):
+        a, b = (_without_timings(runs[p][1] / f"{bond}.json") for p in (True, False))
+        assert a == b, bond
+
+
+_LOADED_ON: list[str] = []
+
+
+def _detect_configs():
+    from recon.analyse import PreprocessConfig
+    from recon.detect import DetectConfig
+
+    return DetectConfig(), PreprocessConfig(), None
+
+
+class _ThreadRecordingWork(DetectWork):
+    """The detection's work, noting the thread each bond's images are decoded on."""
+
+    def load(self, entry):
+        _LOADED_ON.append(threading.current_thread().name)
+        return super().load(entry)
 
 
 def _stamps(out):

@@ -65,6 +65,7 @@ def run_study(
     overwrite: bool = False,
     progress: Progress | None = None,
     crosscheck: StudyCrosscheck | None = None,
+    prefetch: bool = True,
 ) -> StudyOutputs:
     """Study every bond of a dataset into ``out_dir`` and write the table, plots and report.
 
@@ -76,7 +77,9 @@ def run_study(
     from its calibration sequence). A bad dataset or calibration, or an unwritable
     ``out_dir``, stops the study before anything is written. With ``crosscheck`` every legal
     bond with a sweep is cross-checked (`workbench.study.bond.crosscheck_columns`); the sweep
-    and its images are then inputs of the bond's provenance.
+    and its images are then inputs of the bond's provenance. ``prefetch=False`` decodes each
+    bond's images in line rather than on a thread beside the computing (the strictly serial
+    baseline of ``scripts/bench_study.py``).
     """
     dataset = read_dataset(dataset_path)
     calib_file = Path(dataset.calib if calib_path is None else calib_path)
@@ -121,6 +124,7 @@ def run_study(
         scheduler=scheduler,
         overwrite=overwrite,
         progress=report,
+        prefetch=prefetch,
     )
     rows = [_row(o) for o in outcomes]
     reused = sum(o.status == "resumed" for o in outcomes)
