@@ -41,9 +41,30 @@ def _distance_to_polyline(p: np.ndarray, line: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
 
 
-def jaw_errors(log: RunLog, calib: Calibration, truth: Truth) -> JawErrors | None:
-    """The jaw errors at the run's closing, or None when the log holds no grip."""
-    grips = {r["gripper"]: r for r in log.events("grip")}
+def closings(log: RunLog) -> list[dict[str, dict]]:
+    """The ``grip`` records of each closing of a run, per gripper, in order.
+
+    A re-grip after a slip starts with an ``attempt`` record: the grips before the first such
+    record are the first closing's, and so on (docs/formats.md).
+    """
+    out: list[dict[str, dict]] = [{}]
+    for record in log.records:
+        if record["event"] == "attempt":
+            out.append({})
+        elif record["event"] == "grip":
+            out[-1][record["gripper"]] = record
+    return [c for c in out if c]
+
+
+def jaw_errors(
+    log: RunLog, calib: Calibration, truth: Truth, *, closing: int = -1
+) -> JawErrors | None:
+    """The jaw errors at one closing of the run (default the last; 0 the first), or None when
+    the log holds no complete closing there."""
+    done = closings(log)
+    if not done or not -len(done) <= closing < len(done):
+        return None
+    grips = done[closing]
     if set(grips) != {"N", "S", "W"}:
         return None
     if calib.stage is None:

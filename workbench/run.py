@@ -8,6 +8,11 @@ cameras are read again and the bond re-detected and re-planned, as the paper doe
 is written to an append-only, fsynced JSON-lines log (`recon.io.runlog`, docs/formats.md). On
 any error, Ctrl-C or timeout all axes are stopped (``Rig.guard``) and the grippers are then
 raised to the safe height when the controller still answers.
+
+A slip, told from the force curve (a peak without a break), is met as an operator meets it:
+the jaws open, the grippers rise to the safe height and withdraw to where they waited, both
+cameras are read again, the bond is re-detected and re-planned, and the grippers grasp and pull
+again, up to ``RunSettings.regrip_attempts`` times (0: the paper's protocol, one closing).
 """
 
 from __future__ import annotations
@@ -50,7 +55,9 @@ logger = logging.getLogger("fiberbond.run")
 Motion = Literal["safe", "axis-by-axis"]
 OUTCOMES = ("broken", "slipped", "missed", "ungraspable", "error", "planned")
 """``planned``: a dry run whose every move passed its checks."""
-PHASES = ("detect", "align", "redetect", "approach", "close", "pull")
+PHASES = ("detect", "align", "redetect", "approach", "close", "pull", "regrip")
+"""``regrip``: opening, rising, withdrawing, re-detecting and re-planning after a slip; a
+re-grip's approach, close and pull add to those phases."""
 
 
 RIG_STRAIGHTNESS_DEG = 3.0
@@ -92,8 +99,16 @@ class RunConfig:
     the gripper's measured tolerance (docs/runs.md)."""
     align_resolution_deg: float = 1.0
     """`GraspParams.align_resolution_deg` of the rig planning."""
+    regrip_attempts: int = 1
+    """Grasps more after a slip told from the force curve (`RunSettings.regrip_attempts`),
+    0 to 5; 0: the paper's protocol."""
 
     def __post_init__(self) -> None:
+        if not 0 <= self.regrip_attempts <= 5:
+            raise InputError(
+                None, f"expected an integer 0 to 5, got {self.regrip_attempts!r}",
+                key="regrip_attempts",
+            )  # fmt: skip
         if self.planning not in ("rig", "paper"):
             raise InputError(
                 None, f"expected 'rig' or 'paper', got {self.planning!r}", key="planning"
@@ -194,6 +209,14 @@ class RunSettings:
     """Per gripper the sensor z of the safe height (jaws clear of the sample)."""
     timeout_s: float | None = None
     """Real seconds the whole run may take before it is stopped (None: no limit)."""
+    regrip_attempts: int = 1
+    """After a pull whose curve shows a slip (a peak of at least ``min_peak_mN`` and no
+    break) the run opens the jaws, rises, withdraws the grippers, re-detects, re-plans and
+    grasps again, at most this many times; 0: the paper's protocol (one closing). A miss (no
+    force: a gripper held nothing, or a second fibre was pinched) is not retried: the plan or
+    the calibration is at fault, or the bond damaged, and a second closing would not mend it."""
+    min_peak_mN: float = 0.3
+    """Least peak force of a pull that held the bond (below it: missed)."""
 
 
 @dataclass(frozen=True)
@@ -205,6 +228,13 @@ class RunOutcome:
     test_s: float | None  # from the first image to the end of the pull
     pull: dict[str, Any] | None  # the pull analysis (peak, energy, stiffness), if pulled
     detail: str = ""
+    attempts: tuple[dict[str, Any], ...] = ()
+    """Per closing: ``attempt`` (1, 2, ...), ``outcome`` (from its curve), ``peak_mN``."""
+
+    @property
+    def first_outcome(self) -> str:
+        """The outcome of the first closing (the paper's protocol), or the run's if none."""
+        return self.attempts[0]["outcome"] if self.attempts else self.outcome
 
 
 class _LogTraffic:
@@ -274,6 +304,8 @@ class Run:
             None if settings.timeout_s is None else time.monotonic() + settings.timeout_s
         )
         self._stage0: tuple[np.ndarray, float] | None = None
+        self._waiting: dict[str, np.ndarray] = {}  # each gripper's position before the run moved it
+        self._attempts: list[dict[str, Any]] = []
 
     # --- the sequence -------------------------------------------------------------------------
 
@@ -282,6 +314,7 @@ class Run:
         step = "start"
         try:
             self._stage0 = (self._stage_xy(), self.rig.rotary.position())
+            self._waiting = {n: m.position_um() for n, m in self.rig.manipulators.items()}
             step = "detect"
             with self._phase("detect"):
                 first_image_t = self._t()
@@ -299,26 +332,30 @@ class Run:
             with self._phase("redetect"):
                 again = self._capture_and_detect("detect_2")
                 targets = self._decide_targets(plan, move, again)
-            step = "approach"
-            with self._phase("approach"):
-                # The whole approach is checked before the first gripper moves: a plan whose
-                # last move would be refused must not leave two grippers down at the bond.
-                moves, problems = self._check_moves(targets)
-                if problems:
-                    self._decision("approach_check", moves=moves, problems=problems)
-                    raise ApproachError("; ".join(problems))
-                for name in ("N", "S", "W"):
-                    self._approach(name, targets[name])
-            step = "close"
-            with self._phase("close"):
-                self._close()
-            step = "pull"
-            with self._phase("pull"):
-                analysis = self._pull()
+            attempt = 1
+            while True:
+                step = "approach"
+                with self._phase("approach"):
+                    self._approach_all(targets)
+                step = "close"
+                with self._phase("close"):
+                    self._close()
+                step = "pull"
+                with self._phase("pull"):
+                    analysis = self._pull()
+                outcome = "broken" if analysis["broken"] else (
+                    "slipped" if analysis["peak_mN"] >= self.settings.min_peak_mN else "missed"
+                )  # fmt: skip
+                self._attempts.append(
+                    {"attempt": attempt, "outcome": outcome, "peak_mN": analysis["peak_mN"]}
+                )
+                if outcome != "slipped" or attempt > self.settings.regrip_attempts:
+                    break
+                attempt += 1
+                step = "regrip"
+                with self._phase("regrip"):
+                    targets = self._regrip(attempt, plan, move, targets, analysis)
             test_s = self._t() - first_image_t
-            outcome = "broken" if analysis["broken"] else (
-                "slipped" if analysis["peak_mN"] >= analysis.get("min_peak_mN", 0.3) else "missed"
-            )  # fmt: skip
             step = "raise"
             self._raise_grippers(open_first=True)
             return self._finish(outcome, test_s, analysis)
@@ -407,18 +444,27 @@ class Run:
         return gripper_targets(self.calib, "N", after[:2], after[2])
 
     def _decide_targets(
-        self, plan: DetectResult, move: _StageMove, again: DetectResult
+        self,
+        plan: DetectResult,
+        move: _StageMove,
+        again: DetectResult,
+        fallback: tuple[str, dict[str, np.ndarray]] | None = None,
+        name: str = "detect_2",
     ) -> dict[str, np.ndarray]:
-        predicted = self._predicted_targets(plan, move)
+        """The targets from the re-detection ``again`` when it is aligned, else ``fallback``
+        (its source and targets; None: the first plan's, carried through the stage move)."""
+        if fallback is None:
+            fallback = ("detect_1", self._predicted_targets(plan, move))
+        source, previous = fallback
         if not again.graspable or again.grasp is None:
-            self._decision("targets", source="detect_1", why="re-detection found no grasp")
-            return predicted
+            self._decision("targets", source=source, why="re-detection found no grasp")
+            return previous
         # The turn the run would still make on the re-detection's plan (Eq. (9)'s or aligned).
         further = float(np.degrees(self._stage_move(again).turn_rad))
         if abs(further) > self.settings.align_tol_deg:
             why = f"re-detection asks for a further turn of {further:.1f} deg"
-            self._decision("targets", source="detect_1", why=why)
-            return predicted
+            self._decision("targets", source=source, why=why)
+            return previous
         grasp = again.grasp
         # Aligned: the re-detected points are where the jaws go, without a further turn.
         points = _to_n(self.calib, again.frame,
@@ -437,8 +483,52 @@ class Run:
                      "z_detect_1_um": np.where(fused, z_first, points[:, 2])}  # fmt: skip
             points[fused, 2] = (points[fused, 2] + z_first[fused]) / 2
         targets = gripper_targets(self.calib, "N", points[:2], points[2])
-        self._decision("targets", source="detect_2", targets=targets, depth=depth)
+        self._decision("targets", source=name, targets=targets, depth=depth)
         return targets
+
+    def _approach_all(self, targets: dict[str, np.ndarray]) -> None:
+        # The whole approach is checked before the first gripper moves: a plan whose last move
+        # would be refused must not leave two grippers down at the bond.
+        moves, problems = self._check_moves(targets)
+        if problems:
+            self._decision("approach_check", moves=moves, problems=problems)
+            raise ApproachError("; ".join(problems))
+        for name in ("N", "S", "W"):
+            self._approach(name, targets[name])
+
+    def _regrip(
+        self,
+        attempt: int,
+        plan: DetectResult,
+        move: _StageMove,
+        previous: dict[str, np.ndarray],
+        analysis: dict[str, Any],
+    ) -> dict[str, np.ndarray]:
+        """After a slip: open, rise, withdraw, re-detect and re-plan; the next targets.
+
+        The grippers withdraw to where they waited before the run (the first detection's view,
+        jaws out of the field), so the new images show the bond as the first ones did. The
+        re-detection's plan gives the targets as after the turn (aligned within
+        ``align_tol_deg``, heights fused with the first detection's); else the previous
+        closing's targets are taken again. The stage is not moved.
+        """
+        self.log.write(
+            "attempt", self._t(), attempt=attempt, of=1 + self.settings.regrip_attempts,
+            why=f"slipped: peak {analysis['peak_mN']:.3f} mN and no break in the curve",
+            previous_peak_mN=analysis["peak_mN"],
+        )  # fmt: skip
+        self.rig.open_grippers(["N", "S", "W"])
+        # The force channel is read with the jaws open: the load is off before the next pull
+        # (its baseline is fitted again from that pull's own first samples).
+        self.force.read()
+        self._raise_grippers(open_first=False)
+        for name in ("W", "S", "N"):  # the reverse of the approach
+            self._approach(name, self._waiting[name])
+        name = f"detect_{attempt + 1}"
+        again = self._capture_and_detect(name)
+        return self._decide_targets(
+            plan, move, again, (f"attempt {attempt - 1}", previous), name=name
+        )
 
     def _approach(self, name: str, target: np.ndarray) -> None:
         self._check_time()
@@ -540,9 +630,10 @@ class Run:
         start = self._t()
         self.log.write("step", start, step=name, done=False)
         yield
-        self._phase_s[name] = self._t() - start
+        seconds = self._t() - start
+        self._phase_s[name] = self._phase_s.get(name, 0.0) + seconds  # a re-grip's add up
         self._traffic.flush(self.log, self._t())
-        self.log.write("step", self._t(), step=name, done=True, seconds=self._phase_s[name])
+        self.log.write("step", self._t(), step=name, done=True, seconds=seconds)
 
     def _decision(self, what: str, **fields: Any) -> None:
         self.log.write("decision", self._t(), what=what, **fields)
@@ -587,8 +678,8 @@ class Run:
     def _finish(self, outcome: str, test_s: float | None, pull: dict[str, Any] | None,
                 *, detail: str = "") -> RunOutcome:  # fmt: skip
         self.log.write("end", self._t(), outcome=outcome, phases_s=self._phase_s,
-                       test_s=test_s, detail=detail)  # fmt: skip
-        return RunOutcome(outcome, dict(self._phase_s), test_s, pull, detail)
+                       test_s=test_s, detail=detail, attempts=self._attempts)  # fmt: skip
+        return RunOutcome(outcome, dict(self._phase_s), test_s, pull, detail, tuple(self._attempts))
 
 
 def fused_heights(

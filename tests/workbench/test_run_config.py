@@ -9,7 +9,7 @@ import pytest
 
 from grasp.params import GraspParams
 from recon.errors import FormatError, InputError
-from workbench.cli.run import add_planning_arguments, planning_params
+from workbench.cli.run import add_planning_arguments, planning_params, run_config
 from workbench.run import RunConfig
 from workbench.simrig.contact import ContactParams
 from workbench.simrig.session import SimSettings
@@ -64,6 +64,8 @@ def test_the_run_table_sets_the_tolerance_and_a_flag_overrides_it(tmp_path):
         ('[run]\nplanning = "best"\n', "planning", "expected 'rig' or 'paper'"),
         ('[run]\nplanning = "paper"\njaw_tolerance_deg = 9\n', "jaw_tolerance_deg", "paper's"),
         ("[runs]\njaw_tolerance_deg = 9\n", "runs", "unknown table"),
+        ("[run]\nregrip_attempts = -1\n", "regrip_attempts", "expected an integer 0 to 5"),
+        ("[run]\nregrip_attempts = 1.5\n", "regrip_attempts", "expected int"),
     ],
 )
 def test_a_bad_run_table_names_the_file_and_the_key(tmp_path, text, key, expected):
@@ -73,6 +75,16 @@ def test_a_bad_run_table_names_the_file_and_the_key(tmp_path, text, key, expecte
         planning_params(_args("--config", str(path)), SimSettings())
     assert info.value.path == path and info.value.key == key
     assert "run.toml" in str(info.value)
+
+
+def test_one_regrip_by_default_the_file_and_the_flag_set_it(tmp_path):
+    assert run_config(_args()).regrip_attempts == 1
+    path = tmp_path / "run.toml"
+    path.write_text("[run]\nregrip_attempts = 0\n", encoding="utf-8")
+    assert run_config(_args("--config", str(path))).regrip_attempts == 0
+    assert run_config(_args("--config", str(path), "--regrip-attempts", "2")).regrip_attempts == 2
+    with pytest.raises(InputError, match="regrip_attempts"):
+        run_config(_args("--regrip-attempts", "9"))
 
 
 def test_a_flag_for_the_paper_with_a_tolerance_is_refused():

@@ -11,6 +11,7 @@ from workbench.cli import HelpFormatter
 
 if TYPE_CHECKING:
     from grasp.params import GraspParams
+    from workbench.run import RunConfig
     from workbench.simrig.session import SimSettings
 
 
@@ -74,7 +75,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         "--config",
         type=Path,
         default=None,
-        help="TOML file with a [run] table (planning, jaw_tolerance_deg, align_resolution_deg) "
+        help="TOML file with a [run] table (planning, jaw_tolerance_deg, align_resolution_deg, "
+        "regrip_attempts) "
         "and a [grasp] table (Table I, the margin); flags override it (docs/runs.md)",
     )
     parser.add_argument(
@@ -94,6 +96,31 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         "the gripper tolerates (rig planning; default: the simulated gripper's, from its "
         "contact model: 9.0)",
     )
+    parser.add_argument(
+        "--regrip-attempts",
+        type=int,
+        default=None,
+        metavar="N",
+        help="after a slip told from the force curve, open, rise, re-detect, re-plan and grasp "
+        "again, at most N times (default 1; 0: the paper's protocol, one closing)",
+    )
+
+
+def run_config(args: argparse.Namespace) -> RunConfig:
+    """The ``[run]`` table of ``--config`` with the flags applied (flags override the file).
+
+    Raises `recon.errors.RecordError` subclasses naming the file and key on a bad config.
+    """
+    from recon.io.config import check_toml_tables, config_from_toml, with_overrides
+    from workbench.run import RunConfig
+
+    if args.config is not None:
+        check_toml_tables(args.config, ("run", "grasp"))
+    return with_overrides(
+        config_from_toml(RunConfig, args.config, section="run"),
+        {"planning": args.planning, "jaw_tolerance_deg": args.jaw_tolerance_deg,
+         "regrip_attempts": args.regrip_attempts},
+    )  # fmt: skip
 
 
 def planning_params(args: argparse.Namespace, sim: SimSettings) -> GraspParams:
@@ -102,15 +129,8 @@ def planning_params(args: argparse.Namespace, sim: SimSettings) -> GraspParams:
     Raises `recon.errors.RecordError` subclasses naming the file and key on a bad config.
     """
     from grasp.params import load_grasp_params
-    from recon.io.config import check_toml_tables, config_from_toml, with_overrides
-    from workbench.run import RunConfig
 
-    if args.config is not None:
-        check_toml_tables(args.config, ("run", "grasp"))
-    config = with_overrides(
-        config_from_toml(RunConfig, args.config, section="run"),
-        {"planning": args.planning, "jaw_tolerance_deg": args.jaw_tolerance_deg},
-    )
+    config = run_config(args)
     return config.grasp_params(sim.contact.jaw_tolerance_deg(), load_grasp_params(args.config))
 
 
@@ -152,6 +172,7 @@ def _run(args: argparse.Namespace) -> int:
         sim=sim,
         grasp=grasp,
         timeout_s=args.timeout,
+        regrip_attempts=run_config(args).regrip_attempts,
     )
     if args.dry_run:
         from recon.io.runlog import read_run_log
@@ -167,6 +188,10 @@ def _run(args: argparse.Namespace) -> int:
                     print(f"  refused: {problem}")
     phases = ", ".join(f"{k} {v:.2f} s" for k, v in outcome.phases_s.items())
     print(f"{args.bond}: {outcome.outcome}" + (f" ({outcome.detail})" if outcome.detail else ""))
+    if len(outcome.attempts) > 1:
+        each = [f"{a['attempt']}: {a['outcome']} (peak {a['peak_mN']:.3f} mN)"
+                for a in outcome.attempts]  # fmt: skip
+        print("closings: " + ", ".join(each))
     if phases:
         print(f"time per phase (simulated): {phases}")
     if outcome.test_s is not None:

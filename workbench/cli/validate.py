@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.cli import HelpFormatter
-from workbench.cli.run import add_planning_arguments, planning_params
+from workbench.cli.run import add_planning_arguments, planning_params, run_config
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -58,9 +58,11 @@ def _run(args: argparse.Namespace) -> int:
         fuse_depth=args.fuse_depth,
         sim=sim,
         grasp=planning_params(args, sim),
+        regrip_attempts=run_config(args).regrip_attempts,
     )
-    print("| bond | outcome | test s | jaw error N, S, W µm | strength mN (simulated) | why |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print("| bond | outcome | closings | test s | jaw error N, S, W µm | strength mN (simulated) "
+          "| why |")  # fmt: skip
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         test = "" if r.test_s is None else f"{r.test_s:.2f}"
         jaws = "" if r.jaw_error_um is None else ", ".join(
@@ -69,7 +71,14 @@ def _run(args: argparse.Namespace) -> int:
         strength = "" if r.strength_mN is None else f"{r.strength_mN:.3f}"
         true = "" if r.true_strength_mN is None else f" ({r.true_strength_mN:.3f})"
         why = r.cause if r.outcome != "ungraspable" else r.detail
-        print(f"| {r.bond} | {r.outcome} | {test} | {jaws} | {strength}{true} | {why} |")
+        closings = " -> ".join(a["outcome"] for a in r.attempts)
+        if r.regripped:  # the retried bonds: re-gripped after a slip, pre-loaded by it
+            closings = f"**re-gripped**: {closings}"
+            strength += f" [pre-loaded to {r.preload_mN:.3f} mN by the slip]"
+            if r.strength_flagged:
+                strength += " FLAGGED: beyond 5 %"
+        print(f"| {r.bond} | {r.outcome} | {closings} | {test} | {jaws} | {strength}{true} "
+              f"| {why} |")  # fmt: skip
     s = summary
     rate = s["success_rate_graspable"]
     time_s = s["median_time_per_test_s"]
@@ -82,7 +91,9 @@ def _run(args: argparse.Namespace) -> int:
           f"judged ungraspable by the run: {s['n_truly_graspable_turned_away']}")  # fmt: skip
     if rate is not None:
         print(f"success on graspable bonds: {100 * rate:.0f} % "
-              f"(paper {100 * PAPER['success_rate_graspable']:.0f} %)")  # fmt: skip
+              f"(paper {100 * PAPER['success_rate_graspable']:.0f} %), at the first closing "
+              f"{100 * s['first_attempt_success_rate']:.0f} % (the paper's protocol); re-grips "
+              f"allowed {s['regrip_attempts']}, bonds re-gripped {s['n_regripped']}")  # fmt: skip
     if time_s is not None:
         print(f"median time per test ({args.motion}): {time_s:.2f} s (paper 10-15 s)")
     if s["no_slip_chance_mean"] is not None:
@@ -94,6 +105,9 @@ def _run(args: argparse.Namespace) -> int:
     if s["strength_rel_error_max"] is not None:
         print(f"bond strength, measured against simulated: max error "
               f"{100 * s['strength_rel_error_max']:.1f} %")  # fmt: skip
+    if s["strength_flagged"]:
+        print(f"re-gripped bonds whose strength is more than 5 % off: "
+              f"{', '.join(s['strength_flagged'])}")  # fmt: skip
     if s["worst_jaw_error_um"] is not None:
         w = s["worst_jaw_error_um"]
         print(f"worst jaw error per run: median {w['median']:.1f} µm, 95th percentile "

@@ -17,6 +17,7 @@ reports the peak force, the energy to break and the stiffness of the rising part
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +46,15 @@ class MechanicsParams:
     """Displacement over which a slipping grip's force decays, µm."""
     friction_fraction: float = 0.2
     """Force left while a slipped fibre slides, as a fraction of its slip force."""
+    slip_damage: float = 0.0
+    """Strength a slipped pull takes off the bond, as a fraction of the breaking force per unit
+    of the load it reached over the breaking force: after a slip at ``f_slip`` the bond breaks
+    at ``F_break (1 - slip_damage f_slip / F_break)``. 0: a bond loaded below its breaking force
+    is as strong as before (no damage accumulation is modelled)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.slip_damage <= 1.0:
+            raise ValueError(f"slip_damage: expected 0 to 1, got {self.slip_damage!r}")
 
 
 @dataclass(frozen=True)
@@ -75,6 +85,30 @@ class BondMechanics:
         return float(floor + (self.f_slip_mN - floor) * decay)
 
 
+@dataclass(frozen=True)
+class Bond:
+    """The bond joint itself, the same through every closing of a run."""
+
+    f_break_mN: float  # its breaking force now
+    k_bond_mN_um: float
+    f_break_initial_mN: float  # before any slipped pull of the run
+
+
+def draw_bond(rng: np.random.Generator, params: MechanicsParams) -> Bond:
+    """Draw one bond joint's breaking force and stiffness."""
+    f_break = float(params.break_median_mN * np.exp(rng.normal(0.0, params.break_log_sigma)))
+    k_bond = float(rng.uniform(*params.k_bond_mN_um))
+    return Bond(f_break, k_bond, f_break)
+
+
+def after_slip(bond: Bond, mechanics: BondMechanics, params: MechanicsParams) -> Bond:
+    """The bond after a slipped pull (``slip_damage``; unchanged at 0)."""
+    if mechanics.f_slip_mN is None or params.slip_damage == 0.0:
+        return bond
+    loss = params.slip_damage * mechanics.f_slip_mN / bond.f_break_mN
+    return Bond(bond.f_break_mN * (1.0 - loss), bond.k_bond_mN_um, bond.f_break_initial_mN)
+
+
 def draw_mechanics(
     rng: np.random.Generator,
     params: MechanicsParams,
@@ -82,10 +116,14 @@ def draw_mechanics(
     free_lengths_um: tuple[float, float],
     widths_um: tuple[float, float],
     slips: bool,
+    bond: Bond | None = None,
 ) -> BondMechanics:
-    """Draw one bond's mechanics; ``free_lengths_um`` of the primary and secondary fibre."""
-    f_break = float(params.break_median_mN * np.exp(rng.normal(0.0, params.break_log_sigma)))
-    k_bond = float(rng.uniform(*params.k_bond_mN_um))
+    """Draw one closing's mechanics; ``free_lengths_um`` of the primary and secondary fibre.
+
+    ``bond``: the joint of an earlier closing of the same run (None: drawn now, `draw_bond`).
+    """
+    bond = draw_bond(rng, params) if bond is None else bond
+    f_break, k_bond = bond.f_break_mN, bond.k_bond_mN_um
     # E [GPa = mN/µm²] * A [µm²] / L [µm] -> mN/µm.
     k_fibres = [
         params.fibre_modulus_gpa * w * params.fibre_thickness_um / max(length, 1.0)
@@ -181,9 +219,13 @@ class SimulatedForceSensor:
     Each ``read()`` returns the samples (time s, force mN) taken at ``rate_hz`` since the last
     read, on the emulators' clock. The physics is decided when the grippers close: the first
     read after all three are closed applies the contact model to the jaws and the fibres as
-    they are then, draws the slip and the bond's mechanics, and from then on the force follows
-    the west jaw's displacement away from the bond (-x of frame N), interpolated linearly
-    between reads (the emulated motion is uniform between commands).
+    they are then, draws the slip and the closing's mechanics, and from then on the force
+    follows the west jaw's displacement away from the bond (-x of frame N), interpolated
+    linearly between reads (the emulated motion is uniform between commands). A read while
+    no gripper is closed ends that closing (the fibres are released; ``closings`` keeps its
+    account), and the next closing is decided afresh on the same bond (`Bond`: its breaking
+    force and joint stiffness stay; the slip is drawn again, independently, as are the slack
+    and the free lengths of the new grip). The fibres' geometry is not changed by a pull.
     """
 
     def __init__(
@@ -196,6 +238,7 @@ class SimulatedForceSensor:
         mechanics: MechanicsParams | None = None,
         closed_value: int = 3000,
         rate_hz: float = 20000.0,
+        forced_slips: int = 0,
     ) -> None:
         self.world = world
         self.clock = clock
@@ -209,15 +252,22 @@ class SimulatedForceSensor:
         self.mechanics: BondMechanics | None = None
         self.truth_outcome: str | None = None
         """What the simulator decided at closing: broken (if pulled), slipped or missed."""
+        self.bond: Bond | None = None
+        """The bond joint, drawn at the first closing that holds it."""
+        self.forced_slips = forced_slips
+        """A fault: the next so many closings that hold the bond slip whatever the draw."""
+        self.closings: list[dict[str, Any]] = []
+        """The account of each closing ended so far: ``truth_outcome``, ``grips``, ``f_slip_mN``."""
         self._last: tuple[float, float] | None = None  # (t, displacement) at the last read
         self._start_jaw: np.ndarray | None = None
 
     def read(self) -> list[tuple[float, float]]:
         """The samples since the last read, [(t_s, force_mN), ...]."""
         now = self.clock.now()
-        if self.grips is None and all(
-            self.world.gripper_closed(g, self.closed_value) for g in ("N", "S", "W")
-        ):
+        closed = [self.world.gripper_closed(g, self.closed_value) for g in ("N", "S", "W")]
+        if self.grips is not None and not any(closed):
+            self._release()
+        if self.grips is None and all(closed):
             self._decide()
         x_now = self._displacement()
         if self._last is None:
@@ -241,6 +291,26 @@ class SimulatedForceSensor:
 
     def _true(self, x_um: float) -> float:
         return 0.0 if self.mechanics is None else self.mechanics.force_mN(x_um)
+
+    def closing_account(self) -> dict[str, Any]:
+        """The present closing's account (``truth_outcome``, ``grips``, ``f_slip_mN``)."""
+        return {
+            "truth_outcome": self.truth_outcome,
+            "grips": self.grips,
+            "f_slip_mN": None if self.mechanics is None else self.mechanics.f_slip_mN,
+            "f_break_mN": None if self.mechanics is None else self.mechanics.f_break_mN,
+        }
+
+    def _release(self) -> None:
+        """The jaws opened: the closing is over; a slipped pull leaves the bond `after_slip`."""
+        self.closings.append(self.closing_account())
+        if self.bond is not None and self.mechanics is not None:
+            self.bond = after_slip(self.bond, self.mechanics, self.mechanics_params)
+        self.grips = None
+        self.mechanics = None
+        self.truth_outcome = None
+        self._start_jaw = None
+        self._last = None
 
     def _decide(self) -> None:
         fibers = self.world.fibers_now()
@@ -270,12 +340,17 @@ class SimulatedForceSensor:
             self.truth_outcome = "missed"
             return
         p_hold = np.prod([1.0 - grips[g].slip_probability for g in ("N", "S", "W")])
-        slips = bool(self.rng.random() > p_hold)
+        slips = bool(self.rng.random() > p_hold)  # drawn even when forced: same draws after
+        if self.forced_slips > 0:
+            slips, self.forced_slips = True, self.forced_slips - 1
         jaws = {g: self.world.jaw_centre_um(g) for g in ("N", "S", "W")}
         bond = self.world.move(self.world.geometry.bond_point_um[None])[0]
+        if self.bond is None:
+            self.bond = draw_bond(self.rng, self.mechanics_params)
         self.mechanics = draw_mechanics(
             self.rng,
             self.mechanics_params,
+            bond=self.bond,
             free_lengths_um=(
                 float(np.linalg.norm(jaws["N"] - jaws["S"])) / 4.0,
                 float(np.linalg.norm(jaws["W"] - bond)),

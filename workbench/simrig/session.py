@@ -3,7 +3,8 @@
 The world and the cameras use the dataset's ``calib.json`` as the truth; the run's detection is
 given a perturbed copy (`perturb_calibration`), never the world. Faults: a perturbed
 calibration, sensor noise (the renderer's, the positioners' settling), an end stop short of a
-soft limit, a gripper that does not close, a controller that goes silent.
+soft limit, a gripper that does not close, a controller that goes silent, closings that slip
+whatever the draw (`SimSettings.forced_slips`).
 """
 
 from __future__ import annotations
@@ -101,6 +102,9 @@ class SimSettings:
     """Grippers that do not close."""
     silent_after: int | None = None
     """The controller falls silent after this many commands of the run (None: never)."""
+    forced_slips: int = 0
+    """The first so many closings that hold the bond slip whatever the contact model's draw
+    (the run still tells the slip from the force curve alone)."""
     faults: FaultInjector | None = None
 
 
@@ -171,13 +175,16 @@ def run_simulated(
     sim: SimSettings | None = None,
     grasp: GraspParams | None = None,
     timeout_s: float | None = None,
+    regrip_attempts: int = 1,
 ) -> tuple[RunOutcome, dict[str, Any]]:
     """Run the sequence on one bond of ``dataset`` on the simulated platform.
 
     ``grasp`` is the run's planning; None gives the rig profile (`rig_grasp_params`) with the
-    simulated gripper's tolerance (`ContactParams.jaw_tolerance_deg`). Returns the run's
-    outcome and the simulator's own account (truth outcome, grips, the drawn breaking force)
-    for validation; the run itself sees none of it.
+    simulated gripper's tolerance (`ContactParams.jaw_tolerance_deg`); ``regrip_attempts``:
+    `RunSettings.regrip_attempts` (0: the paper's protocol). Returns the run's outcome and the
+    simulator's own account (truth outcome and grips of the last closing, the bond's breaking
+    force before the run, ``closings``: each closing's truth outcome and grips) for
+    validation; the run itself sees none of it.
     """
     sim = SimSettings() if sim is None else sim
     grasp = rig_grasp_params(sim.contact.jaw_tolerance_deg()) if grasp is None else grasp
@@ -213,14 +220,16 @@ def run_simulated(
             for i, c in enumerate(("C1", "C2"))
         )  # fmt: skip
         force = SimulatedForceSensor(platform.world, platform.clock, rngs[5],
-                                     contact=sim.contact, mechanics=sim.mechanics)  # fmt: skip
+                                     contact=sim.contact, mechanics=sim.mechanics,
+                                     forced_slips=sim.forced_slips)  # fmt: skip
         safe = {
             g: safe_z_reading(geometry, sim.layout, g, platform.world.sensor_um(g)[:2])
             for g in GRIPPERS
         }
         settings = RunSettings(
-            motion=motion, fuse_depth=fuse_depth, safe_z_um=safe, timeout_s=timeout_s
-        )
+            motion=motion, fuse_depth=fuse_depth, safe_z_um=safe, timeout_s=timeout_s,
+            regrip_attempts=regrip_attempts,
+        )  # fmt: skip
         if sim.silent_after is not None:
             platform.server.mute_after = sim.silent_after
         config = {
@@ -229,6 +238,7 @@ def run_simulated(
             "motion": motion,
             "fuse_depth": fuse_depth,
             "dry_run": dry_run,
+            "regrip_attempts": regrip_attempts,
             "rig": "simulated",
             "sim": config_to_dict(sim) | {"faults": None},
             "grasp": config_to_dict(grasp),
@@ -242,16 +252,25 @@ def run_simulated(
             settings=settings, grasp=grasp, config=config, versions=versions(),
         )  # fmt: skip
         outcome = run.execute(dry_run=dry_run)
+        closings = [*force.closings, force.closing_account()] if force.grips else force.closings
         account = {
             "truth_outcome": force.truth_outcome,
-            "f_break_mN": None if force.mechanics is None else force.mechanics.f_break_mN,
-            "grips": None if force.grips is None else {
-                g: dataclasses.asdict(grip) for g, grip in force.grips.items()
-            },
+            "f_break_mN": None if force.bond is None else force.bond.f_break_initial_mN,
+            "f_break_last_mN": None if force.bond is None else force.bond.f_break_mN,
+            "grips": None if force.grips is None else _grips(force.grips),
+            "closings": [
+                {"truth_outcome": c["truth_outcome"], "f_slip_mN": c["f_slip_mN"],
+                 "grips": None if c["grips"] is None else _grips(c["grips"])}
+                for c in closings
+            ],
             "moves_sent": sum(c.startswith((":MPA", ":MAA", ":MGOA"))
                               for c in platform.emulator.commands),
         }  # fmt: skip
     return outcome, account
+
+
+def _grips(grips: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return {g: dataclasses.asdict(grip) for g, grip in grips.items()}
 
 
 def versions() -> dict[str, str]:

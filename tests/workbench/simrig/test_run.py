@@ -237,3 +237,99 @@ def test_a_gripper_tolerating_no_angle_turns_every_truly_graspable_bond_away(dat
     assert rows[0].outcome == "ungraspable" and rows[0].detail == "no-straight-combination"
     assert (summary["n_truly_graspable"], summary["n_truly_graspable_turned_away"]) == (1, 1)
     assert summary["n_graspable"] == 0 and summary["success_rate_graspable"] is None
+
+
+def test_a_slipped_first_grip_is_regripped_and_broken_and_the_log_shows_both(dataset, tmp_path):
+    """The first closing slips (a forced fault); the run tells it from the curve, lets go,
+    rises, withdraws, re-detects, re-plans and breaks the bond at the second closing."""
+    sim = SimSettings(forced_slips=1)
+    outcome, account = run_simulated(dataset, BOND, tmp_path / "re", sim=sim)
+    assert outcome.outcome == "broken" and outcome.first_outcome == "slipped"
+    assert [a["outcome"] for a in outcome.attempts] == ["slipped", "broken"]
+    assert [c["truth_outcome"] for c in account["closings"]] == ["slipped", "broken"]
+    # The slipped pull rose to the grip's friction limit, below the breaking force; the
+    # re-gripped bond is the same bond (no damage by default): measured within 5 % of it.
+    f_slip = account["closings"][0]["f_slip_mN"]
+    assert outcome.attempts[0]["peak_mN"] == pytest.approx(f_slip, rel=0.05)
+    assert f_slip < account["f_break_mN"] == account["f_break_last_mN"]
+    assert outcome.pull is not None
+    assert outcome.pull["peak_mN"] == pytest.approx(account["f_break_mN"], rel=0.05)
+    # The time per test counts the re-grip.
+    assert set(outcome.phases_s) == {"detect", "align", "redetect", "approach", "close", "pull",
+                                     "regrip"}  # fmt: skip
+    assert outcome.test_s == pytest.approx(sum(outcome.phases_s.values()), rel=1e-6)
+    log = read_run_log(tmp_path / "re" / "log.jsonl")
+    assert log.complete and log.records[-1]["attempts"] == list(outcome.attempts)
+    events = [r["event"] for r in log.records]
+    # Both closings: three grip records each, then the pull; the re-grip between them.
+    first_pull, attempt = events.index("pull_analysis"), events.index("attempt")
+    assert events.count("grip") == 6 and events.count("pull_analysis") == 2
+    assert events[:first_pull].count("grip") == 3 and first_pull < attempt
+    record = log.records[attempt]
+    assert (record["attempt"], record["of"]) == (2, 2) and "slipped" in record["why"]
+    assert record["previous_peak_mN"] == outcome.attempts[0]["peak_mN"]
+    analyses = log.events("pull_analysis")
+    assert not analyses[0]["broken"] and analyses[1]["broken"]
+    # New images after withdrawing: a third detection, and the second closing's targets from it.
+    assert [d["name"] for d in log.events("detection")] == ["detect_1", "detect_2", "detect_3"]
+    assert (tmp_path / "re" / "detect_3_c1.png").is_file()
+    sources = [d["source"] for d in log.events("decision") if d["what"] == "targets"]
+    assert sources[0] == "detect_2" and sources[1] in ("detect_3", "attempt 1")
+    moved = [r["gripper"] for r in log.records[attempt:] if r["event"] == "moved"]
+    assert moved == ["W", "S", "N", "N", "S", "W"]  # withdrawn in reverse, then the approach
+    # From the log alone, each closing's jaws on their fibres.
+    calib, truth = read_calib(dataset / "calib.json"), read_truth(dataset / BOND / "truth.json")
+    errors = [jaw_errors(log, calib, truth, closing=k) for k in (0, 1)]
+    assert all(e is not None and e.worst_um <= JAW_TOLERANCE_UM for e in errors)
+    assert errors[1] == jaw_errors(log, calib, truth)
+    # The stage did not move between the closings.
+    grips = log.events("grip")
+    assert grips[0]["sample_turn_rad"] == grips[3]["sample_turn_rad"]
+
+
+def test_no_regrip_is_the_papers_protocol_one_closing(dataset, tmp_path):
+    sim = SimSettings(forced_slips=1)
+    outcome, once = run_simulated(dataset, BOND, tmp_path / "p", sim=sim, regrip_attempts=0)
+    assert outcome.outcome == "slipped" and len(outcome.attempts) == 1
+    assert len(once["closings"]) == 1
+    log = read_run_log(tmp_path / "p" / "log.jsonl")
+    events = [r["event"] for r in log.records]
+    assert "attempt" not in events and events.count("grip") == 3
+    assert [d["name"] for d in log.events("detection")] == ["detect_1", "detect_2"]
+    assert "regrip" not in outcome.phases_s
+    # Two slips with one re-grip allowed: two closings, and the run ends slipped.
+    twice, account = run_simulated(dataset, BOND, tmp_path / "t", sim=SimSettings(forced_slips=2))
+    assert [a["outcome"] for a in twice.attempts] == ["slipped", "slipped"]
+    assert twice.outcome == "slipped" and len(account["closings"]) == 2
+    # Up to the first pull's end the re-grip changes nothing: the same grips, the same drawn
+    # mechanics, the same peak (the clock differs by the CPU seconds of detection, which the
+    # channel's drift follows).
+    assert account["closings"][0] == once["closings"][0]
+    assert account["f_break_mN"] == once["f_break_mN"]
+    assert twice.attempts[0]["peak_mN"] == pytest.approx(outcome.attempts[0]["peak_mN"], rel=0.01)
+
+
+def test_validate_flags_a_regripped_bond_a_slip_has_weakened(dataset, tmp_path):
+    """With damage from the slipped pull (``slip_damage``) the re-gripped bond breaks weaker
+    than it was: its measured strength is off by more than 5 % and flagged, not hidden."""
+    from workbench.simrig.force import MechanicsParams
+
+    ds = read_dataset(dataset / "dataset.json")
+    one = write_dataset(tmp_path / "one.json", dataclasses.replace(ds, bonds=(ds.bond(BOND),)))
+    sim = SimSettings(forced_slips=1, mechanics=MechanicsParams(slip_damage=0.5))
+    rows, summary = validate(one, tmp_path / "v", sim=sim)
+    row = rows[0]
+    assert row.outcome == "broken" and row.first_outcome == "slipped" and row.regripped
+    assert row.preload_mN == pytest.approx(row.attempts[0]["peak_mN"])
+    assert row.strength_error is not None and row.strength_error > 0.05 and row.strength_flagged
+    assert summary["success_rate_graspable"] == 1.0
+    assert summary["first_attempt_success_rate"] == 0.0 and summary["n_broken_first_attempt"] == 0
+    assert summary["n_regripped"] == 1 and summary["regrip_attempts"] == 1
+    assert summary["strength_flagged"] == [BOND]
+    assert summary["regripped"][0]["outcomes"] == ["slipped", "broken"]
+    assert summary["jaws_within_15um_rate_every_closing"] == 1.0
+    assert len(row.closing_jaw_worst_um) == 2
+    # The no-slip chance is the first closing's (the paper's protocol), from its grips.
+    assert row.first_grips is not None
+    p_slip = [g["slip_probability"] for g in row.first_grips.values()]
+    assert summary["no_slip_chance_mean"] == pytest.approx(np.prod([1 - p for p in p_slip]))
