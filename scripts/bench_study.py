@@ -128,7 +128,9 @@ def main(argv: list[str] | None = None) -> int:
 
         from workbench.executor import local_cluster
 
+        cluster_start = time.perf_counter()
         cluster = local_cluster(args.workers, preload=("workbench.study.bond",))
+        cluster_s = time.perf_counter() - cluster_start
         try:
             with Client(cluster) as client:
                 before = client.run(_worker_usage)
@@ -179,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{bound:.2f} on {args.workers} cores against this serial run), {strict_s / dask_s:.2f} "
           f"against strictly serial (serial itself {strict_s / serial_s:.2f}); 1000 bonds "
           f"extrapolated {per_1000:.0f} s (target <= {TARGET_1000_S:.0f} s)")  # fmt: skip
+    print(f"the cluster's start-up (its workers' imports included) took {cluster_s:.1f} s, outside "
+          f"the Dask row: a study that starts its own cluster pays it once, 1000 bonds then "
+          f"{per_1000 + cluster_s:.0f} s")  # fmt: skip
     for worker, (computing, idle_start, idle_end) in sorted(busy.items()):
         print(f"Dask worker {worker}: computing {computing:.1f} s of the study's {dask_s:.1f} s "
               f"({computing / dask_s:.0%}); idle {idle_start:.1f} s before its first task, "
