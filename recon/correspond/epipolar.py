@@ -337,13 +337,16 @@ def _depth_fill(
     for skeleton pixels, whose centrelines carry no sigma), at the
     narrowest of the scales sigma, 4 sigma and 16 sigma with a support of ``min_support``
     crossings at right angles (where the fibre runs along the epipolar lines, or its
-    centrelines are bridged across the overlap, the scale widens). Quadratic because the top
+    centrelines are bridged across the overlap, the scale widens), between the outermost
+    crossings only. Quadratic because the top
     fibre's drape is curved over about those scales: a local line flattens its crest by about
     curvature x sigma^2 / 2, most where the crest is bridged from the flanks at a wide scale
     (on 30 tuning bonds, seed 9911, the bond height's mean error -2.8 µm with a line, -2.1
     with the parabola; the centreline's median error 0.43 and 0.50 µm). It is interpolated
-    where no scale has the support
-    (held beyond the outermost), and zero where none has. Crossings further than
+    where no scale has the support, held beyond the outermost crossings (a fibre that ends
+    along the epipolar lines has no measure of its height there; a wide window fitted from
+    one side carried the drape's flank on: 35 µm off over the last millimetre of a fibre of
+    seed 8491, b0011), and zero where there is no crossing. Crossings further than
     ``max_dev_um`` from the plane are ignored. Each C1 ray is cut at its height and projected
     into C2, so every pair lies on its epipolar line.
     """
@@ -359,9 +362,17 @@ def _depth_fill(
     s_all = np.arange(len(c1), dtype=np.float64)
     s_rel = i_rel.astype(np.float64)
     h = np.full(len(c1), np.nan)
+    # Only between the outermost crossings that weigh: beyond them a wide window sees the
+    # crossings on one side only, and its parabola (or line) would carry their curvature
+    # (slope) on over what can be hundreds of samples along the epipolar lines. Beyond them
+    # the height above the plane is held.
+    inside = np.zeros(len(c1), dtype=bool)
+    weighed = i_rel[w > 0]
+    if len(weighed):
+        inside[weighed[0] : weighed[-1] + 1] = True
     # Adaptive bandwidth: each sample takes the narrowest scale with enough support.
     for scale in (1.0, 4.0, 16.0):
-        todo = np.isnan(h)
+        todo = np.isnan(h) & inside
         if not np.any(todo) or not len(s_rel):
             break
         fit, support = fit_height(s_rel, above[:, None], s_all[todo], sigma_px * scale, w)

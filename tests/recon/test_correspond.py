@@ -15,6 +15,7 @@ from recon.correspond.epipolar import (
 )
 from recon.polyline import local_linear, point_at, resample, smooth_resample
 from tests.recon._scenes import make_scene
+from workbench.synth.rig import random_rig
 
 
 def test_k_curvature_of_a_circle_is_k_over_r():
@@ -109,6 +110,45 @@ def test_along_the_epipolar_lines_the_depth_fallback_beats_the_curvature_one(see
     curv = _raw_errors_um(scene, CorrespondConfig(fallback="curvature"))
     assert np.mean(depth) < 10.0
     assert np.mean(depth) < np.mean(curv)
+
+
+@pytest.mark.parametrize("sub_pixel", [True, False])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_height_is_held_where_a_fibre_ends_along_the_epipolar_lines(seed, sub_pixel):
+    # B crosses the flat A at 150 degrees, drapes 10 µm over it, then within 150 µm turns to
+    # run along the epipolar lines (image columns) for its last 900 µm, flat at 4 µm: there
+    # no crossing measures it. A wide window beyond the last crossing sees them on one side
+    # only; its parabola (sub-pixel centrelines) or line (skeletons) carried the drape's
+    # flank on (90-110 and 11-13 µm off at the far end); the height is held instead.
+    rig = random_rig(np.random.default_rng(seed))
+    calib = rig.calibration()
+    P1, P2 = calib.camera_pair("N")
+    s = np.arange(-500.0, 1050.0, 1.0)
+    t = np.clip((s - 50.0) / 150.0, 0.0, 1.0)
+    heading = np.deg2rad(150.0 + (92.0 - 150.0) * (3 * t**2 - 2 * t**3))
+    x, y = np.cumsum(np.cos(heading)), np.cumsum(np.sin(heading))
+    i0 = int(np.argmin(np.abs(s)))
+    z = 4.0 + 10.0 * np.exp(-0.5 * (s / 60.0) ** 2)
+    b = rig.to_frame("N", np.c_[x - x[i0], y - y[i0], z])
+    s_a = np.arange(-800.0, 800.0, 1.0)
+    a_stage = np.c_[s_a * np.cos(np.deg2rad(10.0)), s_a * np.sin(np.deg2rad(10.0)), 0 * s_a + 4]
+    a = rig.to_frame("N", a_stage)
+    f1 = tuple(project(P1, f) for f in (a, b))
+    f2 = tuple(project(P2, f) for f in (a, b))
+    sigmas = (tuple(np.full(len(f), 0.05) for f in f1), tuple(np.full(len(f), 0.05) for f in f2))
+    corr = epipolar.match_fibers(
+        f1, f2, P1, P2, CorrespondConfig(), pixel_size_um=calib.pixel_size_um(),
+        t_c_px=calib.t_c_px, sigma1_px=sigmas[0] if sub_pixel else None,
+        sigma2_px=sigmas[1] if sub_pixel else None,
+    )  # fmt: skip
+    assert corr[1] is not None and corr[1].epipolar_share < 0.5
+    points = triangulate(P1, P2, corr[1].m1_px, corr[1].m2_px)
+    _, nearest = KDTree(b[:, :2]).query(points[:, :2])
+    error = points[:, 2] - b[nearest, 2]
+    tail = s[nearest] > 250.0
+    assert np.count_nonzero(tail) > 300
+    assert np.max(np.abs(error[tail])) < 5.0
+    assert np.max(np.abs(error[~tail])) < 5.0
 
 
 def test_epipolar_pairs_lie_on_their_epipolar_lines_and_run_forward():
