@@ -158,10 +158,15 @@ def calibration_error_figures(run_calib: Calibration, calib: Calibration) -> dic
     }
 
 
-def bond_seed(seed: int, bond_id: str) -> np.random.SeedSequence:
-    """The seed sequence of one bond's run (the same whatever other bonds run)."""
-    digest = int.from_bytes(hashlib.sha256(bond_id.encode()).digest()[:8], "little")
-    return np.random.SeedSequence([seed, digest])
+def bond_seed(seed: int, bond_id: str, truth_json: bytes) -> np.random.SeedSequence:
+    """The seed sequence of one bond's run: its id and its ``truth.json`` bytes with ``seed``.
+
+    The same whatever other bonds run; two bonds of one id in different sets (every set
+    numbers its bonds b0001, ...) draw their own calibration error, sensors and slips, so a
+    fresh set is a fresh experiment and not the earlier sets' draws again.
+    """
+    digest = hashlib.sha256(bond_id.encode() + b"\0" + truth_json).digest()
+    return np.random.SeedSequence([seed, int.from_bytes(digest[:8], "little")])
 
 
 def run_simulated(
@@ -201,7 +206,10 @@ def run_simulated(
     calib = read_calib(ds.calib)
     truth = read_truth(entry.truth)
     geometry = geometry_from(calib, truth)
-    rngs = [np.random.default_rng(s) for s in bond_seed(sim.seed, bond_id).spawn(7)]
+    rngs = [
+        np.random.default_rng(s)
+        for s in bond_seed(sim.seed, bond_id, Path(entry.truth).read_bytes()).spawn(7)
+    ]
     run_calib = perturb_calibration(calib, rngs[0], sim.calibration_error)
     with SimulatedPlatform(
         geometry, layout=sim.layout, faults=sim.faults, end_stop=sim.end_stop,

@@ -7,6 +7,7 @@ import pytest
 
 from workbench.simrig.contact import ContactParams, close_jaws
 from workbench.simrig.force import BondMechanics, ForceChannel, analyse_pull
+from workbench.simrig.session import bond_seed
 
 PARAMS = ContactParams()
 
@@ -80,3 +81,15 @@ def test_a_slip_is_not_a_break_and_no_grip_is_no_force():
     nothing = BondMechanics(f_break_mN=4.0, k_series_mN_um=0.2, slack_um=2000.0, f_slip_mN=None)
     b = analyse_pull(*_pull(nothing))
     assert not b.broken and b.peak_mN < 0.3
+
+
+def test_a_bond_run_is_seeded_by_its_truth_not_its_id_alone():
+    # Every set numbers its bonds b0001, ...: the same id in another set is another bond and
+    # must draw its own slips; the same bond must draw the same whatever else runs.
+    first = np.random.default_rng(bond_seed(0, "b0006", b'{"fibers": [1]}')).random(4)
+    again = np.random.default_rng(bond_seed(0, "b0006", b'{"fibers": [1]}')).random(4)
+    other_set = np.random.default_rng(bond_seed(0, "b0006", b'{"fibers": [2]}')).random(4)
+    other_seed = np.random.default_rng(bond_seed(1, "b0006", b'{"fibers": [1]}')).random(4)
+    np.testing.assert_array_equal(first, again)
+    assert not np.allclose(first, other_set)
+    assert not np.allclose(first, other_seed)
