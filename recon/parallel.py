@@ -1,28 +1,34 @@
 """Local worker processes for image work: one numerical thread each, gone when the parent dies.
 
 Every process pool of the workbench (grid detection, calibration rendering, the bond
-executor) is made here, so they all share two rules:
+executor) is made here, so they all share three rules:
 
+- Workers are forked from one server process (multiprocessing's ``forkserver``), a fresh
+  interpreter started once per run with the variables below in its environment, which imports
+  the modules the work needs (``preload``) before it forks anything. Each worker so starts
+  with numpy, numba, SciPy and OpenCV loaded and numba's compiler set up, instead of importing
+  them again (about 1.2 s of CPU per worker, docs/benchmarks.md, issue 14); the server can be
+  started early (`start_server`) so that this import runs beside the parent's own start-up.
+  Unlike forking the parent (tried and reverted, e991e99), the server has run no work and
+  started no thread, and its environment never changes after numba has read it.
 - Each worker computes on one thread. With two workers on two cores, a BLAS or numba pool per
   worker only oversubscribes the cores (the dense correspondence multiply left OpenBLAS threads
-  spinning). The thread counts are read when a library loads, so the pool uses the ``spawn``
-  start method (a fresh interpreter that has not imported numpy yet) and starts its workers
-  with the variables below set.
-- A worker exits when its parent process dies, even by SIGKILL (Linux: ``PR_SET_PDEATHSIG``;
-  elsewhere a thread watching the parent's pid), so a killed run leaves no orphans writing on.
+  spinning). The libraries read their thread counts when they load, in the server, whose
+  environment holds `ONE_THREAD_ENV`; the parent's own environment is left as it was.
+- A worker exits when the process that made the pool dies, even by SIGKILL (Linux: a thread
+  waiting on a pidfd of that process; elsewhere a thread polling its pid), so a killed run
+  leaves no orphans writing on; the server then exits as soon as no process is left using it.
 """
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import multiprocessing
+import multiprocessing.forkserver
 import os
-import signal
-import sys
+import select
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
@@ -36,7 +42,6 @@ ONE_THREAD_ENV = {
 }
 """Environment that holds numpy's BLAS, OpenMP and numba to one thread in a new process."""
 
-_PR_SET_PDEATHSIG = 1
 _WATCH_PERIOD_S = 0.5
 
 
@@ -48,23 +53,21 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-@contextmanager
-def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A pool of ``workers`` fresh processes with one numerical thread each.
+def start_server(preload: Iterable[str] = ()) -> None:
+    """Start the server that pool workers are forked from, if it is not running yet.
 
-    The pool's workers are started with `ONE_THREAD_ENV` in their environment; the parent's
-    own environment is restored when the pool closes.
+    The server is a fresh interpreter with `ONE_THREAD_ENV` (and the rest of this process's
+    environment as it is now) that imports the modules named in ``preload`` and then forks a
+    worker for each request. Returns at once: the imports run in the server, beside whatever
+    this process does next. A server already running (one per process) is kept as it is,
+    with its own preload: the work's other modules are then imported by each worker.
     """
+    context = multiprocessing.get_context("forkserver")
     saved = {k: os.environ.get(k) for k in ONE_THREAD_ENV}
     os.environ.update(ONE_THREAD_ENV)
     try:
-        with ProcessPoolExecutor(
-            max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=init_worker,
-            initargs=(os.getpid(),),
-        ) as pool:
-            yield pool
+        context.set_forkserver_preload(list(preload))
+        multiprocessing.forkserver.ensure_running()
     finally:
         for key, value in saved.items():
             if value is None:
@@ -73,28 +76,55 @@ def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ[key] = value
 
 
+@contextmanager
+def process_pool(workers: int, preload: Iterable[str] = ()) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` processes with one numerical thread each, forked from the server.
+
+    ``preload``: modules the work needs, imported once in the server (see `start_server`).
+    """
+    start_server(preload)
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("forkserver"),
+        initializer=init_worker,
+        initargs=(os.getpid(),),
+    ) as pool:
+        yield pool
+
+
 def init_worker(parent_pid: int) -> None:
-    """Pool initializer: one numerical thread, and exit when ``parent_pid`` is gone."""
+    """Pool initializer: exit when ``parent_pid`` (the process that made the pool) is gone.
+
+    The one-thread environment is the server's; it is also set here so that anything the work
+    starts (a subprocess) inherits it."""
     os.environ.update(ONE_THREAD_ENV)
-    if "numba" in sys.modules:  # imported before the variables were set (not under spawn)
-        sys.modules["numba"].set_num_threads(1)
     exit_with_parent(parent_pid)
 
 
 def exit_with_parent(parent_pid: int) -> None:
-    """Have this process end as soon as the process ``parent_pid`` (its parent) ends."""
-    libc_name = ctypes.util.find_library("c") if sys.platform.startswith("linux") else None
-    if libc_name is not None:
-        libc = ctypes.CDLL(libc_name, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
-            # The parent may have died before the request was made: then no signal comes.
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            return
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    """Have this process end as soon as the process ``parent_pid`` ends (it may not be the
+    direct parent: a pool's workers are the server's children)."""
+    try:
+        pidfd = os.pidfd_open(parent_pid)
+    except ProcessLookupError:  # gone already
+        os._exit(1)
+    except (AttributeError, OSError):  # no pidfd here (not Linux 5.3+): poll the pid
+        threading.Thread(target=_poll_parent, args=(parent_pid,), daemon=True).start()
+        return
+    threading.Thread(target=_wait_parent, args=(pidfd,), daemon=True).start()
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(_WATCH_PERIOD_S)
+def _wait_parent(pidfd: int) -> None:
+    select.select([pidfd], [], [])  # a pidfd turns readable when its process has exited
     os._exit(1)
+
+
+def _poll_parent(parent_pid: int) -> None:
+    while True:
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:  # alive, owned by someone else (the pid was reused)
+            os._exit(1)
+        time.sleep(_WATCH_PERIOD_S)

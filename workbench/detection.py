@@ -26,6 +26,7 @@ from recon.io.images import read_image
 from recon.io.result import DetectResult, result_document
 from recon.io.summary import DetectSummary, write_summary
 from recon.reconstruct import write_lineset_ply
+from workbench import preload
 from workbench.executor import run_bonds
 from workbench.result import result_from_detection
 
@@ -233,6 +234,7 @@ def detect_dataset(
         workers=workers,
         scheduler=scheduler,
         overwrite=overwrite,
+        preload=preload.DETECT,
     )
     legal = graspable = illegal = 0
     errors: dict[str, str] = {}

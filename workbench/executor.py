@@ -8,10 +8,11 @@
 2. Resume: a bond whose ``out_dir/<id>.json`` carries the provenance block its inputs,
    parameters and code give now (`workbench.provenance`) is not redone; a result made from
    anything else is removed at once, so no stale file is left looking current.
-3. What is left runs in this process (one worker, or one bond), in a local pool of fresh
-   processes with one numerical thread each (`recon.parallel.process_pool`, started only when
-   there is work left), or on a Dask cluster when a scheduler address is given (``"local"``
-   starts a `LocalCluster` of ``workers`` processes).
+3. What is left runs in this process (one worker, or one bond), in a local pool of processes
+   with one numerical thread each, forked from a server that has imported the work's modules
+   (`recon.parallel.process_pool`, started only when there is work left), or on a Dask
+   cluster when a scheduler address is given (``"local"`` starts a `LocalCluster` of
+   ``workers`` processes).
 
 Each worker runs a run of consecutive bonds and decodes the next bond's inputs on a thread
 while it computes the current one (image decoding releases the GIL). A bond's document is
@@ -102,6 +103,7 @@ def run_bonds(
     scheduler: str | None = None,
     overwrite: bool = False,
     progress: Callable[[BondOutcome, int, int], None] | None = None,
+    preload: Sequence[str] = (),
 ) -> list[BondOutcome]:
     """Run ``work`` on every bond not already done into ``out_dir/<id>.json``.
 
@@ -120,6 +122,8 @@ def run_bonds(
     progress : called in this process as ``progress(outcome, done, to_run)`` for each bond
         that runs (not the resumed ones), as its outcome comes in: one by one for bonds run
         in this process, a batch at a time from workers. For a progress bar.
+    preload : the modules ``work`` runs on, imported once in the local pool's server before
+        it forks the workers (`recon.parallel.process_pool`).
 
     Returns
     -------
@@ -170,7 +174,7 @@ def run_bonds(
     elif n_workers <= 1:
         done = _run_chunk(work, pending, report)
     else:
-        done = _run_pool(work, pending, n_workers, report)
+        done = _run_pool(work, pending, n_workers, report, preload)
     outcomes.update((o.id, o) for o in done)
     return [outcomes[entry.id] for entry in bonds]
 
@@ -232,11 +236,11 @@ def _chunks(tasks: list[_Task], n_workers: int) -> list[list[_Task]]:
 
 
 def _run_pool(
-    work: BondWork, tasks: list[_Task], n_workers: int, progress: _Progress
+    work: BondWork, tasks: list[_Task], n_workers: int, progress: _Progress, preload: Sequence[str]
 ) -> list[BondOutcome]:
     chunks = _chunks(tasks, n_workers)
     outcomes: list[BondOutcome] = []
-    with process_pool(n_workers) as pool:
+    with process_pool(n_workers, preload) as pool:
         futures: dict[Future[list[BondOutcome]], list[_Task]] = {
             pool.submit(_run_chunk, work, chunk): chunk for chunk in chunks
         }

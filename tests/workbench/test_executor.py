@@ -70,6 +70,24 @@ def test_a_process_pool_gives_the_serial_results(dataset, serial, tmp_path):
     assert block["params"]["T"] == doc["params"]["T"] and block["params"]["d_a_um"] == 500.0
 
 
+def test_workers_compiling_into_an_empty_numba_cache_give_the_serial_results(
+    dataset, serial, tmp_path
+):
+    """A fresh clone: the pool's workers compile every kernel (forked workers once failed here
+    when numba's thread count changed after its import, e991e99)."""
+    cache, out = tmp_path / "numba", tmp_path / "out"
+    run = subprocess.run(
+        [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out",
+         str(out), "--workers", "2"],
+        capture_output=True, text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO), "NUMBA_CACHE_DIR": str(cache)},
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "5 bonds" in run.stdout and "0 errors" in run.stdout
+    assert_same_results(serial, out)
+    assert list(cache.rglob("*.nbi"))  # compiled here, into the empty cache
+
+
 def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path):
     out = tmp_path / "dask"
     assert _detect(dataset, out, "--workers", "2", "--scheduler", "local") == 0
@@ -145,12 +163,16 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 
 def _threads_after_a_matrix_product():
+    """Threads not started by Python (BLAS, OpenMP) after a product, and the environment."""
+    import threading
+
     import numpy as np
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
-    return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    native = len(os.listdir("/proc/self/task")) - threading.active_count()
+    return native, {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
 @pytest.mark.skipif(
@@ -162,7 +184,7 @@ def test_pool_workers_compute_on_one_thread():
     with process_pool(2) as pool:
         threads, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert threads == 1  # BLAS started no threads of its own
+    assert threads == 0  # BLAS started no threads of its own
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}

@@ -75,8 +75,10 @@ def test_pipeline_workers_exit_when_the_parent_is_killed(dataset, tmp_path):
 
 
 def _is_pool_worker(process):
-    """A pool worker (spawned or forked), not multiprocessing's resource tracker."""
+    """A pool worker: a child of the server workers fork from (`recon.parallel`), not that
+    server itself or multiprocessing's resource tracker."""
     try:
-        return "resource_tracker" not in " ".join(process.cmdline())
+        parent = process.parent()
+        return parent is not None and "multiprocessing.forkserver" in " ".join(parent.cmdline())
     except psutil.Error:  # gone meanwhile
         return False

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from recon.io.calib import FRAMES, read_calib
 from recon.io.config import check_toml_tables, config_from_toml, with_overrides
+from recon.parallel import default_workers, start_server
+from workbench import preload
 from workbench.cli import HelpFormatter, add_executor_args
 
 
@@ -71,6 +73,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if (
+        args.dataset is not None
+        and args.scheduler is None
+        and (args.workers or default_workers()) > 1
+    ):
+        # The pool's workers fork from a server that imports detection's modules: started now,
+        # its imports run beside this process's own (and are wasted only when every bond
+        # turns out to be current already).
+        start_server(preload.DETECT)
     # Imported here so the CLI (and --help) does not load the vision pipeline up front.
     from grasp.params import load_grasp_params
     from recon.analyse import PreprocessConfig
