@@ -8,12 +8,14 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
 
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.cli import main
+from workbench.detection import DetectWork
 from workbench.executor import MAX_CHUNK, chunk_sizes
 from workbench.synth.dataset import synth_dataset
 
@@ -70,6 +72,24 @@ def test_a_process_pool_gives_the_serial_results(dataset, serial, tmp_path):
     assert block["params"]["T"] == doc["params"]["T"] and block["params"]["d_a_um"] == 500.0
 
 
+def test_workers_compiling_into_an_empty_numba_cache_give_the_serial_results(
+    dataset, serial, tmp_path
+):
+    """A fresh clone: the pool's workers compile every kernel (forked workers once failed here
+    when numba's thread count changed after its import, e991e99)."""
+    cache, out = tmp_path / "numba", tmp_path / "out"
+    run = subprocess.run(
+        [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out",
+         str(out), "--workers", "2"],
+        capture_output=True, text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO), "NUMBA_CACHE_DIR": str(cache)},
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "5 bonds" in run.stdout and "0 errors" in run.stdout
+    assert_same_results(serial, out)
+    assert list(cache.rglob("*.nbi"))  # compiled here, into the empty cache
+
+
 def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path):
     out = tmp_path / "dask"
     assert _detect(dataset, out, "--workers", "2", "--scheduler", "local") == 0
@@ -81,10 +101,14 @@ def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial,
 
     from workbench.executor import _malloc_trim_threshold, local_cluster
 
-    with local_cluster(1) as ours, Client(ours) as client:
+    with local_cluster(1, preload=("workbench.detection",)) as ours, Client(ours) as client:
         env = next(iter(client.run(lambda: dict(os.environ)).values()))
         assert "MALLOC_TRIM_THRESHOLD_" not in env
         assert {k: env.get(k) for k in ONE_THREAD_ENV} == ONE_THREAD_ENV
+        # No statistical profiler on the worker's event loop, the work's module imported
+        # before any task arrived.
+        state = next(iter(client.run(_worker_state).values()))
+        assert state == {"profiling": False, "preloaded": True}
     # A cluster started with Dask's defaults (as `dask worker` does) trims memory at 64 KiB:
     # the run still gives the serial results, and says how to start the workers instead.
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as theirs:
@@ -96,6 +120,60 @@ def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial,
     warned = [r.getMessage() for r in caplog.records if "MALLOC_TRIM_THRESHOLD_" in r.getMessage()]
     assert len(warned) == 1 and "1 of 1 Dask workers" in warned[0]
     assert "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_: null" in warned[0]
+
+
+def _worker_state(dask_worker):
+    """Whether a Dask worker profiles its tasks, and has imported the detection's module."""
+    return {
+        "profiling": "profile" in dask_worker.periodic_callbacks,
+        "preloaded": "workbench.detection" in sys.modules,
+    }
+
+
+def test_without_prefetch_each_bond_decodes_on_the_calling_thread(dataset, tmp_path):
+    from recon.io.calib import read_calib
+    from recon.io.dataset import read_dataset
+    from workbench.executor import run_bonds
+
+    data = tmp_path / "ds"
+    shutil.copytree(dataset, data)
+    c1 = data / "b0002" / "c1.png"
+    c1.write_bytes(c1.read_bytes()[:2000])  # truncated mid-stream
+    bonds = read_dataset(data / "dataset.json").bonds
+    work = _ThreadRecordingWork(read_calib(data / "calib.json"), *_detect_configs())
+    runs = {}
+    for prefetch in (True, False):
+        _LOADED_ON.clear()
+        out = tmp_path / f"prefetch_{prefetch}"
+        outcomes = run_bonds(work, bonds, out, stage="detect", inputs=lambda e: e.images,
+                             params={}, workers=1, prefetch=prefetch)  # fmt: skip
+        assert [o.status for o in outcomes] == ["done", "failed", "done", "done", "done"]
+        assert "c1.png" in (outcomes[1].error or "")
+        runs[prefetch] = (list(_LOADED_ON), out)
+    here = threading.current_thread().name
+    assert runs[False][0] == [here] * 5
+    assert here not in runs[True][0] and len(runs[True][0]) == 5  # on the reader thread
+    for bond in ("b0001", "b0003", "b0004", "b0005"):
+        a, b = (_without_timings(runs[p][1] / f"{bond}.json") for p in (True, False))
+        assert a == b, bond
+
+
+_LOADED_ON: list[str] = []
+
+
+def _detect_configs():
+    from recon.analyse import PreprocessConfig
+    from recon.detect import DetectConfig
+
+    return DetectConfig(), PreprocessConfig(), None
+
+
+class _ThreadRecordingWork(DetectWork):
+    """The detection's work, noting the thread each bond's images are decoded on."""
+
+    def load(self, entry):
+        _LOADED_ON.append(threading.current_thread().name)
+        return super().load(entry)
 
 
 def _stamps(out):
@@ -145,12 +223,16 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
 
 
 def _threads_after_a_matrix_product():
+    """Threads not started by Python (BLAS, OpenMP) after a product, and the environment."""
+    import threading
+
     import numpy as np
 
     a = np.random.default_rng(0).random((600, 600))
     for _ in range(3):
         a = a @ a.T / 600
-    return len(os.listdir("/proc/self/task")), {k: os.environ.get(k) for k in ONE_THREAD_ENV}
+    native = len(os.listdir("/proc/self/task")) - threading.active_count()
+    return native, {k: os.environ.get(k) for k in ONE_THREAD_ENV}
 
 
 @pytest.mark.skipif(
@@ -162,7 +244,7 @@ def test_pool_workers_compute_on_one_thread():
     with process_pool(2) as pool:
         threads, env = pool.submit(_threads_after_a_matrix_product).result()
     assert env == ONE_THREAD_ENV
-    assert threads == 1  # BLAS started no threads of its own
+    assert threads == 0  # BLAS started no threads of its own
     assert {k: os.environ.get(k) for k in ONE_THREAD_ENV} == before  # the parent's restored
     # The same in a fresh process without the limits: BLAS runs a thread per core.
     plain = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
