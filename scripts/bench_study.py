@@ -24,8 +24,8 @@ is scaling and overlap mixed; against the strictly serial run the serial run's o
 overlapping decoding shows apart), the CPU seconds (Dask: the study's process and the workers')
 and the cores each kept busy, the speed-up two cores allow against the serial run, what Dask's
 task stream says of the workers (seconds computing, idle before the first task and after the
-last), the 1000-bond time extrapolated from the Dask rate, and the load average before and
-after (the machine is shared).
+last), the 1000-bond time extrapolated from the Dask rate (and with the cluster's own
+start-up, timed apart), and the load average before and after (the machine is shared).
 """
 
 from __future__ import annotations

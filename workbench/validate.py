@@ -145,8 +145,8 @@ def validate(
         )  # fmt: skip
         log = read_run_log(run_dir / "log.jsonl")
         truth = read_truth(entry.truth)
-        errors = jaw_errors(log, calib, truth)
         each = [jaw_errors(log, calib, truth, closing=k) for k in range(len(closings(log)))]
+        errors = each[-1] if each else None  # the last closing's, the one the outcome is of
         peak = None if outcome.pull is None else float(outcome.pull["peak_mN"])
         rows.append(
             BondRow(
