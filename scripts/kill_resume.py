@@ -9,7 +9,9 @@ duration (start-up, decoding, computing or writing), and checks:
 - the killed run's workers are gone (they exit with their parent);
 - every result it left is complete and equal to the reference (every field but the timings);
 - a re-run to the end gives every result equal to the reference, and leaves each result the
-  killed run had finished untouched (same modification time: not redone).
+  killed run had finished untouched (same modification time: not redone);
+- the re-run removed the temporary file of a write the kill interrupted (`recon.io.atomic`
+  names it ``.<id>.json.<random>.tmp.json``; it is never read as a result).
 
 Prints a row per trial and exits 1 at the first failed check.
 """
@@ -46,10 +48,13 @@ def _env() -> dict[str, str]:
 
 
 def _results(out: Path) -> dict[str, tuple[int, Any]]:
-    """Each bond result in ``out``: its modification time and its document without timings."""
+    """Each bond result in ``out``: its modification time and its document without timings.
+
+    Hidden files are the temporaries of interrupted atomic writes, not results.
+    """
     found = {}
     for path in sorted(out.glob("*.json")):
-        if path.name == "summary.json":
+        if path.name == "summary.json" or path.name.startswith("."):
             continue
         doc = json.loads(path.read_text(encoding="utf-8"))
         doc.pop("timing_s", None)
@@ -93,7 +98,9 @@ def kill_and_resume(dataset: Path, work: Path, *, kills: int, seed: int, workers
     seconds = _run(dataset, reference_dir, workers)
     reference = {name: doc for name, (_, doc) in _results(reference_dir).items()}
     print(f"reference: {len(reference)} bonds in {seconds:.1f} s ({workers} workers)")
-    print("trial  kill at s  finished  workers  gone  partial ok  resumed ok  none redone")
+    print(
+        "trial  kill at s  finished  workers  gone  partial ok  resumed ok  none redone  temps gone"
+    )
     rng = np.random.default_rng(seed)
     failures = 0
     for trial in range(kills):
@@ -106,9 +113,11 @@ def kill_and_resume(dataset: Path, work: Path, *, kills: int, seed: int, workers
         final = _results(out)
         resumed_ok = {name: doc for name, (_, doc) in final.items()} == reference
         kept = all(final[name][0] == stamp for name, (stamp, _) in left.items())
-        checks = (gone, partial_ok, resumed_ok, kept)
+        no_temporaries = not any(out.glob(".*.tmp.*"))
+        checks = (gone, partial_ok, resumed_ok, kept, no_temporaries)
         failures += not all(checks)
-        shown = "  ".join(f"{c!s:>{w}}" for c, w in zip(checks, (4, 10, 10, 11), strict=True))
+        widths = (4, 10, 10, 11, 10)
+        shown = "  ".join(f"{c!s:>{w}}" for c, w in zip(checks, widths, strict=True))
         print(f"{trial:5}  {delay:9.2f}  {len(left):8}  {n_workers:7}  {shown}")
         shutil.rmtree(out)
     return failures

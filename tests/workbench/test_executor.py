@@ -222,6 +222,22 @@ def test_results_of_bonds_not_in_the_dataset_are_removed(dataset, serial, tmp_pa
     assert_same_results(serial, out)
 
 
+def test_the_temporary_of_a_write_a_kill_cut_short_is_removed_and_never_read(
+    dataset, serial, tmp_path
+):
+    """SIGKILL between the atomic write's mkstemp and its rename leaves an empty hidden file."""
+    out = tmp_path / "out"
+    shutil.copytree(serial, out)
+    (out / "b0002.json").unlink()
+    leftover = out / ".b0002.json.k1ll3d.tmp.json"
+    leftover.write_bytes(b"")
+    kept = _stamps(out)
+    assert _detect(dataset, out, "--workers", "1") == 0
+    assert not leftover.exists()
+    assert {k for k, stamp in _stamps(out).items() if kept.get(k) != stamp} == {"b0002.json"}
+    assert_same_results(serial, out)
+
+
 def _threads_after_a_matrix_product():
     """Threads not started by Python (BLAS, OpenMP) after a product, and the environment."""
     import threading

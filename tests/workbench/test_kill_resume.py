@@ -39,7 +39,8 @@ def test_detect_killed_at_random_moments_resumes_to_the_uninterrupted_results(da
     rows = [line.split() for line in run.stdout.splitlines() if line[:5].strip().isdigit()]
     assert len(rows) == 3
     for row in rows:
-        assert row[-4:] == ["True"] * 4, run.stdout  # gone, partial, resumed, none redone
+        # gone, partial ok, resumed ok, none redone, temporaries gone
+        assert row[-5:] == ["True"] * 5, run.stdout
     assert "all checks passed" in run.stdout
 
 
