@@ -312,19 +312,38 @@ DASK_MALLOC_SETTING = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD
 """Dask's default for its workers' ``MALLOC_TRIM_THRESHOLD_`` (64 KiB), unset by `local_cluster`."""
 DASK_PROFILE_SETTING = "distributed.worker.profile.enabled"
 """Dask's statistical profiler of its workers (on by default), turned off by `local_cluster`."""
+DASK_WORKER_ENV = {**ONE_THREAD_ENV, "OPENCV_FOR_THREADS_NUM": "1"}
+"""The environment of `local_cluster`'s workers: one numerical thread, OpenCV's too. With
+every core busy computing a bond, OpenCV's own pool (a second thread per worker, busy-waiting
+for its share of a ``parallel_for``) only competes with the other workers: the same bonds cost
+7 % more CPU on two workers with it (docs/benchmarks.md, issue 10)."""
+DASK_QUIET_SETTINGS = {
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""The periodic callbacks of Dask's event loops that `local_cluster` slows down (Dask's
+defaults: 20 ms, 500 ms, 100 ms): the tick only watches for a blocked loop (the "event loop
+was unresponsive" log line, 3 s by default, and a dashboard plot), the system monitor feeds
+the dashboard, the memory monitor checks the spill, pause and terminate fractions, which a
+study's one-bond-at-a-time working set never nears. Each wake-up takes the GIL from the
+computing thread: at Dask's defaults a worker's event loop used 0.5 CPU s per 20 bonds,
+0.1 s with these (docs/benchmarks.md, issue 10)."""
 
 
 def local_cluster(n_workers: int, preload: Sequence[str] = ()) -> LocalCluster:
     """A Dask `LocalCluster` of ``n_workers`` processes of one thread, set up as the local pool.
 
-    Each worker computes on one numerical thread (`ONE_THREAD_ENV`), and starts with glibc's
+    Each worker computes on one thread (`DASK_WORKER_ENV`: numerical libraries and OpenCV),
+    decoding the next bond on a second one, and starts with glibc's
     default memory allocation: Dask sets ``MALLOC_TRIM_THRESHOLD_=65536`` in its workers,
     which turns off glibc's adaptive mmap threshold, so every temporary array of a
     full-resolution image (5-20 MB) is mapped and zeroed afresh by the kernel; on the study's
     bonds that cost 40 % more CPU per bond, most of it system time (docs/benchmarks.md,
     issue 10). Dask's statistical profiler is off: every 10 ms the worker's event loop takes
     the computing thread's stack and merges it into the profile (holding the GIL), a few per
-    cent of a core per worker, for the dashboard's profile page only. Each worker imports the
+    cent of a core per worker, for the dashboard's profile page only; the event loops' other
+    periodic callbacks run less often (`DASK_QUIET_SETTINGS`). Each worker imports the
     ``preload`` modules (e.g. the work's own module) as it starts, so its first task does not
     wait for the imports (about 1.5 s per worker process). The dashboard is served on a free
     port (``":0"``): on a shared machine another cluster may hold 8787.
@@ -332,13 +351,14 @@ def local_cluster(n_workers: int, preload: Sequence[str] = ()) -> LocalCluster:
     import dask.config
     from dask.distributed import LocalCluster
 
-    with dask.config.set({DASK_MALLOC_SETTING: None, DASK_PROFILE_SETTING: False}):
+    settings = {DASK_MALLOC_SETTING: None, DASK_PROFILE_SETTING: False, **DASK_QUIET_SETTINGS}
+    with dask.config.set(settings):
         return LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
             processes=True,
             dashboard_address=":0",
-            env=dict(ONE_THREAD_ENV),
+            env=dict(DASK_WORKER_ENV),
             preload=list(preload),
         )
 

@@ -99,16 +99,23 @@ def test_a_dask_local_cluster_gives_the_serial_results(dataset, serial, tmp_path
 def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial, tmp_path, caplog):
     from dask.distributed import Client, LocalCluster
 
-    from workbench.executor import _malloc_trim_threshold, local_cluster
+    from workbench.executor import DASK_WORKER_ENV, _malloc_trim_threshold, local_cluster
 
     with local_cluster(1, preload=("workbench.detection",)) as ours, Client(ours) as client:
         env = next(iter(client.run(lambda: dict(os.environ)).values()))
         assert "MALLOC_TRIM_THRESHOLD_" not in env
-        assert {k: env.get(k) for k in ONE_THREAD_ENV} == ONE_THREAD_ENV
-        # No statistical profiler on the worker's event loop, the work's module imported
-        # before any task arrived.
+        assert {k: env.get(k) for k in DASK_WORKER_ENV} == DASK_WORKER_ENV
+        assert set(ONE_THREAD_ENV.items()) <= set(DASK_WORKER_ENV.items())
+        # OpenCV on one thread, no statistical profiler on the worker's event loop, its other
+        # periodic callbacks slowed down (Dask's defaults: tick 20 ms, system monitor 500 ms,
+        # memory 100 ms), the work's module imported before any task arrived.
         state = next(iter(client.run(_worker_state).values()))
-        assert state == {"profiling": False, "preloaded": True}
+        assert state == {
+            "opencv_threads": 1,
+            "profiling": False,
+            "preloaded": True,
+            "ms": {"tick": 1000, "monitor": 5000, "memory_monitor": 1000},
+        }
     # A cluster started with Dask's defaults (as `dask worker` does) trims memory at 64 KiB:
     # the run still gives the serial results, and says how to start the workers instead.
     with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as theirs:
@@ -123,10 +130,18 @@ def test_workers_of_the_local_cluster_allocate_as_the_pool_s_do(dataset, serial,
 
 
 def _worker_state(dask_worker):
-    """Whether a Dask worker profiles its tasks, and has imported the detection's module."""
+    """A Dask worker's OpenCV threads, whether it profiles its tasks and has imported the
+    detection's module, and the periods (ms) of its event loop's periodic callbacks."""
+    import cv2
+
     return {
+        "opencv_threads": cv2.getNumThreads(),
         "profiling": "profile" in dask_worker.periodic_callbacks,
         "preloaded": "workbench.detection" in sys.modules,
+        "ms": {
+            name: dask_worker.periodic_callbacks[name].callback_time
+            for name in ("tick", "monitor", "memory_monitor")
+        },
     }
 
 
