@@ -10,91 +10,21 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Literal
 
 import cv2
 import numpy as np
 
 from recon.background import constant_background, estimate_background
-from recon.branches import GapRule, sort_branches
+from recon.branches import sort_branches
 from recon.defects import correct_defects
 from recon.errors import InputError
-from recon.preprocess import Variant, clean_mask, threshold_fast, threshold_literal
+from recon.params import PreprocessConfig
+from recon.preprocess import clean_mask, threshold_fast, threshold_literal
 from recon.reasons import Reason
-from recon.skeleton import SkeletonGraph, Thinning, skeleton_graph, thin
+from recon.skeleton import SkeletonGraph, skeleton_graph, thin
 from recon.types import BondSkeleton2D
 
 logger = logging.getLogger("fiberbond.analyse")
-
-
-Background = Literal["grid", "none"]
-BACKGROUNDS: tuple[Background, ...] = ("grid", "none")
-
-
-@dataclass(frozen=True)
-class PreprocessConfig:
-    """Parameters of preprocessing, skeletons and branch sorting (Table I where named so)."""
-
-    T: int | Literal["auto"] = "auto"
-    """Low global threshold (DN, above the background), Table I's 30; "auto": k_sigma noises."""
-    background: Background = "grid"
-    """Background taken off before thresholding: "grid" (`recon.background`) or "none"."""
-    k_sigma: float = 5.0
-    """With T = "auto": T is this many noise standard deviations above the background."""
-    background_cell_um: float = 160.0
-    """Grid cell of the background estimate (µm): a few fibre widths, below the light's scale."""
-    defects_k_sigma: float = 6.0
-    """Pixels this many noise levels from their 3x3 median are sensor defects (hot or dead
-    pixels) and take the median, before anything else (`recon.defects`); 0: none (the paper)."""
-    denoise_um: float = 2.5
-    """Gaussian sigma (µm) of a smoothing before thresholding, below a fibre's width; 0: none."""
-    D_px: int = 100
-    """Maximum trash diameter (px, larger side of the bounding box), Table I."""
-    W_um: float = 50.0
-    """Maximum fibre width (µm), Table I: the furthest two branch points of one crossing."""
-    variant: Variant = "paper"
-    """Counting rule above T: "paper" (every object counts) or "ignore-small" (fragments < D)."""
-    arm_um: float = 50.0
-    """"ignore-small" only: a piece at least this large (µm) breaking off is a fibre arm."""
-    margin_dn: int = 0
-    """Use the level this many DN below the highest one-object threshold (not below T)."""
-    level_fraction: float = 1.0
-    """Use the level this share of the way from T to the highest one-object one (1: paper)."""
-    method: Literal["fast", "literal"] = "fast"
-    """Threshold implementation: one flooding pass, or one labelling per level (reference)."""
-    hole_area_um2: float = 2500.0
-    """Largest hole in the mask to fill (µm²); W² = 2500: smaller gaps cannot part two fibres."""
-    smooth_sigma_um: float = 5.0
-    """Gaussian sigma of the majority smoothing of the mask before thinning (µm)."""
-    thinning: Thinning = "zhang"
-    """Thinning method standing for the paper's [17]: "zhang" (Zhang-Suen) or "lee"."""
-    spur_um: float = 40.0
-    """Tips shorter than this (µm, about a fibre width) are spurs and are pruned."""
-    direction_um: float = 50.0
-    """Arc length along a branch at which its clockwise-sorting direction is measured (µm)."""
-    gap_rule: GapRule = "width"
-    """Branch points of one crossing at most as far apart as the overlap's geometry allows, from
-    the measured widths and crossing angle ("width", `recon.branches`), W/sin(angle) at most
-    2 W ("angle"), or W, the paper's literal rule ("paper")."""
-    corner_fill_um: float = 5.0
-    """"width" only: half-width (µm) below which the optics' blur (2.5-5 µm sigma), the
-    denoising and the mask smoothing close the acute dark wedge between two arms."""
-
-    def __post_init__(self) -> None:
-        if self.T != "auto" and not (isinstance(self.T, int) and 1 <= self.T <= 255):
-            raise InputError(None, f'expected "auto" or a level 1-255, got {self.T!r}', key="T")
-        if self.background not in BACKGROUNDS:
-            raise InputError(
-                None, f"expected one of {BACKGROUNDS}, got {self.background!r}", key="background"
-            )
-        for key in ("k_sigma", "background_cell_um"):
-            if not getattr(self, key) > 0:
-                raise InputError(
-                    None, f"expected a positive number, got {getattr(self, key)!r}", key=key
-                )
-        for key in ("defects_k_sigma", "denoise_um", "corner_fill_um"):
-            if not getattr(self, key) >= 0:
-                raise InputError(None, f"expected 0 or more, got {getattr(self, key)!r}", key=key)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ single branch point at their mean.
 
 The paper's limit W suits crossings near 90 degrees; at shallow angles the two branch points
 of one crossing lie much further apart. ``gap_rule="width"``, the workbench's default
-(`recon.analyse.PreprocessConfig.gap_rule`), bounds their distance by the geometry of the
+(`recon.params.PreprocessConfig.gap_rule`), bounds their distance by the geometry of the
 crossing, derived here for two straight ribbons F and F' of widths w1 and w2 whose centrelines
 cross at the acute angle theta (directions d1, d2):
 
@@ -74,18 +74,17 @@ from __future__ import annotations
 
 import heapq
 import logging
-from typing import Literal
 
 import numpy as np
 
 from recon.edt import background_distance_of
+from recon.params import GapRule
 from recon.reasons import Reason
 from recon.skeleton import SkeletonGraph, path_length_px
 from recon.types import BondSkeleton2D
 
 logger = logging.getLogger("fiberbond.branches")
 
-GapRule = Literal["paper", "angle", "width"]
 MIN_WIDTH_RULE_DEG = 15.0
 """The width rule's bound stops growing below this crossing angle (it grows as 1/sin)."""
 GAP_TOLERANCE_PX = 3.0

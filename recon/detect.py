@@ -7,94 +7,25 @@ search (III.D-E) is a later step that takes `Detection.fibers`.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.analyse import ImageAnalysis, analyse_image
 from recon.centreline import refine_fibers
-from recon.correspond import CorrespondConfig, FiberCorrespondence, match_fibers
-from recon.errors import FormatError, InputError
-from recon.io.calib import FRAMES, Calibration
-from recon.io.config import config_from_mapping, config_to_dict, read_toml_table
-from recon.pairing import Pairing, PairingConfig, pair_fibers
+from recon.correspond import FiberCorrespondence, match_fibers
+from recon.errors import InputError
+from recon.io.calib import Calibration
+from recon.pairing import Pairing, pair_fibers
+from recon.params import DetectConfig, PreprocessConfig
 from recon.reasons import Reason
-from recon.reconstruct import ReconstructConfig, reconstruct_fibers
+from recon.reconstruct import reconstruct_fibers
 from recon.types import Fibers3D
 
 logger = logging.getLogger("fiberbond.detect")
-
-
-@dataclass(frozen=True)
-class DetectConfig:
-    """The stereo stages' parameters; in TOML one flat ``[detect]`` table of all their keys."""
-
-    frame: str = "N"
-    """Manipulator frame whose camera matrices triangulate the fibres (N, S or W)."""
-    pairing: PairingConfig = field(default_factory=PairingConfig)
-    """Fibre pairing limits (`recon.pairing`)."""
-    correspond: CorrespondConfig = field(default_factory=CorrespondConfig)
-    """Correspondence matcher and its parameters (`recon.correspond`)."""
-    reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)
-    """Smoothing and sampling of the 3D fibres (`recon.reconstruct`)."""
-
-
-_PARTS = {
-    "pairing": PairingConfig,
-    "correspond": CorrespondConfig,
-    "reconstruct": ReconstructConfig,
-}
-
-
-def detect_config_from_mapping(
-    values: Mapping[str, Any], *, source: Path | None, base: DetectConfig | None = None
-) -> DetectConfig:
-    """Build a `DetectConfig` from a flat mapping (a ``[detect]`` table or flags) over ``base``.
-
-    Each key goes to the stage config that owns it; an unknown key is a `FormatError`.
-    """
-    base = base or DetectConfig()
-    owners = {f.name: part for part, cls in _PARTS.items() for f in dataclasses.fields(cls)}
-    split: dict[str, dict[str, Any]] = {part: {} for part in _PARTS}
-    frame = base.frame
-    for key, value in values.items():
-        if key == "frame":
-            if value not in FRAMES:
-                raise FormatError(source, f"expected one of {FRAMES}, got {value!r}", key=key)
-            frame = value
-        elif key in owners:
-            split[owners[key]][key] = value
-        else:
-            known = ", ".join(sorted(["frame", *owners]))
-            raise FormatError(source, f"unknown key; [detect] knows: {known}", key=key)
-    parts = {
-        part: config_from_mapping(
-            cls, {**config_to_dict(getattr(base, part)), **split[part]}, source=source
-        )
-        for part, cls in _PARTS.items()
-    }
-    return DetectConfig(frame=frame, **parts)
-
-
-def load_detect_config(path: str | Path | None) -> DetectConfig:
-    """Load the ``[detect]`` table of a TOML file (defaults when ``path`` is None or lacks it)."""
-    if path is None:
-        return DetectConfig()
-    return detect_config_from_mapping(read_toml_table(path, "detect"), source=Path(path))
-
-
-def detect_params(config: DetectConfig, preprocess: PreprocessConfig) -> dict[str, Any]:
-    """The flat ``params`` of a result: preprocessing's (T, D_px, W_um, ...) and the stereo's."""
-    params = config_to_dict(preprocess)
-    for part in _PARTS:
-        params.update(config_to_dict(getattr(config, part)))
-    return params
 
 
 def view_params(views: tuple[ImageAnalysis, ...], *, flat_field: list[str]) -> dict[str, Any]:

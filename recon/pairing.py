@@ -13,20 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import KDTree
 
+from recon.params import PairingConfig
 from recon.reasons import Reason
 from recon.types import BondSkeleton2D
 
 logger = logging.getLogger("fiberbond.pairing")
-
-
-@dataclass(frozen=True)
-class PairingConfig:
-    """Limits for accepting the C1 <-> C2 fibre assignment."""
-
-    pairing_max_ratio: float = 0.5
-    """Largest allowed (cost of the chosen assignment) / (cost of the other one); 1 = a tie."""
-    pairing_max_mean_um: float = 100.0
-    """Largest mean nearest-neighbour distance on the sample plane (µm) of a plausible pairing."""
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Literal
 
 import cv2
 import numpy as np
@@ -48,11 +47,11 @@ import numpy as np
 from recon._flood import flood_counts, low_object
 from recon.edt import BackgroundDistance, background_distance_of
 from recon.errors import ImageError, InputError
+from recon.params import Variant
 from recon.reasons import Reason
 
 logger = logging.getLogger("fiberbond.preprocess")
 
-Variant = Literal["paper", "ignore-small"]
 VARIANTS: tuple[Variant, ...] = ("paper", "ignore-small")
 
 

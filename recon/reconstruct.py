@@ -10,7 +10,6 @@ over the bottom one (a drape over the bottom fibre's width and some way beyond) 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,23 +19,12 @@ from scipy.ndimage import gaussian_filter1d
 from recon.camera import project, triangulate
 from recon.correspond import FiberCorrespondence
 from recon.io.atomic import replace_atomically
+from recon.params import ReconstructConfig
 from recon.polyline import arc_length_um, closest_approach, local_linear, resample
 from recon.types import Fibers3D
 
 if TYPE_CHECKING:
     import open3d as o3d
-
-
-@dataclass(frozen=True)
-class ReconstructConfig:
-    """Smoothing and sampling of the triangulated fibres."""
-
-    smooth_xy_um: float = 5.0
-    """Gaussian sigma (µm along the fibre) of the local linear smoothing of x and y."""
-    smooth_z_um: float = 20.0
-    """Gaussian sigma (µm along the fibre) of the local linear smoothing of z."""
-    spacing_um: float = 5.0
-    """Largest distance (µm) between neighbouring points of an output fibre."""
 
 
 def triangulate_fiber(corr: FiberCorrespondence, P1: np.ndarray, P2: np.ndarray) -> np.ndarray:

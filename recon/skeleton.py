@@ -44,10 +44,10 @@ from scipy.ndimage import gaussian_filter1d
 
 from recon._graph import trace_graph
 from recon._thin import removal_table, thin_in_place
+from recon.params import Thinning
 
 logger = logging.getLogger("fiberbond.skeleton")
 
-Thinning = Literal["zhang", "lee"]
 GraphMethod = Literal["compiled", "python"]
 _NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]], np.uint8)
 _STEPS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc)

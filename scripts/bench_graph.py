@@ -23,10 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.analyse import PreprocessConfig, analyse_image
+from recon.analyse import analyse_image
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
+from recon.params import PreprocessConfig
 from recon.skeleton import SkeletonGraph, skeleton_graph, thin
 
 

@@ -19,7 +19,8 @@ the brute-force grasp search beside the pruned one at ``--brute-spacing-um`` on 
 reconstructed bond. Then, unless ``--no-cli`` (and alone with ``--cli-only``), `bench_cli`
 runs ``python -m workbench detect --dataset D`` in fresh interpreters on the same bonds beside
 the decode floor (``cv2.imread`` of both PNGs of every bond): cold and warm numba cache, 1, 2
-and the default workers, the start-up before the first image, CPU time and peak RSS.
+and the default workers (and 1 worker on one core, ``--no-prefetch``), the start-up before the
+first image is opened, CPU time and peak RSS.
 
 The script exits 1 if the fast and literal thresholds, or the pruned and brute-force searches,
 disagree on any input. Without ``--dataset`` only the per-image stages run, on the drawn
@@ -57,16 +58,17 @@ from scipy.spatial import KDTree
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.search import DEFAULT_SPACING_UM, search_grasp, search_grasp_brute_force
-from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image, prepare_image
+from recon.analyse import ImageAnalysis, analyse_image, prepare_image
 from recon.camera import project
 from recon.correspond import match_fibers
-from recon.detect import DetectConfig, detect_bond
+from recon.detect import detect_bond
 from recon.io.calib import Calibration, read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
 from recon.io.jsonfile import write_json
 from recon.io.truth import read_truth
 from recon.pairing import pair_fibers
+from recon.params import DetectConfig, PreprocessConfig
 from recon.preprocess import threshold_fast, threshold_literal
 from recon.reconstruct import reconstruct_fibers
 from recon.types import Fibers3D
@@ -349,7 +351,23 @@ done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess
 seconds = time.perf_counter() - start
 use = resource.getrusage(resource.RUSAGE_CHILDREN)
 sys.stderr.write(done.stderr)
-print(done.returncode, seconds, use.ru_maxrss, use.ru_utime + use.ru_stime)
+print(done.returncode, seconds, use.ru_maxrss, use.ru_utime + use.ru_stime, start)
+"""
+
+# Runs ``python -m workbench ARGS`` with an audit hook that writes the moment (perf_counter, one
+# clock for all processes) the image argv[1] is first opened: the end of the start-up.
+_FIRST_OPEN_CODE = """
+import os, runpy, sys, time
+target, opened = os.path.realpath(sys.argv[1]), []
+def hook(event, args):
+    if event == "open" and not opened and isinstance(args[0], (str, os.PathLike)):
+        if os.fspath(args[0]).endswith(os.path.basename(target)):
+            if os.path.realpath(args[0]) == target:
+                opened.append(time.perf_counter())
+                sys.stderr.write(f"first image opened at {opened[0]!r}\\n")
+sys.addaudithook(hook)
+sys.argv = ["workbench", *sys.argv[2:]]
+runpy.run_module("workbench", run_name="__main__", alter_sys=True)
 """
 
 # The floor: a fresh interpreter that only decodes both PNGs of every bond with cv2.imread.
@@ -364,22 +382,31 @@ for bond in read_dataset(sys.argv[1]).bonds:
 """
 
 
-def _run_child(cmd: list[str], env: dict[str, str]) -> dict[str, Any]:
-    """Wall seconds, exit code, largest peak RSS (MB), CPU seconds and stderr of one command."""
+def _run_child(cmd: list[str], env: dict[str, str], cwd: Path) -> dict[str, Any]:
+    """Wall seconds, exit code, largest peak RSS (MB), CPU seconds and stderr of one command.
+
+    ``cwd`` is the checkout the command runs: ``python -m`` and ``-c`` put the working folder
+    ahead of ``PYTHONPATH`` on the module path, so from any other checkout's folder they would
+    import that checkout's code.
+    """
     done = subprocess.run(
-        [sys.executable, "-c", _CHILD_CODE, *cmd], env=env, capture_output=True, text=True
+        [sys.executable, "-c", _CHILD_CODE, *cmd], env=env, capture_output=True, text=True, cwd=cwd
     )
-    rc, seconds, rss_kb, cpu_s = done.stdout.split()[-4:]
+    rc, seconds, rss_kb, cpu_s, start = done.stdout.split()[-5:]
+    opened = [line for line in done.stderr.splitlines() if line.startswith("first image opened")]
+    first = float(opened[0].split()[-1]) - float(start) if opened else None
     return {"s": float(seconds), "rc": int(rc), "max_rss_MB": int(rss_kb) / 1024,
-            "cpu_s": float(cpu_s), "stderr": done.stderr}  # fmt: skip
+            "cpu_s": float(cpu_s), "first_image_s": first, "stderr": done.stderr}  # fmt: skip
 
 
 def _startup_dataset(dataset: Path, folder: Path) -> Path:
     """A one-bond dataset beside ``dataset``'s calibration whose images are empty files.
 
-    ``detect`` on it does everything up to decoding the first image (parsing, imports, reading
-    the index and calibration), fails that bond and writes its summary: its wall time is the
-    start-up before the first image.
+    ``detect`` on it does everything up to reading the first image (parsing, imports, reading
+    the index and calibration, the resume check), fails that bond and writes its summary. The
+    start-up is the moment it opens the first image (`_FIRST_OPEN_CODE`); the whole run also
+    holds what a run in one process imports beside that read (the vision stack, which a
+    failed read leaves unused).
     """
     source = read_dataset(dataset / "dataset.json")
     folder.mkdir(parents=True, exist_ok=True)
@@ -407,11 +434,11 @@ def _import_profile(stderr: str, top: int = 8) -> list[tuple[str, float]]:
     return sorted(heavy, key=lambda item: -item[1])[:top]
 
 
-def _has_workers_flag(env: dict[str, str]) -> bool:
-    """Whether ``detect`` takes ``--workers`` (the bond executor)."""
+def _detect_help(env: dict[str, str], code: Path) -> str:
+    """``detect --help`` of the checkout ``code`` (which flags it takes)."""
     done = subprocess.run([sys.executable, "-m", "workbench", "detect", "--help"], env=env,
-                          capture_output=True, text=True)  # fmt: skip
-    return "--workers" in done.stdout
+                          capture_output=True, text=True, cwd=code)  # fmt: skip
+    return done.stdout
 
 
 def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
@@ -419,25 +446,29 @@ def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
 
     Runs, in this order: the floor (``cv2.imread`` of both PNGs of every bond, one process);
     detect with an empty numba cache (cold, one worker); the start-up alone (see
-    `_startup_dataset`); detect warm with 1 worker, again with OpenBLAS held to one thread, with
-    2 workers and with the default; the start-up once
+    `_startup_dataset`: the time to its first image's open, and the whole run); detect warm
+    with 1 worker, again with OpenBLAS held to one thread, on one core (``--no-prefetch``, when
+    the checkout has it), with 2 workers and with the default; the start-up once
     more under ``-X importtime`` for its heaviest imports. Each with wall seconds, its ratio to
     the floor, CPU seconds of all its processes and the peak RSS of its largest process.
     ``code`` is the checkout whose ``python -m workbench`` runs (another one for a before and
-    after in one session); the floor always runs this one's reader.
+    after in one session; each command runs in its checkout's folder); the floor always runs
+    this one's reader.
     """
+    dataset, code = dataset.resolve(), code.resolve()
     n_bonds = len(read_dataset(dataset / "dataset.json").bonds)
     out: dict[str, Any] = {"bonds": n_bonds, "code": str(code)}
     with tempfile.TemporaryDirectory(prefix="bench-cli-") as tmp:
         env = {**os.environ, "PYTHONPATH": str(code), "NUMBA_CACHE_DIR": f"{tmp}/numba"}
         floor_env = {**env, "PYTHONPATH": str(REPO)}
-        workers = _has_workers_flag(env)
+        flags = _detect_help(env, code)
+        workers = "--workers" in flags
         out["workers_flag"] = workers
         detect = [sys.executable, "-m", "workbench", "detect", "--dataset", str(dataset), "--out"]
         one = ["--workers", "1"] if workers else []
         empty = _startup_dataset(dataset, Path(tmp) / "startup")
-        startup = [sys.executable, "-m", "workbench", "detect", "--dataset", str(empty), "--out",
-                   f"{tmp}/startup-out"]  # fmt: skip
+        startup = [sys.executable, "-c", _FIRST_OPEN_CODE, str(empty / "c1.png"), "detect",
+                   "--dataset", str(empty), "--out", f"{tmp}/startup-out"]  # fmt: skip
         runs: dict[str, list[str]] = {
             "decode floor": [sys.executable, "-c", _FLOOR_CODE, str(dataset / "dataset.json")],
             # The cold run fills the empty cache directory that the later runs load from.
@@ -448,20 +479,24 @@ def bench_cli(dataset: Path, code: Path = REPO) -> dict[str, Any]:
         # The same with OpenBLAS held to one thread: equal CPU seconds mean no BLAS threads
         # spin beside the work (a dense matrix product once left them spinning).
         runs["detect, 1 worker, 1 BLAS thread"] = [*detect, f"{tmp}/b1", *one]
+        if "--no-prefetch" in flags:
+            # One worker on one core: no thread decoding the next bond beside the compute.
+            runs["detect, 1 worker, one core"] = [*detect, f"{tmp}/c1", *one, "--no-prefetch"]
         if workers:
             runs["detect, 2 workers"] = [*detect, f"{tmp}/w2", "--workers", "2"]
             runs["detect, default workers"] = [*detect, f"{tmp}/wd"]
         blas1 = {**env, "OPENBLAS_NUM_THREADS": "1"}
         for name, cmd in runs.items():
             run_env = floor_env if name == "decode floor" else blas1 if "BLAS" in name else env
-            run = _run_child(cmd, run_env)
+            run = _run_child(cmd, run_env, REPO if name == "decode floor" else code)
             expected = 1 if name == "start-up" else 0  # the empty images fail their bond
             if run["rc"] != expected:
                 print(f"{name}: exit {run['rc']}: {run['stderr'].strip()[-500:]}")
             del run["stderr"]
             per = run["s"] / (1 if name == "start-up" else n_bonds)
             out[name] = {**run, "s_per_bond": per, "expected_rc": expected}
-        profiled = _run_child([startup[0], "-X", "importtime", *startup[1:], *one], env)
+        profiled = _run_child([sys.executable, "-X", "importtime", "-m", "workbench",
+                               *startup[4:], *one], env, code)  # fmt: skip
         out["import_profile"] = _import_profile(profiled["stderr"])
     return out
 
@@ -741,15 +776,21 @@ def _print_cli(cli: dict[str, Any]) -> None:
     print("\nx floor: wall time over the floor's (cv2.imread of both PNGs of every bond, one "
           "process). CPU / wall above the worker count means threads spin beside the work. "
           "max RSS: the largest single process (detect or one worker). start-up: detect on one "
-          "bond with empty images, i.e. everything before the first image is decoded.")  # fmt: skip
+          "bond with empty images, the whole run; its start-up proper ends when it opens the "
+          "first image. one core: --no-prefetch, no thread decoding the next bond beside the "
+          "compute.")  # fmt: skip
     print("\nheaviest top-level imports of the start-up (cumulative s, under -X importtime):")
     for module, seconds in cli.get("import_profile", []):
         print(f"  {seconds:6.3f}  {module}")
-    startup = cli["start-up"]["s"]
-    print(
-        f"\ntarget start-up before the first image <= 0.6 s: {startup:.2f} s, "
-        f"{'met' if startup <= 0.6 else 'MISSED'}"
-    )
+    startup = cli["start-up"].get("first_image_s")
+    if startup is None:
+        print("\nstart-up: the first image was never opened (see the exit above)")
+    else:
+        print(
+            f"\ntarget start-up before the first image <= 0.6 s: {startup:.2f} s to its open, "
+            f"{'met' if startup <= 0.6 else 'MISSED'} (the whole one-bond run: "
+            f"{cli['start-up']['s']:.2f} s)"
+        )
     spin = cli["detect, 1 worker"]["cpu_s"] / cli["detect, 1 worker, 1 BLAS thread"]["cpu_s"]
     print(f"CPU seconds of 1 worker with default BLAS threads over 1 BLAS thread: {spin:.2f} "
           f"({'no' if spin < 1.1 else 'some'} BLAS threads spinning)")  # fmt: skip
@@ -769,11 +810,19 @@ def _print_cli(cli: dict[str, Any]) -> None:
         f"target default workers <= 1.6x the floor: {default:.2f}x, "
         f"{'met' if default <= 1.6 else 'MISSED'}"
     )
-    scale = cli["detect, 1 worker"]["s"] / cli["detect, 2 workers"]["s"]
+    two = cli["detect, 2 workers"]
+    scale = cli["detect, 1 worker"]["s"] / two["s"]
     print(
         f"target 2 workers >= 1.8x as fast as 1: {scale:.2f}x, "
-        f"{'met' if scale >= 1.8 else 'MISSED'}"
+        f"{'met' if scale >= 1.8 else 'MISSED'} (1 worker with its decoding thread, "
+        f"{cli['detect, 1 worker']['cpu_s'] / cli['detect, 1 worker']['s']:.2f} cores busy)"
     )
+    if "detect, 1 worker, one core" in cli:
+        core = cli["detect, 1 worker, one core"]
+        print(
+            f"2 workers against 1 worker on one core (--no-prefetch, "
+            f"{core['cpu_s'] / core['s']:.2f} cores busy): {core['s'] / two['s']:.2f}x"
+        )
 
 
 def _load(load: tuple[float, float, float]) -> str:

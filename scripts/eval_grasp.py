@@ -31,9 +31,9 @@ from grasp._testdata import simulate_reconstruction
 from grasp.params import GraspParams
 from grasp.plan import GraspResult, plan_grasp, reference_graspable
 from grasp.validate import check_on_truth
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, detect_bond
+from recon.detect import detect_bond
 from recon.io.calib import Calibration
+from recon.params import DetectConfig, PreprocessConfig
 from recon.polyline import match_to_truth, polyline_distance_um
 from recon.types import Fibers3D
 from workbench.synth.bond import SyntheticBond, bond_truth, make_bond

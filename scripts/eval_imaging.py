@@ -33,13 +33,12 @@ from typing import Any
 import numpy as np
 
 from grasp.params import GraspParams
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import write_json
 from recon.io.result import read_result
 from recon.io.truth import read_truth
-from workbench.detection import detect_dataset
+from recon.params import DetectConfig, PreprocessConfig
+from workbench.detect_stage import detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.synth.bond import SynthConfig
 from workbench.synth.dataset import synth_dataset

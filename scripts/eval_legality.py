@@ -22,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.analyse import ImageAnalysis, analyse_image
 from recon.branches import sort_branches
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
 from recon.io.truth import Truth, read_truth
+from recon.params import PreprocessConfig
 
 BINS_DEG = (20, 30, 40, 60, 90)
 

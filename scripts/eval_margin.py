@@ -29,12 +29,12 @@ from pathlib import Path
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
 from grasp.validate import check_on_truth
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, detect_bond
+from recon.detect import detect_bond
 from recon.io.calib import read_calib
 from recon.io.dataset import read_dataset
 from recon.io.images import read_image
 from recon.io.truth import read_truth
+from recon.params import DetectConfig, PreprocessConfig
 from recon.polyline import match_to_truth
 
 

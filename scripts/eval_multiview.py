@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.analyse import PreprocessConfig
 from recon.errors import InputError
 from recon.io.config import config_from_toml
 from recon.io.dataset import read_dataset
 from recon.io.jsonfile import write_json
 from recon.io.truth import read_truth
 from recon.multiview.reconstruct import MultiviewConfig
+from recon.params import PreprocessConfig
 from workbench.crosscheck import crosscheck_stage
 from workbench.study.morphology import bond_morphology
 

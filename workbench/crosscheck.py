@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from recon.analyse import PreprocessConfig, analyse_image
+from recon.analyse import analyse_image
 from recon.centreline import refine_fibers
 from recon.errors import InputError
 from recon.io.calib import read_calib
@@ -33,6 +33,7 @@ from recon.multiview.occlusion import half_widths_px
 from recon.multiview.reconstruct import MultiviewConfig, ViewSkeleton, reconstruct_multiview
 from recon.multiview.sift import SiftConfig, sift_reconstruction
 from recon.multiview.views import sweep_views
+from recon.params import PreprocessConfig
 from recon.polyline import resample
 from recon.types import Fibers3D
 from workbench.study.morphology import bond_morphology

@@ -29,6 +29,7 @@ its outcome; the other bonds go on.
 from __future__ import annotations
 
 import functools
+import importlib
 import itertools
 import logging
 import math
@@ -128,8 +129,10 @@ def run_bonds(
         in this process, a batch at a time from workers. For a progress bar.
     prefetch : decode the next bond's inputs on a thread while the current one computes (in
         every worker); False decodes each bond just before computing it, on the one thread.
-    preload : the modules ``work`` runs on, imported once in the local pool's server before
-        it forks the workers (`recon.parallel.process_pool`).
+    preload : the modules ``work`` runs on (its heavy imports): in the local pool imported once
+        in the server before it forks the workers (`recon.parallel.process_pool`), on a Dask
+        `LocalCluster` by each worker as it starts, in this process while the first bond's
+        inputs decode.
 
     Returns
     -------
@@ -176,9 +179,10 @@ def run_bonds(
         report = _report
 
     if scheduler is not None and pending:
-        done = _run_dask(work, pending, scheduler, workers or default_workers(), report, prefetch)
+        n = workers or default_workers()
+        done = _run_dask(work, pending, scheduler, n, report, prefetch, preload)
     elif n_workers <= 1:
-        done = _run_chunk(work, pending, report, prefetch)
+        done = _run_chunk(work, pending, report, prefetch, preload)
     else:
         done = _run_pool(work, pending, n_workers, report, prefetch, preload)
     outcomes.update((o.id, o) for o in done)
@@ -275,6 +279,7 @@ def _run_dask(
     n_workers: int,
     progress: _Progress,
     prefetch: bool,
+    preload: Sequence[str],
 ) -> list[BondOutcome]:
     # Imported here: Dask is only needed when a scheduler is named.
     from dask.distributed import Client
@@ -283,7 +288,8 @@ def _run_dask(
     cluster = None
     if scheduler == LOCAL_SCHEDULER:
         module = type(work).__module__
-        cluster = local_cluster(n_workers, preload=() if module == "__main__" else (module,))
+        own = () if module == "__main__" else (module,)
+        cluster = local_cluster(n_workers, preload=(*preload, *own))
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -375,27 +381,42 @@ def _reported(batch: list[BondOutcome], progress: _Progress) -> list[BondOutcome
 
 
 def _run_chunk(
-    work: BondWork, tasks: list[_Task], progress: _Progress = None, prefetch: bool = True
+    work: BondWork,
+    tasks: list[_Task],
+    progress: _Progress = None,
+    prefetch: bool = True,
+    preload: Sequence[str] = (),
 ) -> list[BondOutcome]:
     """Run consecutive bonds, decoding the next one's inputs while the current one computes.
 
     ``progress`` (in-process runs only: it does not travel to workers) hears of each bond.
-    Without ``prefetch`` each bond is decoded just before it computes, on this thread."""
+    ``preload`` (in-process runs: a pool's or cluster's workers have them already) is imported
+    while the first bond decodes, so a run in this process starts reading at once and its
+    imports overlap the decoding (which releases the GIL). Without ``prefetch`` each bond is
+    decoded just before it computes, on this thread (after the imports)."""
+    if not tasks:  # everything resumed: nothing to import for
+        return []
     outcomes = []
     if not prefetch:
+        _import(preload)
         for task in tasks:
             loaded = functools.partial(work.load, task.entry)
             outcomes.extend(_reported([_finish(work, task, loaded)], progress))
         return outcomes
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bond-reader") as reader:
-        ahead = reader.submit(work.load, tasks[0].entry) if tasks else None
+        ahead = reader.submit(work.load, tasks[0].entry)
+        _import(preload)
         for i, task in enumerate(tasks):
-            assert ahead is not None
             loading = ahead
             if i + 1 < len(tasks):
                 ahead = reader.submit(work.load, tasks[i + 1].entry)
             outcomes.extend(_reported([_finish(work, task, loading.result)], progress))
     return outcomes
+
+
+def _import(modules: Sequence[str]) -> None:
+    for module in modules:
+        importlib.import_module(module)
 
 
 def _finish(work: BondWork, task: _Task, loaded: Callable[[], Any]) -> BondOutcome:

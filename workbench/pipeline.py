@@ -21,10 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from grasp.params import GraspParams
-from recon.analyse import PreprocessConfig
 from recon.calibration.compare import cameras_mirrored, compare_calibrations
 from recon.calibration.run import CalibrateConfig, calibrate_sequence
-from recon.detect import DetectConfig
 from recon.errors import FormatError
 from recon.io.calib import read_calib, write_calib
 from recon.io.calibration_check import (
@@ -39,7 +37,8 @@ from recon.io.jsonfile import load_json, relative_path, write_json
 from recon.io.sequence import read_sequence
 from recon.io.summary import read_summary
 from recon.parallel import default_workers
-from workbench.detection import check_out_dir, detect_dataset
+from recon.params import DetectConfig, PreprocessConfig
+from workbench.detect_stage import check_out_dir, detect_dataset
 from workbench.evaluate import evaluate_results
 from workbench.provenance import KEY, is_current, provenance
 from workbench.study.run import run_study

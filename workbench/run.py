@@ -36,14 +36,14 @@ from grasp.align import (
 from grasp.params import GraspParams
 from grasp.plan import grasp_sections_rad, plan_grasp
 from grasp.transfer import gripper_targets, stage_axis_um, transfer_points
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, detect_bond, detect_params
+from recon.detect import detect_bond
 from recon.errors import InputError
 from recon.io.calib import Calibration
 from recon.io.config import config_to_dict
 from recon.io.images import write_png
 from recon.io.result import DetectResult, read_result, write_result
 from recon.io.runlog import RunLogWriter, start_record
+from recon.params import DetectConfig, PreprocessConfig, detect_params
 from rig.camera import Camera
 from rig.errors import RigError, TransportError
 from rig.platform import AXES, Rig

@@ -14,16 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from recon.correspond import curvature, epipolar
-from recon.correspond.config import CorrespondConfig, Fallback, FiberCorrespondence, Matcher
+from recon.correspond.config import FiberCorrespondence
+from recon.params import CorrespondConfig
 
-__all__ = [
-    "CorrespondConfig",
-    "Fallback",
-    "FiberCorrespondence",
-    "Matcher",
-    "match_fiber",
-    "match_fibers",
-]
+__all__ = ["FiberCorrespondence", "match_fiber", "match_fibers"]
 
 
 def match_fibers(

@@ -16,7 +16,8 @@ import logging
 import numpy as np
 
 from recon.correspond.chain import monotone
-from recon.correspond.config import CorrespondConfig, FiberCorrespondence
+from recon.correspond.config import FiberCorrespondence
+from recon.params import CorrespondConfig
 from recon.polyline import arc_length_um, point_at, smooth_resample
 
 logger = logging.getLogger("fiberbond.correspond")

@@ -23,8 +23,9 @@ from scipy.spatial import KDTree
 from recon.camera import project, rays_at_height, triangulate
 from recon.centreline import SKELETON_PX
 from recon.correspond.chain import monotone_index
-from recon.correspond.config import CorrespondConfig, FiberCorrespondence
+from recon.correspond.config import FiberCorrespondence
 from recon.correspond.curvature import curvature_anchors, from_anchors
+from recon.params import CorrespondConfig
 from recon.polyline import (
     arc_length_um,
     local_linear_support,

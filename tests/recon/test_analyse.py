@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from scipy.spatial import KDTree
 
-from recon.analyse import ImageAnalysis, PreprocessConfig, analyse_image
+from recon.analyse import ImageAnalysis, analyse_image
 from recon.errors import FormatError, ImageError, InputError
 from recon.io.config import config_from_mapping
+from recon.params import PreprocessConfig
 from tests.recon._images import FULL_PIXEL_UM, BondImage, make_case
 
 EXPECTED = {

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig, analyse_image, prepare_image
+from recon.analyse import analyse_image, prepare_image
 from recon.background import estimate_background
 from recon.errors import ImageError, InputError
+from recon.params import PreprocessConfig
 from tests.recon._images import curve, make_case
 
 PAPER = PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0)

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig, analyse_image
+from recon.analyse import analyse_image
 from recon.branches import GAP_TOLERANCE_PX, crossing_gap_px, fibre_widths_px, sort_branches
+from recon.params import PreprocessConfig
 from recon.skeleton import skeleton_graph
 from tests.recon._images import render, skeleton_from_polylines
 

@@ -4,11 +4,10 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig
 from recon.centreline import refine_centreline
-from recon.correspond import CorrespondConfig
-from recon.detect import DetectConfig, detect_bond
+from recon.detect import detect_bond
 from recon.io.images import read_image
+from recon.params import CorrespondConfig, DetectConfig, PreprocessConfig
 from workbench.study.morphology import bond_morphology
 from workbench.synth.bond import Look, SyntheticBond, SyntheticFiber, bond_truth
 from workbench.synth.render import render_pair

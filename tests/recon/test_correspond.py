@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import KDTree
 
 from recon.camera import project, triangulate
-from recon.correspond import CorrespondConfig, epipolar, match_fiber
+from recon.correspond import epipolar, match_fiber
 from recon.correspond.chain import monotone
 from recon.correspond.curvature import extrema, k_curvature, pairs_from_anchors
 from recon.correspond.epipolar import (
@@ -13,6 +13,7 @@ from recon.correspond.epipolar import (
     epipolar_crossings_dense,
     fundamental_matrix,
 )
+from recon.params import CorrespondConfig
 from recon.polyline import local_linear, point_at, resample, smooth_resample
 from tests.recon._scenes import make_scene
 from workbench.synth.rig import random_rig

@@ -4,9 +4,10 @@ import cv2
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig, analyse_image
+from recon.analyse import analyse_image
 from recon.defects import correct_defects, correct_defects_reference
 from recon.errors import ImageError, InputError
+from recon.params import PreprocessConfig
 from tests.recon._images import make_case
 
 NO_DEFECTS = PreprocessConfig(defects_k_sigma=0.0)

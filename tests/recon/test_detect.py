@@ -3,19 +3,19 @@
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig
-from recon.correspond import CorrespondConfig
-from recon.detect import (
-    DetectConfig,
-    detect_bond,
-    detect_config_from_mapping,
-    detect_params,
-    load_detect_config,
-)
+from recon.detect import detect_bond
 from recon.errors import FormatError, InputError
 from recon.io.calib import read_calib
 from recon.io.images import read_image
 from recon.io.truth import read_truth
+from recon.params import (
+    CorrespondConfig,
+    DetectConfig,
+    PreprocessConfig,
+    detect_config_from_mapping,
+    detect_params,
+    load_detect_config,
+)
 from workbench.synth.dataset import synth_dataset
 
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from recon.pairing import PairingConfig, orient_like, pair_fibers
+from recon.pairing import orient_like, pair_fibers
+from recon.params import PairingConfig
 from recon.types import BondSkeleton2D
 from tests.recon._scenes import make_scene, swap_and_reverse
 

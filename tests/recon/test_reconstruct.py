@@ -6,11 +6,11 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from recon.correspond import CorrespondConfig, match_fibers
+from recon.correspond import match_fibers
+from recon.params import CorrespondConfig, ReconstructConfig
 from recon.polyline import resample
 from recon.reconstruct import (
     DISPARITY_PX,
-    ReconstructConfig,
     end_points,
     reconstruct_fibers,
     smooth_fiber,

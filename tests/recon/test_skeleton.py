@@ -174,7 +174,8 @@ def test_compiled_thinning_leaves_the_input_alone_and_an_empty_mask_empty():
 @pytest.fixture(scope="module")
 def synthetic_masks() -> list[np.ndarray]:
     """Cleaned masks of bonds from the workbench's renderer (half scale), as detect makes them."""
-    from recon.analyse import PreprocessConfig, analyse_image
+    from recon.analyse import analyse_image
+    from recon.params import PreprocessConfig
     from workbench.synth.bond import make_bond
     from workbench.synth.render import render_pair
     from workbench.synth.rig import random_rig

@@ -15,7 +15,7 @@ import pytest
 
 from recon.parallel import ONE_THREAD_ENV, default_workers, process_pool
 from workbench.cli import main
-from workbench.detection import DetectWork
+from workbench.detect_stage import DetectWork
 from workbench.executor import MAX_CHUNK, chunk_sizes
 from workbench.synth.dataset import synth_dataset
 
@@ -162,8 +162,7 @@ _LOADED_ON: list[str] = []
 
 
 def _detect_configs():
-    from recon.analyse import PreprocessConfig
-    from recon.detect import DetectConfig
+    from recon.params import DetectConfig, PreprocessConfig
 
     return DetectConfig(), PreprocessConfig(), None
 
@@ -354,11 +353,10 @@ def test_a_file_system_that_refuses_writes_loses_only_those_bonds(dataset, tmp_p
 
 
 def test_progress_hears_of_each_bond_that_runs_and_not_of_resumed_ones(dataset, tmp_path):
-    from recon.analyse import PreprocessConfig
-    from recon.detect import DetectConfig
     from recon.io.calib import read_calib
     from recon.io.dataset import read_dataset
-    from workbench.detection import DetectWork
+    from recon.params import DetectConfig, PreprocessConfig
+    from workbench.detect_stage import DetectWork
     from workbench.executor import run_bonds
 
     bonds = read_dataset(dataset / "dataset.json").bonds

@@ -5,13 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig
 from recon.errors import ImageError
 from recon.io.dataset import FlatFieldFrames, read_dataset, write_dataset
 from recon.io.images import read_image, write_png
 from recon.io.result import read_result
-from workbench.detection import detect_dataset
+from recon.params import DetectConfig, PreprocessConfig
+from workbench.detect_stage import detect_dataset
 from workbench.synth.dataset import synth_dataset
 
 PAPER = PreprocessConfig(T=30, background="none", defects_k_sigma=0.0, denoise_um=0.0)

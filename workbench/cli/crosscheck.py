@@ -44,11 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from recon.analyse import PreprocessConfig
     from recon.io.config import config_from_toml
     from recon.io.jsonfile import load_json
     from recon.multiview.reconstruct import MultiviewConfig
     from recon.multiview.sift import SiftConfig
+    from recon.params import PreprocessConfig
     from workbench.crosscheck import crosscheck_stage
 
     preprocess = config_from_toml(PreprocessConfig, args.config, section="preprocess")

@@ -69,6 +69,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--W-um", type=float, default=None, help="max fibre width W in µm (default: 50)"
     )
     add_executor_args(parser)
+    parser.add_argument(
+        "--no-prefetch",
+        action="store_true",
+        help="--dataset: decode each bond's images just before computing it, on the worker's "
+        "one thread, so each worker keeps one core busy (default: decode the next bond on a "
+        "second thread meanwhile, about 1.4 cores per worker and a faster run)",
+    )
     parser.set_defaults(run=_run)
 
 
@@ -82,12 +89,10 @@ def _run(args: argparse.Namespace) -> int:
         # its imports run beside this process's own (and are wasted only when every bond
         # turns out to be current already).
         start_server(preload.DETECT)
-    # Imported here so the CLI (and --help) does not load the vision pipeline up front.
+    # Imported here so that --help loads no configs; the vision stack only in pair mode (a
+    # dataset's bonds import it where they compute: a pool's parent never does).
     from grasp.params import load_grasp_params
-    from recon.analyse import PreprocessConfig
-    from recon.detect import detect_config_from_mapping, load_detect_config
-    from recon.io.result import write_result
-    from workbench.detection import detect_dataset, detect_files
+    from recon.params import PreprocessConfig, detect_config_from_mapping, load_detect_config
 
     if args.config is not None:
         check_toml_tables(args.config, ("preprocess", "detect", "grasp"))
@@ -105,12 +110,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.dataset is not None:
         if args.images or args.calib or args.lineset:
             return _usage("--dataset takes no images, --calib or --lineset")
+        from workbench.detect_stage import detect_dataset
+
         dataset = Path(args.dataset)
         if dataset.is_dir():
             dataset = dataset / "dataset.json"
         s = detect_dataset(
             dataset, args.out, config=config, preprocess=preprocess, grasp=grasp,
             workers=args.workers, scheduler=args.scheduler, overwrite=args.overwrite,
+            prefetch=not args.no_prefetch,
         )  # fmt: skip
         total = s.legal + s.illegal + len(s.errors)
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items())) or "none"
@@ -125,10 +133,13 @@ def _run(args: argparse.Namespace) -> int:
         if s.summary_error is not None:
             print(f"fiberbond detect: error: {s.summary_error}", file=sys.stderr)
         return 1 if s.errors or s.summary_error else 0
-    if args.workers is not None or args.scheduler is not None or args.overwrite:
-        return _usage("--workers, --scheduler and --overwrite are for --dataset")
+    if args.workers is not None or args.scheduler is not None or args.overwrite or args.no_prefetch:
+        return _usage("--workers, --scheduler, --overwrite and --no-prefetch are for --dataset")
     if len(args.images) != 2 or args.calib is None:
         return _usage("expected two images (C1 then C2) and --calib, or --dataset")
+    from recon.io.result import write_result
+    from workbench.detection import detect_files
+
     calib = read_calib(args.calib)
     result = detect_files(
         args.images[0],

@@ -78,9 +78,8 @@ def load_stage_configs(
     Tables other than [preprocess], [detect], [grasp] and ``extra_tables`` are refused.
     """
     from grasp.params import load_grasp_params
-    from recon.analyse import PreprocessConfig
-    from recon.detect import load_detect_config
     from recon.io.config import check_toml_tables, config_from_toml
+    from recon.params import PreprocessConfig, load_detect_config
 
     if path is not None:
         check_toml_tables(path, ("preprocess", "detect", "grasp", *extra_tables))

@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 
 from grasp.params import GraspParams
-from recon.analyse import PreprocessConfig
-from recon.detect import Detection, detect_bond, detect_config_from_mapping
+from recon.detect import Detection, detect_bond
 from recon.io.calib import Calibration
 from recon.io.config import config_from_mapping
 from recon.io.dataset import BondEntry
 from recon.io.images import read_image
 from recon.io.result import DetectResult, read_result
 from recon.io.truth import Truth, read_truth
+from recon.params import PreprocessConfig, detect_config_from_mapping
 from recon.polyline import arc_length_um
 from workbench.study.bond import bond_widths
 

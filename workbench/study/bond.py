@@ -22,8 +22,7 @@ import numpy as np
 
 from grasp.params import GraspParams
 from grasp.plan import plan_grasp
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, Detection, detect_bond, detect_params
+from recon.detect import Detection, detect_bond
 from recon.errors import FormatError, InputError
 from recon.io.calib import Calibration
 from recon.io.config import config_to_dict
@@ -31,10 +30,11 @@ from recon.io.dataset import BondEntry
 from recon.io.result import DetectResult, result_document
 from recon.io.truth import Truth, read_truth
 from recon.multiview.reconstruct import MultiviewConfig
+from recon.params import DetectConfig, PreprocessConfig, detect_params
 from recon.polyline import match_to_truth
 from recon.preprocess import background_distance
 from workbench.crosscheck import SUSPECT_UM, NoMultiview, crosscheck_bond
-from workbench.detection import read_pair
+from workbench.detect_stage import read_pair
 from workbench.evaluate import grasp_valid_on_truth
 from workbench.result import result_from_detection
 from workbench.study.morphology import Widths, bond_morphology, fiber_widths, width_samples_um

@@ -14,14 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from grasp.params import GraspParams
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig, detect_params
 from recon.io.calib import read_calib
 from recon.io.config import config_to_dict
 from recon.io.dataset import BondEntry, read_dataset
 from recon.io.jsonfile import write_json
 from recon.io.sweep import read_sweep
-from workbench.detection import check_out_dir
+from recon.params import DetectConfig, PreprocessConfig, detect_params
+from workbench.detect_stage import check_out_dir
 from workbench.executor import BondOutcome, run_bonds
 from workbench.study.bond import StudyCrosscheck, StudyWork
 from workbench.study.morphology import TANGENT_HALF_ARC_UM

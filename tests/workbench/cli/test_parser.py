@@ -1,6 +1,7 @@
 """The command table: every command listed with its help, only the running one imported."""
 
 import argparse
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -72,3 +73,43 @@ def test_detecting_and_planning_a_graspable_bond_never_imports_open3d(tmp_path):
 def test_the_command_is_the_first_word_that_is_not_an_option():
     assert named_command(["-v", "-v", "detect", "--out", "x"]) == "detect"
     assert named_command(["--help"]) is None
+
+
+def _two_bond_dataset(folder: Path) -> Path:
+    """The first two bonds of the sample dataset, indexed from ``folder``."""
+    sample = ROOT / "datasets" / "sample"
+    bonds = [
+        {"id": b, "images": {c: str(sample / b / f"{c.lower()}.png") for c in ("C1", "C2")}}
+        for b in ("b0001", "b0002")
+    ]
+    index = {"format": "fiberbond-dataset/1", "name": "two", "calib": str(sample / "calib.json"),
+             "bonds": bonds}  # fmt: skip
+    folder.mkdir()
+    (folder / "dataset.json").write_text(json.dumps(index))
+    return folder
+
+
+# What a process that decodes or computes a bond loads; a pool's parent only dispatches.
+_VISION = {"numba", "scipy", "cv2", "PIL", "skimage", "open3d", "recon.analyse", "recon.detect",
+           "workbench.detection"}  # fmt: skip
+
+
+def test_the_parent_of_a_pool_run_imports_no_vision_stack(tmp_path):
+    dataset = _two_bond_dataset(tmp_path / "two")
+
+    def run(workers: str) -> set[str]:
+        out = tmp_path / f"out{workers}"
+        code = (
+            "from workbench.cli import main\n"
+            f"assert main(['detect', '--dataset', '{dataset}', '--out', '{out}',"
+            f" '--workers', '{workers}']) == 0"
+        )
+        loaded = _loaded_after(code)
+        assert sorted(p.name for p in out.glob("b*.json")) == ["b0001.json", "b0002.json"]
+        return loaded
+
+    # The workers (forked from the server) import it; the parent reads the configs, checks
+    # what is current and hands the bonds over with no SciPy, numba or OpenCV loaded.
+    assert run("2") & _VISION == set()
+    # In this process the same run loads all of it: the check above can fail.
+    assert run("1") >= _VISION - {"skimage", "open3d"}

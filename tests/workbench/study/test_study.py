@@ -8,8 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from grasp.params import GraspParams
-from recon.analyse import PreprocessConfig
-from recon.detect import DetectConfig
+from recon.params import DetectConfig, PreprocessConfig
 from workbench.cli import main
 from workbench.study.run import run_study
 from workbench.study.table import NAMES
