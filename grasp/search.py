@@ -253,9 +253,12 @@ def _best_pruned(
         ii, jj = np.nonzero(pair_sum + ds_min < best)
         ii += rows.start
         theta = np.mod(np.arctan2(xy2[jj, 1] - xy1[ii, 1], xy2[jj, 0] - xy1[ii, 0]), np.pi)
+        # The second primary's angle only where the first one's is within γ (most are not).
         b1 = _signed_rad(c1[ii] - theta)
+        ok = np.abs(b1) <= gamma_rad
+        ii, jj, theta, b1 = ii[ok], jj[ok], theta[ok], b1[ok]
         b2 = _signed_rad(c2[jj] - theta)
-        ok = (np.abs(b1) <= gamma_rad) & (np.abs(b2) <= gamma_rad)
+        ok = np.abs(b2) <= gamma_rad
         ii, jj, theta, b1, b2 = ii[ok], jj[ok], theta[ok], b1[ok], b2[ok]
         fits, lo, hi = jaw.interval(b1, b2, gamma_rad)
         fits &= lo <= hi

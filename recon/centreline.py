@@ -163,9 +163,10 @@ def _edge_pairs(
     width : (K,) edge-to-edge distance, px (NaN where none).
     """
     normal = _normals(line)
-    grid = line[:, None, :] + offsets[None, :, None] * normal[:, None, :]  # (K, T, 2)
-    map_u = np.ascontiguousarray(grid[..., 0], dtype=np.float32)
-    map_v = np.ascontiguousarray(grid[..., 1], dtype=np.float32)
+    # The (K, T) sample points, u and v each computed in float64 then rounded (as a (K, T, 2)
+    # grid would give them, without that temporary and its strided copies).
+    map_u = (line[:, 0, None] + offsets[None, :] * normal[:, 0, None]).astype(np.float32)
+    map_v = (line[:, 1, None] + offsets[None, :] * normal[:, 1, None]).astype(np.float32)
     profile = cv2.remap(img, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     sigma = PROFILE_SIGMA_PX / STEP_PX
     size = 2 * int(np.ceil(4 * sigma)) + 1

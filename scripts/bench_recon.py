@@ -343,12 +343,20 @@ def dataset_frames(folder: Path, calib: Calibration) -> tuple[list[Frame], list[
 # Runs the command from a small interpreter: Linux carries a parent's peak RSS over fork and
 # exec into the child's, so a child of this large process would report at least its size. The
 # children's ru_maxrss is the peak of the largest single descendant (the detect process or one
-# of its workers), their CPU time the sum over all of them.
+# of its workers), their CPU time the sum over all of them: the interpreter is a subreaper, so
+# the pool's forkserver, which its parent never waits for, is reparented to it and reaped here
+# with its workers' CPU (else a pool run's CPU seconds would be its parent's alone).
 _CHILD_CODE = """
-import resource, subprocess, sys, time
+import ctypes, os, resource, subprocess, sys, time
+ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0)  # PR_SET_CHILD_SUBREAPER
 start = time.perf_counter()
 done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 seconds = time.perf_counter() - start
+while True:  # the orphans: they exit once the command has (their pipe to it closes)
+    try:
+        os.wait()
+    except ChildProcessError:
+        break
 use = resource.getrusage(resource.RUSAGE_CHILDREN)
 sys.stderr.write(done.stderr)
 print(done.returncode, seconds, use.ru_maxrss, use.ru_utime + use.ru_stime, start)

@@ -20,19 +20,22 @@ def monotone_index(pairs: np.ndarray) -> np.ndarray:
     # Sorting ties in column 0 by decreasing column 1 makes a strictly increasing run of
     # column 1 also strictly increasing in column 0 (the classic 2D longest-chain trick).
     order = np.lexsort((-pairs[:, 1], pairs[:, 0]))
+    # The walk runs on Python numbers: indexing numpy scalars cost most of its time.
+    second = pairs[:, 1].astype(np.float64).tolist()
     tails: list[int] = []
     tail_vals: list[float] = []
-    prev = np.full(n, -1)
-    for i in order:
-        pos = bisect.bisect_left(tail_vals, pairs[i, 1])
+    prev = [-1] * n
+    for i in order.tolist():
+        value = second[i]
+        pos = bisect.bisect_left(tail_vals, value)
         if pos > 0:
             prev[i] = tails[pos - 1]
         if pos == len(tails):
-            tails.append(int(i))
-            tail_vals.append(float(pairs[i, 1]))
+            tails.append(i)
+            tail_vals.append(value)
         else:
-            tails[pos] = int(i)
-            tail_vals[pos] = float(pairs[i, 1])
+            tails[pos] = i
+            tail_vals[pos] = value
     chain = []
     i = tails[-1]
     while i >= 0:

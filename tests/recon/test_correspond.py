@@ -248,3 +248,18 @@ def test_bonds_matched_with_the_band_equal_the_dense_reference(seed):
         assert got.epipolar_share == want.epipolar_share
         X_got = triangulate(P1, P2, got.m1_px, got.m2_px)
         np.testing.assert_allclose(X_got, triangulate(P1, P2, want.m1_px, want.m2_px), atol=1e-9)
+
+
+def test_monotone_chain_is_as_long_as_the_quadratic_dynamic_programme_finds():
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 7, 60, 300):
+        # Few distinct values: many ties in both columns, which a strict chain must skip.
+        pairs = rng.integers(0, max(2, n // 3), size=(n, 2)).astype(np.float64)
+        chain = monotone(pairs)
+        assert np.all(np.diff(chain[:, 0]) > 0) and np.all(np.diff(chain[:, 1]) > 0)
+        best = np.ones(n, dtype=int)  # longest chain ending at each pair, by rising column 0
+        for i in np.argsort(pairs[:, 0], kind="stable"):
+            for j in range(n):
+                if pairs[j, 0] < pairs[i, 0] and pairs[j, 1] < pairs[i, 1]:
+                    best[i] = max(best[i], best[j] + 1)
+        assert len(chain) == best.max()
