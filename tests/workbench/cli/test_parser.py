@@ -113,3 +113,5 @@ def test_the_parent_of_a_pool_run_imports_no_vision_stack(tmp_path):
     assert run("2") & _VISION == set()
     # In this process the same run loads all of it: the check above can fail.
     assert run("1") >= _VISION - {"skimage", "open3d"}
+    # Run again, every bond is current: nothing is computed, nor imported for it.
+    assert run("1") & _VISION == set()
