@@ -3,7 +3,10 @@
 Pixels are added in decreasing grey level and joined to their added 8-neighbours with a
 union-find (union by size, path halving). Each root keeps its component's bounding box, so the
 "diameter" (the larger side of the bounding box) of a merged component is known at once and
-the number of components whose diameter reaches a size is updated on every union.
+the number of components whose diameter reaches a size is updated on every union. The kernels
+take the pixels to visit as a list (`cv2.findNonZero` order), not a mask to scan: a bond is a
+few per cent of a frame. `low_object` labels the image at T the same way; `fill_small_holes`
+fills a mask's small holes for `recon.preprocess.clean_mask`.
 Numba caches the compiled code in ``NUMBA_CACHE_DIR`` (the test script sets ``.numba_cache``).
 """
 
@@ -23,14 +26,15 @@ def _find(parent: np.ndarray, i: int) -> int:
 
 @numba.njit(cache=True, nogil=True)
 def flood_counts(
-    image: np.ndarray, mask: np.ndarray, low_dn: int, size_a_px: int, size_b_px: int
+    image: np.ndarray, points: np.ndarray, low_dn: int, size_a_px: int, size_b_px: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
     """Count the 8-connected components of ``{image >= t} & mask`` for every level ``t``.
 
     Parameters
     ----------
     image : (H, W) uint8.
-    mask : (H, W) bool, the pixels that may be foreground.
+    points : (N, 2) int32 (column, row) of the pixels of the mask, every one ``>= low_dn``
+        (`cv2.findNonZero` of the mask): the pixels that may be foreground.
     low_dn : lowest level to flood down to.
     size_a_px, size_b_px : two diameters (larger bounding-box side, px).
 
@@ -40,25 +44,21 @@ def flood_counts(
     all of them and those whose diameter reaches ``size_a_px`` and ``size_b_px``.
     """
     h, w = image.shape
+    n = points.shape[0]
     hist = np.zeros(257, np.int64)
-    for r in range(h):
-        for c in range(w):
-            if mask[r, c] and image[r, c] >= low_dn:
-                hist[image[r, c]] += 1
+    for k in range(n):
+        hist[image[points[k, 1], points[k, 0]]] += 1
     # Bucket start of each level when levels are laid out from 255 down.
     start = np.zeros(257, np.int64)
     for level in range(254, -1, -1):
         start[level] = start[level + 1] + hist[level + 1]
-    n = start[0] + hist[0]
     fill = start.copy()
     order = np.empty(n, np.int64)
     index = np.full(h * w, -1, np.int32)
-    for r in range(h):
-        for c in range(w):
-            if mask[r, c] and image[r, c] >= low_dn:
-                level = image[r, c]
-                order[fill[level]] = r * w + c
-                fill[level] += 1
+    for k in range(n):
+        level = image[points[k, 1], points[k, 0]]
+        order[fill[level]] = points[k, 1] * w + points[k, 0]
+        fill[level] += 1
     parent = np.empty(n, np.int64)
     size = np.empty(n, np.int64)
     rmin = np.empty(n, np.int64)
@@ -135,17 +135,18 @@ def flood_counts(
 
 @numba.njit(cache=True, nogil=True)
 def low_object(
-    image: np.ndarray, low_dn: int, diameter_px: int, max_pixels: int
+    image: np.ndarray, points: np.ndarray, low_dn: int, diameter_px: int
 ) -> tuple[int, int, int, int, int, np.ndarray]:  # pragma: no cover - compiled
-    """Label ``image >= low_dn`` (8-connected) in one raster pass with a union-find.
+    """Label ``image >= low_dn`` (8-connected) with a union-find over its pixels in raster order.
 
     Parameters
     ----------
     image : (H, W) uint8.
+    points : (N, 2) int32 (column, row) of every pixel ``>= low_dn``, in raster order (as
+        `cv2.findNonZero` lists them): the walk visits the few per cent of a frame that are
+        foreground, not every pixel.
     low_dn : the low threshold T.
     diameter_px : the trash diameter D (larger bounding-box side, px).
-    max_pixels : give up (``n_big = -1``) when more pixels than this are foreground: a bond
-        covers a few per cent of a frame, and OpenCV labels dense images faster.
 
     Returns
     -------
@@ -155,13 +156,7 @@ def low_object(
     (0, 0) mask.
     """
     h, w = image.shape
-    n = 0
-    for r in range(h):
-        for c in range(w):
-            if image[r, c] >= low_dn:
-                n += 1
-    if n > max_pixels:
-        return -1, 0, 0, 0, 0, np.zeros((0, 0), np.bool_)
+    n = points.shape[0]
     # Only foreground entries are ever read, so the index needs no initial fill.
     index = np.empty(h * w, np.int32)
     parent = np.empty(n, np.int64)
@@ -170,36 +165,33 @@ def low_object(
     rmax = np.empty(n, np.int64)
     cmin = np.empty(n, np.int64)
     cmax = np.empty(n, np.int64)
-    k = 0
-    for r in range(h):
-        for c in range(w):
-            if image[r, c] < low_dn:
+    for k in range(n):
+        c = int(points[k, 0])
+        r = int(points[k, 1])
+        index[r * w + c] = k
+        parent[k] = k
+        size[k] = 1
+        rmin[k] = r
+        rmax[k] = r
+        cmin[k] = c
+        cmax[k] = c
+        for dr, dc in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+            rr = r + dr
+            cc = c + dc
+            if rr < 0 or cc < 0 or cc >= w or image[rr, cc] < low_dn:
                 continue
-            index[r * w + c] = k
-            parent[k] = k
-            size[k] = 1
-            rmin[k] = r
-            rmax[k] = r
-            cmin[k] = c
-            cmax[k] = c
-            for dr, dc in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
-                rr = r + dr
-                cc = c + dc
-                if rr < 0 or cc < 0 or cc >= w or image[rr, cc] < low_dn:
-                    continue
-                ra = _find(parent, k)
-                rb = _find(parent, int(index[rr * w + cc]))
-                if ra == rb:
-                    continue
-                if size[ra] < size[rb]:
-                    ra, rb = rb, ra
-                parent[rb] = ra
-                size[ra] += size[rb]
-                rmin[ra] = min(rmin[ra], rmin[rb])
-                rmax[ra] = max(rmax[ra], rmax[rb])
-                cmin[ra] = min(cmin[ra], cmin[rb])
-                cmax[ra] = max(cmax[ra], cmax[rb])
-            k += 1
+            ra = _find(parent, k)
+            rb = _find(parent, int(index[rr * w + cc]))
+            if ra == rb:
+                continue
+            if size[ra] < size[rb]:
+                ra, rb = rb, ra
+            parent[rb] = ra
+            size[ra] += size[rb]
+            rmin[ra] = min(rmin[ra], rmin[rb])
+            rmax[ra] = max(rmax[ra], rmax[rb])
+            cmin[ra] = min(cmin[ra], cmin[rb])
+            cmax[ra] = max(cmax[ra], cmax[rb])
     n_big = 0
     big = -1
     for i in range(n):
@@ -210,17 +202,60 @@ def low_object(
         return n_big, 0, 0, 0, 0, np.zeros((0, 0), np.bool_)
     if n_big > 1:
         every = np.zeros((h, w), np.bool_)
-        for r in range(h):
-            for c in range(w):
-                if image[r, c] >= low_dn:
-                    root = _find(parent, int(index[r * w + c]))
-                    d = max(rmax[root] - rmin[root], cmax[root] - cmin[root]) + 1
-                    every[r, c] = d >= diameter_px
+        for k in range(n):
+            root = _find(parent, k)
+            if max(rmax[root] - rmin[root], cmax[root] - cmin[root]) + 1 >= diameter_px:
+                every[points[k, 1], points[k, 0]] = True
         return n_big, 0, 0, 0, 0, every
     r0, r1, c0, c1 = rmin[big], rmax[big], cmin[big], cmax[big]
     mask = np.zeros((r1 - r0 + 1, c1 - c0 + 1), np.bool_)
-    for r in range(r0, r1 + 1):
-        for c in range(c0, c1 + 1):
-            if image[r, c] >= low_dn and _find(parent, int(index[r * w + c])) == big:
-                mask[r - r0, c - c0] = True
+    for k in range(n):
+        if _find(parent, k) == big:
+            mask[points[k, 1] - r0, points[k, 0] - c0] = True
     return n_big, r0, r1, c0, c1, mask
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_small_holes(mask: np.ndarray, max_area_px: int) -> int:  # pragma: no cover - compiled
+    """Fill the small holes of a mask whose outside is already marked, in place.
+
+    Parameters
+    ----------
+    mask : (H, W) uint8; 1 the object, 2 the background connected to the outside, 0 the rest
+        (the holes). Every 4-connected region of 0 of at most ``max_area_px`` pixels becomes 1,
+        every larger one 2.
+
+    Returns
+    -------
+    The number of pixels filled.
+    """
+    h, w = mask.shape
+    region = np.empty(0, np.int64)
+    filled = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if mask[r0, c0] != 0:
+                continue
+            if region.size == 0:
+                region = np.empty(h * w, np.int64)
+            # Breadth-first over the hole; 3 marks a pixel queued.
+            mask[r0, c0] = 3
+            region[0] = r0 * w + c0
+            end = 1
+            k = 0
+            while k < end:
+                r = region[k] // w
+                c = region[k] - r * w
+                k += 1
+                for rr, cc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+                    if 0 <= rr < h and 0 <= cc < w and mask[rr, cc] == 0:
+                        mask[rr, cc] = 3
+                        region[end] = rr * w + cc
+                        end += 1
+            value = 1 if end <= max_area_px else 2
+            if value == 1:
+                filled += end
+            for j in range(end):
+                r = region[j] // w
+                mask[r, region[j] - r * w] = value
+    return filled

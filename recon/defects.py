@@ -90,9 +90,10 @@ def correct_defects(image_u8: np.ndarray, *, k_sigma: float = 6.0) -> DefectCorr
     # The dark bands' limit is the lowest (the noise never falls with the light): only the few
     # pixels beyond it are looked up against their own band's.
     _, candidates = cv2.threshold(residual, float(limit[0]) - 0.5, 255, cv2.THRESH_BINARY)
-    if cv2.countNonZero(candidates) == 0:
+    found = cv2.findNonZero(candidates)  # None when there is none
+    if found is None:
         return DefectCorrection(image_u8, 0, noise, limit)
-    points = np.asarray(cv2.findNonZero(candidates), dtype=np.intp).reshape(-1, 2)
+    points = np.asarray(found, dtype=np.intp).reshape(-1, 2)
     cols, rows = points[:, 0], points[:, 1]
     level = np.asarray(median[rows, cols], dtype=np.uint8)
     flagged = residual[rows, cols] >= np.take(limit, level)

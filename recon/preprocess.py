@@ -45,7 +45,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from recon._flood import flood_counts, low_object
+from recon._flood import fill_small_holes, flood_counts, low_object
 from recon.edt import BackgroundDistance, background_distance_of
 from recon.errors import ImageError, InputError
 from recon.reasons import Reason
@@ -148,15 +148,18 @@ def threshold_fast(
 ) -> ThresholdResult:
     """Give `threshold_literal`'s result from one flooding pass over the object at T.
 
-    ``O_T`` comes from one compiled union-find labelling at T (`recon._flood.low_object`), the
-    counts of every level from `recon._flood.flood_counts` on its bounding box; one labelling
-    at the chosen level then gives the binary image. Parameters and
+    ``O_T`` comes from one compiled union-find labelling of the pixels at T (OpenCV lists
+    them, `recon._flood.low_object` joins them), the counts of every level from
+    `recon._flood.flood_counts` on its bounding box; one labelling at the chosen level then
+    gives the binary image. Parameters and
     result as `threshold_literal` (``counts`` is filled for every level from T up).
     """
     image = _check(image_u8, variant, level_fraction)
     h, w = image.shape
-    n_big, r0, r1, c0, c1, obj_box = low_object(image, low_dn, diameter_px, h * w // 4)
-    if n_big == -1:
+    # image >= T (OpenCV floors a fractional threshold of an 8-bit image).
+    _, above_low = cv2.threshold(image, low_dn - 0.5, 255, cv2.THRESH_BINARY)
+    n_low = cv2.countNonZero(above_low)
+    if n_low > h * w // 4:
         # A dense image (noise, glare): OpenCV labels it faster.
         early, obj = _object_at_low(image, low_dn, diameter_px)
         if early is not None:
@@ -165,17 +168,22 @@ def threshold_fast(
         cols = np.flatnonzero(obj.any(axis=0))
         r0, r1, c0, c1 = int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
         obj_box = np.ascontiguousarray(obj[r0 : r1 + 1, c0 : c1 + 1])
-    elif n_big != 1:
-        every = obj_box if n_big > 1 else np.zeros(image.shape, bool)
-        return _early("no-object" if n_big == 0 else "several-objects", low_dn, n_big, every)
-    elif r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
-        whole = np.zeros(image.shape, bool)
-        whole[r0 : r1 + 1, c0 : c1 + 1] = obj_box
-        return _early("out-of-view", low_dn, 1, whole)
+    else:
+        points = cv2.findNonZero(above_low) if n_low else None
+        points = np.zeros((0, 2), np.int32) if points is None else points.reshape(-1, 2)
+        n_big, r0, r1, c0, c1, obj_box = low_object(image, points, low_dn, diameter_px)
+        if n_big != 1:
+            every = obj_box if n_big > 1 else np.zeros(image.shape, bool)
+            return _early("no-object" if n_big == 0 else "several-objects", low_dn, n_big, every)
+        if r0 == 0 or c0 == 0 or r1 == h - 1 or c1 == w - 1:
+            whole = np.zeros(image.shape, bool)
+            whole[r0 : r1 + 1, c0 : c1 + 1] = obj_box
+            return _early("out-of-view", low_dn, 1, whole)
     arm = min(arm_px, diameter_px)
     box = np.s_[r0 : r1 + 1, c0 : c1 + 1]
     image_box = np.ascontiguousarray(image[box])
-    n_all, n_d, n_arm = flood_counts(image_box, obj_box, low_dn, diameter_px, arm)
+    obj_points = cv2.findNonZero(obj_box.view(np.uint8)).reshape(-1, 2)
+    n_all, n_d, n_arm = flood_counts(image_box, obj_points, low_dn, diameter_px, arm)
     if variant == "paper":
         counts = n_all
     else:
@@ -227,12 +235,7 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_sigma_px: float)
     c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, binary.shape[1])
     crop = np.zeros((r1 - r0 + 2, c1 - c0 + 2), np.uint8)
     crop[1:-1, 1:-1] = binary[r0:r1, c0:c1]
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(1 - crop, connectivity=4)
-    outside = labels[0, 0]
-    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] <= hole_area_px)
-    small = small[small != outside]
-    if small.size:
-        crop[np.isin(labels, small)] = 1
+    crop = fill_holes(crop, hole_area_px)
     if smooth_sigma_px > 0:
         blurred = cv2.GaussianBlur(crop.astype(np.float32), (0, 0), smooth_sigma_px)
         smooth = (blurred >= 0.5).view(np.uint8)
@@ -240,6 +243,33 @@ def clean_mask(binary: np.ndarray, *, hole_area_px: int, smooth_sigma_px: float)
             crop = smooth
     out = np.zeros_like(binary)
     out[r0:r1, c0:c1] = crop[1:-1, 1:-1].astype(bool)
+    return out
+
+
+def fill_holes(mask_u8: np.ndarray, hole_area_px: int) -> np.ndarray:
+    """Fill the holes of at most ``hole_area_px`` pixels of a 0/1 mask whose border row and
+    column are all 0 (the outside); return the filled 0/1 uint8 mask.
+
+    A hole is a 4-connected region of 0 that does not reach the border. OpenCV's scan-line
+    flood marks the outside from a corner, a compiled breadth-first pass sizes and fills the
+    few holes left (`recon._flood.fill_small_holes`): a labelling of the whole background with
+    statistics (`fill_holes_reference`, the same result) costs ten times more on a bond's box.
+    """
+    out = mask_u8.copy()
+    cv2.floodFill(out, None, (0, 0), 2, flags=4)
+    fill_small_holes(out, hole_area_px)
+    return (out == 1).view(np.uint8)
+
+
+def fill_holes_reference(mask_u8: np.ndarray, hole_area_px: int) -> np.ndarray:
+    """`fill_holes` by labelling the background: the reference of its equivalence test."""
+    out = mask_u8.copy()
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(1 - out, connectivity=4)
+    outside = labels[0, 0]
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] <= hole_area_px)
+    small = small[small != outside]
+    if small.size:
+        out[np.isin(labels, small)] = 1
     return out
 
 

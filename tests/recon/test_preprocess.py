@@ -7,7 +7,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from recon.errors import InputError
-from recon.preprocess import background_distance, clean_mask, threshold_fast, threshold_literal
+from recon.preprocess import (
+    background_distance,
+    clean_mask,
+    fill_holes,
+    fill_holes_reference,
+    threshold_fast,
+    threshold_literal,
+)
 from tests.recon._images import curve, render
 
 
@@ -202,6 +209,25 @@ def test_clean_mask_fills_small_holes_keeps_big_ones_and_never_splits():
     ragged[29, 24:64:8] = False
     out = clean_mask(ragged, hole_area_px=0, smooth_sigma_px=2)
     assert not out[9].any() and out[10:30, 16:64].all()
+
+
+def test_fill_holes_equals_the_labelling_of_the_background():
+    # Thresholded smooth noise: masks riddled with holes of every size, some touching each
+    # other diagonally (two holes for 4-connectivity), inside a zero border.
+    sizes = []
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        field = cv2.GaussianBlur(rng.normal(0, 1, (90, 130)), (0, 0), 1.0 + seed % 4)
+        mask = np.zeros((92, 132), np.uint8)
+        mask[1:-1, 1:-1] = field > np.quantile(field, 0.3)
+        for area in (0, 1, 5, 40, 10_000):
+            got = fill_holes(mask, area)
+            np.testing.assert_array_equal(got, fill_holes_reference(mask, area))
+            assert got.dtype == np.uint8 and ((got == 0) | (got == 1)).all()
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(1 - mask, connectivity=4)
+        sizes += [a for i, a in enumerate(stats[:, cv2.CC_STAT_AREA]) if i not in (0, labels[0, 0])]
+    # The masks hold holes both below and above every area tried.
+    assert min(sizes) == 1 and sum(1 < a <= 40 for a in sizes) > 20 and max(sizes) > 40
 
 
 def test_dense_image_takes_the_opencv_labelling_and_still_matches():
