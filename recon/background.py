@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from recon._binning import FACTORS, area_bin_u8
 from recon.errors import ImageError, InputError
 
 logger = logging.getLogger("fiberbond.background")
@@ -99,10 +100,9 @@ def estimate_background(
     gh = max(1, round(h / (cell_bins * bin_px)))
     gw = max(1, round(w / (cell_bins * bin_px)))
     shape_bins = (gh * cell_bins, gw * cell_bins)
-    # Area averaging by a whole factor (OpenCV's fast path; a fractional one is 30x slower),
-    # then a small linear resampling so that whole cells tile the frame.
-    hb, wb = h // bin_px, w // bin_px
-    binned = cv2.resize(image[: hb * bin_px, : wb * bin_px], (wb, hb), interpolation=cv2.INTER_AREA)
+    # Area averaging by a whole factor (`area_bin`; a fractional one is 30x slower), then a
+    # small linear resampling so that whole cells tile the frame.
+    binned = area_bin(image, bin_px)
     binned = cv2.resize(binned.astype(np.float32), shape_bins[::-1], interpolation=cv2.INTER_LINEAR)
 
     def by_cell(a: np.ndarray) -> np.ndarray:
@@ -135,6 +135,16 @@ def estimate_background(
     noise = _mad_sigma(resid[keep] if keep.sum() >= 100 else resid)
     logger.debug("background %.1f-%.1f DN, noise %.2f DN", grid.min(), grid.max(), noise)
     return Background(grid_dn=grid, shape=(h, w), noise_dn=noise)
+
+
+def area_bin(image_u8: np.ndarray, factor: int) -> np.ndarray:
+    """Mean of every ``factor`` x ``factor`` block (uint8, rounded as `cv2.resize`'s
+    ``INTER_AREA``); the compiled path for factors 4 and 8 (`recon._binning`), else OpenCV."""
+    hb, wb = image_u8.shape[0] // factor, image_u8.shape[1] // factor
+    if factor in FACTORS:
+        return area_bin_u8(np.ascontiguousarray(image_u8), factor)
+    crop = image_u8[: hb * factor, : wb * factor]
+    return cv2.resize(crop, (wb, hb), interpolation=cv2.INTER_AREA)
 
 
 def constant_background(image_u8: np.ndarray) -> tuple[float, float]:

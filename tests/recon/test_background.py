@@ -1,10 +1,11 @@
 """Background and noise from the image itself; T = "auto"; a bond under uneven light."""
 
+import cv2
 import numpy as np
 import pytest
 
 from recon.analyse import PreprocessConfig, analyse_image, prepare_image
-from recon.background import estimate_background
+from recon.background import area_bin, estimate_background
 from recon.errors import ImageError, InputError
 from tests.recon._images import curve, make_case
 
@@ -102,3 +103,24 @@ def test_bad_settings_and_images_are_named():
         estimate_background(np.zeros((10, 10), np.float32), pixel_size_um=2.5)
     with pytest.raises(InputError, match="pixel size"):
         estimate_background(np.zeros((10, 10), np.uint8), pixel_size_um=0.0)
+
+
+def test_area_bin_equals_opencv_area_resize():
+    rng = np.random.default_rng(3)
+    for factor in (2, 3, 4, 5, 8):
+        # Odd widths (rows not on 4-byte boundaries), sizes not a multiple of the factor, a
+        # strided view; uniform values give every remainder of the block sums, halves included.
+        for h, w in ((64, 64), (37, 101), (203, 157), (24, 17)):
+            image = rng.integers(0, 256, (h, w), dtype=np.uint8)
+            for view in (image, image[:, 1:], image[::-1]):
+                hb, wb = view.shape[0] // factor, view.shape[1] // factor
+                want = cv2.resize(
+                    view[: hb * factor, : wb * factor], (wb, hb), interpolation=cv2.INTER_AREA
+                )
+                np.testing.assert_array_equal(area_bin(view, factor), want)
+    # Ties: blocks whose sum is an odd or even number of halves round to even, as OpenCV.
+    ties = np.zeros((4, 16), np.uint8)
+    ties[0, 0:4], ties[0, 4:8], ties[0, 8:12] = (2, 0, 0, 0), (6, 0, 0, 0), (8, 0, 0, 0)
+    np.testing.assert_array_equal(area_bin(ties, 4), [[0, 0, 0, 0]])  # 2/16, 6/16, 8/16
+    ties[1, 4] = 18  # 24/16 = 1.5
+    np.testing.assert_array_equal(area_bin(ties, 4), [[0, 2, 0, 0]])
