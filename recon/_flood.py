@@ -25,6 +25,30 @@ def _find(parent: np.ndarray, i: int) -> int:
 
 
 @numba.njit(cache=True, nogil=True)
+def _union(
+    parent: np.ndarray,
+    size: np.ndarray,
+    rmin: np.ndarray,
+    rmax: np.ndarray,
+    cmin: np.ndarray,
+    cmax: np.ndarray,
+    ra: int,
+    rb: int,
+) -> int:
+    """Join the components of roots ``ra`` and ``rb`` (union by size); return the new root,
+    which keeps the bounding box of both."""
+    if size[ra] < size[rb]:
+        ra, rb = rb, ra
+    parent[rb] = ra
+    size[ra] += size[rb]
+    rmin[ra] = min(rmin[ra], rmin[rb])
+    rmax[ra] = max(rmax[ra], rmax[rb])
+    cmin[ra] = min(cmin[ra], cmin[rb])
+    cmax[ra] = max(cmax[ra], cmax[rb])
+    return ra
+
+
+@numba.njit(cache=True, nogil=True)
 def flood_counts(
     image: np.ndarray, points: np.ndarray, low_dn: int, size_a_px: int, size_b_px: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
@@ -113,14 +137,7 @@ def flood_counts(
                         n_b -= 1
                     if db >= size_b_px:
                         n_b -= 1
-                    if size[ra] < size[rb]:
-                        ra, rb = rb, ra
-                    parent[rb] = ra
-                    size[ra] += size[rb]
-                    rmin[ra] = min(rmin[ra], rmin[rb])
-                    rmax[ra] = max(rmax[ra], rmax[rb])
-                    cmin[ra] = min(cmin[ra], cmin[rb])
-                    cmax[ra] = max(cmax[ra], cmax[rb])
+                    ra = _union(parent, size, rmin, rmax, cmin, cmax, ra, rb)
                     dm = max(rmax[ra] - rmin[ra], cmax[ra] - cmin[ra]) + 1
                     if dm >= size_a_px:
                         n_a += 1
@@ -184,14 +201,7 @@ def low_object(
             rb = _find(parent, int(index[rr * w + cc]))
             if ra == rb:
                 continue
-            if size[ra] < size[rb]:
-                ra, rb = rb, ra
-            parent[rb] = ra
-            size[ra] += size[rb]
-            rmin[ra] = min(rmin[ra], rmin[rb])
-            rmax[ra] = max(rmax[ra], rmax[rb])
-            cmin[ra] = min(cmin[ra], cmin[rb])
-            cmax[ra] = max(cmax[ra], cmax[rb])
+            _union(parent, size, rmin, rmax, cmin, cmax, ra, rb)
     n_big = 0
     big = -1
     for i in range(n):

@@ -123,8 +123,6 @@ def _poll_parent(parent_pid: int) -> None:
     while True:
         try:
             os.kill(parent_pid, 0)
-        except ProcessLookupError:
-            os._exit(1)
-        except PermissionError:  # alive, owned by someone else (the pid was reused)
+        except (ProcessLookupError, PermissionError):  # gone, or its pid reused by another user
             os._exit(1)
         time.sleep(_WATCH_PERIOD_S)
